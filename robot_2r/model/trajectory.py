@@ -1,0 +1,54 @@
+"""The target ellipse p~(t) of eq. 3.12 and its exact time derivative.
+
+p~(t) = (Ax cos(f t) + Bx, Ay sin(f t) + By), in m, base frame; f in rad/s; t in s.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+from numpy.typing import NDArray
+
+from robot_2r.errors import Robot2RError
+
+
+@dataclass(frozen=True)
+class Ellipse:
+    """Target ellipse of eq. 3.12 (Table 3.1 defaults)."""
+
+    ax: float = 0.3        # m, amplitude along x
+    ay: float = 0.1        # m, amplitude along y
+    f: float = math.pi     # rad/s, angular frequency
+    bx: float = 0.0        # m, centre x
+    by: float = 0.5        # m, centre y
+
+    def __post_init__(self) -> None:
+        for fld in fields(self):
+            value = getattr(self, fld.name)
+            try:
+                value = float(value)
+            except (TypeError, ValueError) as err:
+                raise Robot2RError(f'{fld.name}: expected a number, got {value!r}') from err
+            if not math.isfinite(value):
+                raise Robot2RError(f'{fld.name}: must be finite, got {value!r}')
+            object.__setattr__(self, fld.name, value)
+
+    def radius_range(self, samples: int = 3600) -> tuple[float, float]:
+        """Smallest and largest distance (m) of the ellipse from the base origin."""
+        phase = np.linspace(0.0, 2.0 * math.pi, samples, endpoint=False)
+        r = np.hypot(self.ax * np.cos(phase) + self.bx, self.ay * np.sin(phase) + self.by)
+        return float(r.min()), float(r.max())
+
+
+def target(t: float, ellipse: Ellipse) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Target position p~ (m) and velocity v~ = dp~/dt (m/s) at time ``t`` s (eq. 3.12).
+
+    >>> p, v = target(0.0, Ellipse())
+    >>> p.tolist(), np.round(v, 12).tolist()
+    ([0.3, 0.5], [-0.0, 0.314159265359])
+    """
+    ft = ellipse.f * t
+    c, s = math.cos(ft), math.sin(ft)
+    return (np.array((ellipse.ax * c + ellipse.bx, ellipse.ay * s + ellipse.by)),
+            np.array((-ellipse.ax * ellipse.f * s, ellipse.ay * ellipse.f * c)))
