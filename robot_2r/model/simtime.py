@@ -2,6 +2,8 @@
 the pure reference turn a stamp into the same float seconds."""
 from __future__ import annotations
 
+import math
+
 NS_PER_S = 1_000_000_000
 
 
@@ -18,6 +20,8 @@ def seconds_from_ns(ns: int) -> float:
 
 def step_ns(dt: float) -> int:
     """The step ``dt`` (s) as whole nanoseconds; dt must be a whole number of ns."""
+    if not math.isfinite(dt):  # round() would raise OverflowError (inf) or a bare ValueError (nan)
+        raise ValueError(f'step {dt!r} s is not a positive whole number of nanoseconds')
     ns = round(dt * NS_PER_S)
     if ns <= 0 or abs(ns - dt * NS_PER_S) > 1e-3:
         raise ValueError(f'step {dt!r} s is not a positive whole number of nanoseconds')

@@ -1,0 +1,60 @@
+# robot_2r defaults: Table 3.1 of the chapter. Scenario files in this folder override it.
+# Parameters under /** reach every node (the arm's physical parameters are shared).
+/**:
+  ros__parameters:
+    use_sim_time: true
+    m1: 2.0          # kg, point mass at the middle of link 1
+    m2: 2.0          # kg, point mass at the middle of link 2
+    l1: 0.4          # m
+    l2: 0.4          # m
+    g: 9.80665       # m/s^2, along -y
+    I1: 0.0          # kg m^2, link 1 inertia about its centre
+    I2: 0.0          # kg m^2, link 2 inertia about its centre
+
+plant:
+  ros__parameters:
+    dt: 0.001                       # s, integration and control step
+    substeps: 1                     # RK4 sub-steps per step
+    duration: 10.0                  # s of simulated time; 0 runs until stopped
+    initial_position: [0.0, 0.0]    # rad
+    initial_velocity: [0.0, 0.0]    # rad/s
+    friction: [0.0, 0.0, 0.0, 0.0]  # b (N m s/rad), 2x2 row-major; joints suffer -b qd
+    torque_limit: [1000.0, 1000.0]  # N m per joint; commands are saturated to it
+    use_contact: false              # wait for /contact/wrench each step
+    real_time_factor: 0.0           # 0: lockstep (default); > 0: free-running at that pace
+    watchdog_timeout: 0.05          # s of wall time; free-running only
+
+trajectory_generator:
+  ros__parameters:
+    ax: 0.3          # m
+    ay: 0.1          # m
+    f: 3.141592653589793  # rad/s
+    bx: 0.0          # m
+    by: 0.5          # m
+
+impedance_controller:
+  ros__parameters:
+    stiffness: [600.0, 0.0, 0.0, 600.0]   # K (N/m), 2x2 row-major
+    damping: [100.0, 0.0, 0.0, 100.0]     # D (N s/m), 2x2 row-major
+    friction_estimate: [0.0, 0.0, 0.0, 0.0]  # b_hat (N m s/rad), 2x2 row-major
+    publish_diagnostics: true
+
+contact_emulator:
+  ros__parameters:
+    shape: half_plane             # half_plane | box | disk
+    point: [-0.2, 0.0]            # m, a point on the half-plane's face
+    normal: [1.0, 0.0]            # outward normal of the half-plane
+    center: [-0.3, 0.5]           # m, box or disk centre
+    half_extents: [0.1, 0.1]      # m, box
+    radius: 0.1                   # m, disk
+    stiffness: 10000.0            # N/m
+    damping: 30.0                 # N s/m
+    friction: 0.3                 # Coulomb mu
+    slip_velocity: 0.001          # m/s, friction regularisation
+    damping_depth: 0.001          # m, depth over which damping is ramped in
+
+bag_recorder:
+  ros__parameters:
+    bag_path: ''                  # folder of the bag; '' picks bags/run-<time>
+    storage: mcap
+    expected_steps: 0             # stop once every step topic holds this many; 0: until stopped

@@ -1,0 +1,390 @@
+"""Read one robot_2r bag into numpy arrays, with no ROS running (DESIGN.md section 3).
+
+:func:`load_run` opens a rosbag2 bag (the folder, or its ``.mcap`` file) with
+``rosbags.highlevel.AnyReader``, collects the raw CDR bytes of every topic in one pass and
+decodes each topic as a whole (:mod:`robot_2r.analysis.cdr`), then puts every step topic
+on the step grid: the stamps of ``/joint_states``. Row k of every array is the message
+stamped t_k; a step a topic lacks is NaN there (and counted in :attr:`TopicInfo.missing`).
+
+What row k holds (topics.py, the recorder's contract):
+
+* ``q``, ``qd`` -- the state at t_k; ``effort_applied`` the actuator torque applied over the
+  step that *ended* at t_k (zeros at t_0).
+* ``p_target``, ``v_target`` -- p~(t_k), v~(t_k); ``tau_command`` the total torque answering
+  the state t_k; ``force`` F of eq. 3.11 and ``terms`` (tau_g, tau_f, tau_i) at t_k.
+* ``contact_force`` -- the object's force on C at t_k, ``contact_state`` (penetration,
+  signed distance, in-contact flag) at t_k; ``external_effort`` J^T F the plant applied
+  over the step that *ended* at t_k, i.e. ``external_effort[k + 1]`` answers
+  ``contact_force[k]``.
+
+The run's configuration comes from the bag's ``custom_data`` (``topics.BAG_CONFIG_KEY``),
+layered on the defaults (``config/robot_2r.yaml``); ``Run.config_source`` says which.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from robot_2r import config as _config
+from robot_2r import topics
+from robot_2r.analysis import cdr
+from robot_2r.errors import Robot2RError
+
+NS = 1_000_000_000
+_STEP_TOPICS = topics.STEP_TOPICS_CORE + topics.STEP_TOPICS_DIAGNOSTICS + topics.STEP_TOPICS_CONTACT
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """What the bag held on one topic."""
+
+    msgtype: str
+    count: int                 # messages in the bag
+    decoded: str = ''          # 'vectorised', 'typestore' or '' (not decoded)
+    missing: int = 0           # grid steps without a message of this topic
+    off_grid: int = 0          # messages whose stamp is no /joint_states stamp (dropped)
+    duplicates: int = 0        # further messages with an already seen stamp (dropped)
+    stamp_mismatch: int = 0    # messages whose bag timestamp differs from their stamp
+
+
+@dataclass
+class Run:
+    """One recorded run as arrays on the step grid (see the module docstring)."""
+
+    path: Path
+    stamp_ns: np.ndarray                      # (n,) int64, the /joint_states stamps
+    t: np.ndarray                             # (n,) s, sec + nanosec * 1e-9
+    q: np.ndarray                             # (n, 2) rad
+    qd: np.ndarray                            # (n, 2) rad/s
+    effort_applied: np.ndarray                # (n, 2) N m, over the step ending at t_k
+    p_target: np.ndarray                      # (n, 2) m
+    v_target: np.ndarray                      # (n, 2) m/s
+    tau_command: np.ndarray                   # (n, 2) N m
+    force: np.ndarray | None                  # (n, 2) N, F of eq. 3.11
+    terms: np.ndarray | None                  # (n, 6) N m, topics.TERM_NAMES order
+    contact_force: np.ndarray | None          # (n, 2) N
+    contact_state: np.ndarray | None          # (n, 3) penetration m, distance m, flag
+    external_effort: np.ndarray | None        # (n, 2) N m, over the step ending at t_k
+    config: dict[str, dict[str, Any]]
+    config_source: str                        # 'bag' or 'defaults'
+    topics: dict[str, TopicInfo] = field(default_factory=dict)
+    clock_ns: np.ndarray | None = None        # (m,) int64 /clock values
+
+    # -- derived views -------------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+    @property
+    def n(self) -> int:
+        return len(self.stamp_ns)
+
+    @property
+    def dt(self) -> float:
+        """Step (s): the configured plant.dt, else the median stamp spacing."""
+        dt = self.config.get('plant', {}).get('dt')
+        if isinstance(dt, (int, float)) and dt > 0:
+            return float(dt)
+        return float(np.median(np.diff(self.t))) if self.n > 1 else 0.0
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0]) if self.n else 0.0
+
+    @property
+    def has_contact(self) -> bool:
+        """True when the bag carries the contact topics (a contact run)."""
+        return self.contact_force is not None or self.contact_state is not None
+
+    def _term(self, i: int) -> np.ndarray | None:
+        return None if self.terms is None else self.terms[:, 2 * i:2 * i + 2]
+
+    @property
+    def tau_g(self) -> np.ndarray | None:
+        return self._term(0)
+
+    @property
+    def tau_f(self) -> np.ndarray | None:
+        return self._term(1)
+
+    @property
+    def tau_i(self) -> np.ndarray | None:
+        return self._term(2)
+
+    @property
+    def in_contact(self) -> np.ndarray | None:
+        """(n,) bool: the contact state's flag, else a non-zero contact force."""
+        if self.contact_state is not None:
+            return self.contact_state[:, 2] > 0.5
+        if self.contact_force is not None:
+            return np.hypot(self.contact_force[:, 0], self.contact_force[:, 1]) > 0.0
+        return None
+
+    @property
+    def arm(self):
+        return _config.arm_parameters(self.config[_config.SHARED])
+
+    @property
+    def ellipse(self):
+        return _config.ellipse(self.config['trajectory_generator'])
+
+    @property
+    def gains(self):
+        return _config.gains(self.config['impedance_controller'])
+
+    @property
+    def shape(self):
+        """The contact object from the configuration, or None for a free run."""
+        if not self.has_contact:
+            return None
+        return _config.contact_shape(self.config['contact_emulator'])
+
+
+# -- configuration ------------------------------------------------------------------------
+
+def default_config() -> dict[str, dict[str, Any]]:
+    """config/robot_2r.yaml over the schema defaults (the fallback for a bag without one)."""
+    try:
+        return _config.load()
+    except Robot2RError:
+        return _config.defaults()
+
+
+def _custom_data(reader: Any, path: Path) -> dict[str, str]:
+    for sub in getattr(reader, 'readers', ()):
+        meta = getattr(getattr(sub, 'storage', None), 'metadata', None)
+        custom = getattr(meta, 'custom', None)
+        if custom:
+            return dict(custom)
+    meta_file = path / 'metadata.yaml'
+    if meta_file.is_file():
+        try:
+            info = yaml.safe_load(meta_file.read_text())['rosbag2_bagfile_information']
+            return dict(info.get('custom_data') or {})
+        except (yaml.YAMLError, KeyError, TypeError, AttributeError):
+            return {}
+    return {}
+
+
+def _config_from(custom: dict[str, str]) -> tuple[dict[str, dict[str, Any]], str]:
+    base = default_config()
+    text = custom.get(topics.BAG_CONFIG_KEY)
+    if not text:
+        return base, 'defaults'
+    try:
+        stored = json.loads(text)
+    except json.JSONDecodeError:
+        return base, 'defaults'
+    if not isinstance(stored, dict):
+        return base, 'defaults'
+    layer = {}
+    for node, values in stored.items():
+        if isinstance(values, dict):
+            key = node if node == _config.SHARED else str(node).lstrip('/')
+            layer[key] = values
+    return _config.merge(base, layer), 'bag'
+
+
+# -- reading ------------------------------------------------------------------------------
+
+def _bag_folder(path: Path) -> Path:
+    if not path.exists():
+        raise Robot2RError(f'{path}: no such file or directory')
+    if path.is_file():
+        if path.suffix == '.mcap' and (path.parent / 'metadata.yaml').is_file():
+            return path.parent
+        if path.suffix == '.mcap':
+            return path
+        raise Robot2RError(f'{path}: not a rosbag2 bag (expected a bag folder or .mcap file)')
+    if not (path / 'metadata.yaml').is_file():
+        raise Robot2RError(f'{path}: not a rosbag2 bag (no metadata.yaml)')
+    return path
+
+
+def _lenient_deserializer(store: Any):
+    """The typestore's CDR deserialiser, tolerating a buffer longer than the message."""
+    from rosbags.serde import SerdeError
+
+    def deserialize(raw: bytes, msgtype: str) -> Any:
+        try:
+            return store.deserialize_cdr(raw, msgtype)
+        except SerdeError as err:
+            if 'size mismatch' not in str(err) or bytes(raw[:2]) not in (b'\x00\x00', b'\x00\x01'):
+                raise
+            msgdef = store.get_msgdef(msgtype)
+            func = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
+            return func(raw[4:], 0, msgdef.cls, store)[0]
+    return deserialize
+
+
+def _read_raw(path: Path) -> tuple[dict[str, str], dict[str, list[bytes]], dict[str, list[int]],
+                                   dict[str, int], dict[str, str], Any]:
+    """One pass over the bag: raw bytes and bag timestamps per wanted topic."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.rosbag2 import ReaderError
+    try:
+        from rosbags.typesys import Stores, get_typestore
+        try:
+            default_store = get_typestore(Stores.ROS2_KILTED)
+        except AttributeError:
+            default_store = get_typestore(Stores.ROS2_JAZZY)
+    except ImportError:  # pragma: no cover
+        default_store = None
+    try:
+        with AnyReader([path], default_typestore=default_store) as reader:
+            custom = _custom_data(reader, path)
+            msgtypes: dict[str, str] = {}
+            counts: dict[str, int] = {}
+            for conn in reader.connections:
+                msgtypes[conn.topic] = conn.msgtype
+                counts[conn.topic] = counts.get(conn.topic, 0) + conn.msgcount
+            wanted = [c for c in reader.connections
+                      if c.topic in topics.TYPES and c.msgtype in cdr.SUPPORTED_TYPES]
+            raws: dict[str, list[bytes]] = {c.topic: [] for c in wanted}
+            stamps: dict[str, list[int]] = {c.topic: [] for c in wanted}
+            add_raw = {c.id: raws[c.topic].append for c in wanted}
+            add_ts = {c.id: stamps[c.topic].append for c in wanted}
+            if wanted:
+                for conn, timestamp, raw in reader.messages(connections=wanted):
+                    add_raw[conn.id](raw)
+                    add_ts[conn.id](timestamp)
+            for topic, lst in raws.items():
+                counts[topic] = len(lst)
+            return custom, raws, stamps, counts, msgtypes, _lenient_deserializer(reader.typestore)
+    except (AnyReaderError, ReaderError) as err:
+        raise Robot2RError(f'{path}: cannot read bag: {err}') from err
+    except (OSError, ValueError, KeyError, AssertionError) as err:
+        raise Robot2RError(f'{path}: cannot read bag: {type(err).__name__}: {err}') from err
+
+
+def _columns(decoded: cdr.Decoded, block: str, names: tuple[str, ...], topic: str,
+             path: Path) -> np.ndarray:
+    """The (n, len(names)) columns of a JointState block, by joint name."""
+    have = decoded.strings.get('name', [])
+    values = decoded.blocks.get(block)
+    out = np.full((decoded.n, len(names)), np.nan)
+    if values is None or values.shape[1] == 0:
+        return out
+    for j, name in enumerate(names):
+        if name in have and have.index(name) < values.shape[1]:
+            out[:, j] = values[:, have.index(name)]
+        elif not have and j < values.shape[1]:
+            out[:, j] = values[:, j]   # unnamed: positional
+    if np.isnan(out).all() and decoded.n:
+        raise Robot2RError(f'{path}: {topic}: expected names {", ".join(names)}, '
+                           f'got {", ".join(have) or "none"}')
+    return out
+
+
+def _on_grid(grid: np.ndarray, stamps: np.ndarray,
+             values: np.ndarray) -> tuple[np.ndarray, dict[str, int]]:
+    """Rows of ``values`` placed at their stamps' grid indices (the first message of a step
+    wins); NaN where none arrived."""
+    out = np.full((len(grid),) + values.shape[1:], np.nan)
+    idx = np.searchsorted(grid, stamps)
+    ok = idx < len(grid)
+    ok[ok] = grid[idx[ok]] == stamps[ok]
+    sel = np.nonzero(ok)[0]
+    rows, first = np.unique(idx[sel], return_index=True)
+    out[rows] = values[sel[first]]
+    return out, {'off_grid': int((~ok).sum()), 'duplicates': int(sel.size - rows.size),
+                 'missing': int(len(grid) - rows.size)}
+
+
+def load_run(path: str | Path) -> Run:
+    """Read the bag at ``path`` (a rosbag2 folder or its .mcap file) into a :class:`Run`.
+
+    Raises Robot2RError (one line, naming the path) if it is missing, not a bag, unreadable
+    or holds no ``/joint_states``.
+    """
+    path = Path(path)
+    folder = _bag_folder(path)
+    custom, raws, bag_ts, counts, msgtypes, deserialize = _read_raw(folder)
+    if not raws.get(topics.JOINT_STATES):
+        raise Robot2RError(f'{path}: no {topics.JOINT_STATES} messages: not a robot_2r run')
+    config, source = _config_from(custom)
+
+    decoded: dict[str, cdr.Decoded] = {}
+    for topic, lst in raws.items():
+        try:
+            decoded[topic] = cdr.decode_topic(lst, msgtypes[topic], deserialize)
+        except Exception as err:  # noqa: BLE001 - any decoding failure is a bad bag
+            raise Robot2RError(f'{path}: {topic}: cannot decode {msgtypes[topic]}: {err}') from err
+
+    js = decoded[topics.JOINT_STATES]
+    grid = np.unique(js.stamp_ns)
+    info: dict[str, TopicInfo] = {}
+    arrays: dict[str, np.ndarray] = {}
+
+    def place(topic: str, key: str, values: np.ndarray) -> None:
+        d = decoded[topic]
+        arrays[key], stats = _on_grid(grid, d.stamp_ns, values)
+        ts = np.asarray(bag_ts[topic], dtype=np.int64)
+        info[topic] = TopicInfo(msgtypes[topic], counts[topic],
+                                'vectorised' if d.fast else 'typestore',
+                                stamp_mismatch=int((ts != d.stamp_ns).sum()), **stats)
+
+    joints = topics.JOINT_NAMES
+    state = np.concatenate([_columns(js, b, joints, topics.JOINT_STATES, path)
+                            for b in ('position', 'velocity', 'effort')], axis=1)
+    place(topics.JOINT_STATES, 'state', state)
+    if topics.TARGET_POSE in decoded:
+        place(topics.TARGET_POSE, 'p_target', decoded[topics.TARGET_POSE].blocks['position'][:, :2])
+    if topics.TARGET_TWIST in decoded:
+        place(topics.TARGET_TWIST, 'v_target', decoded[topics.TARGET_TWIST].blocks['linear'][:, :2])
+    if topics.EFFORT_COMMAND in decoded:
+        place(topics.EFFORT_COMMAND, 'tau_command',
+              _columns(decoded[topics.EFFORT_COMMAND], 'effort', joints, topics.EFFORT_COMMAND, path))
+    if topics.CONTROLLER_FORCE in decoded:
+        place(topics.CONTROLLER_FORCE, 'force', decoded[topics.CONTROLLER_FORCE].blocks['force'][:, :2])
+    if topics.CONTROLLER_TERMS in decoded:
+        place(topics.CONTROLLER_TERMS, 'terms',
+              _columns(decoded[topics.CONTROLLER_TERMS], 'effort', topics.TERM_NAMES,
+                       topics.CONTROLLER_TERMS, path))
+    if topics.CONTACT_WRENCH in decoded:
+        place(topics.CONTACT_WRENCH, 'contact_force',
+              decoded[topics.CONTACT_WRENCH].blocks['force'][:, :2])
+    if topics.CONTACT_STATE in decoded:
+        place(topics.CONTACT_STATE, 'contact_state', decoded[topics.CONTACT_STATE].blocks['vector'])
+    if topics.EXTERNAL_EFFORT in decoded:
+        place(topics.EXTERNAL_EFFORT, 'external_effort',
+              _columns(decoded[topics.EXTERNAL_EFFORT], 'effort', joints, topics.EXTERNAL_EFFORT, path))
+    clock_ns = None
+    if topics.CLOCK in decoded:
+        clock = decoded[topics.CLOCK]
+        clock_ns = clock.stamp_ns
+        ts = np.asarray(bag_ts[topics.CLOCK], dtype=np.int64)
+        info[topics.CLOCK] = TopicInfo(msgtypes[topics.CLOCK], counts[topics.CLOCK],
+                                       'vectorised' if clock.fast else 'typestore',
+                                       missing=int(np.setdiff1d(grid, clock_ns).size),
+                                       stamp_mismatch=int((ts != clock_ns).sum()))
+    for topic, msgtype in msgtypes.items():
+        info.setdefault(topic, TopicInfo(msgtype, counts.get(topic, 0)))
+
+    nan2 = np.full((len(grid), 2), np.nan)
+    t = (grid // NS).astype(np.float64) + (grid % NS) * 1e-9
+    st = arrays['state']
+    return Run(path=path, stamp_ns=grid, t=t, q=st[:, 0:2], qd=st[:, 2:4],
+               effort_applied=st[:, 4:6],
+               p_target=arrays.get('p_target', nan2), v_target=arrays.get('v_target', nan2.copy()),
+               tau_command=arrays.get('tau_command', nan2.copy()),
+               force=arrays.get('force'), terms=arrays.get('terms'),
+               contact_force=arrays.get('contact_force'),
+               contact_state=arrays.get('contact_state'),
+               external_effort=arrays.get('external_effort'),
+               config=config, config_source=source,
+               topics=dict(sorted(info.items())), clock_ns=clock_ns)
+
+
+def seconds(ns: int) -> float:
+    """Seconds of an integer-ns stamp the way a ROS stamp is read (sec + nanosec * 1e-9)."""
+    sec, nsec = divmod(int(ns), NS)
+    return sec + nsec * 1e-9
+
+
+__all__ = ['Run', 'TopicInfo', 'load_run', 'default_config', 'seconds']

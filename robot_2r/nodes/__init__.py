@@ -1,0 +1,14 @@
+"""The suite's rclpy nodes, one per module (DESIGN.md section 2)."""
+from robot_2r.nodes.bag_recorder import BagRecorder
+from robot_2r.nodes.contact_emulator import ContactEmulator
+from robot_2r.nodes.impedance_controller import ImpedanceController
+from robot_2r.nodes.plant import Plant
+from robot_2r.nodes.trajectory_generator import TrajectoryGenerator
+
+NODE_CLASSES = {
+    'plant': Plant,
+    'trajectory_generator': TrajectoryGenerator,
+    'impedance_controller': ImpedanceController,
+    'contact_emulator': ContactEmulator,
+    'bag_recorder': BagRecorder,
+}

@@ -1,0 +1,192 @@
+"""Plumbing every node of the suite shares: QoS, parameters from the schema, the readiness
+handshake, rejected-message accounting and the ``main()`` runner.
+
+Lockstep needs every data message delivered exactly once, so data topics are reliable,
+keep-all and volatile. Before the plant's first step each node reports, on the latched
+topic ``/robot_2r/ready``, how many subscribers each of its publishers has matched; the
+plant starts only when every expected reader is matched on every topic, so no first message
+can be published into the void.
+"""
+from __future__ import annotations
+
+import json
+import signal
+import sys
+from typing import Any, Callable
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+
+from robot_2r import config as cfg
+from robot_2r.errors import Robot2RError
+
+DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+READY_TOPIC = '/robot_2r/ready'
+READY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+_ROS_TYPES = {
+    'double': ParameterType.PARAMETER_DOUBLE,
+    'integer': ParameterType.PARAMETER_INTEGER,
+    'bool': ParameterType.PARAMETER_BOOL,
+    'string': ParameterType.PARAMETER_STRING,
+    'double_array': ParameterType.PARAMETER_DOUBLE_ARRAY,
+    'string_array': ParameterType.PARAMETER_STRING_ARRAY,
+}
+
+
+_PARAM_TYPES = {
+    'double_array': Parameter.Type.DOUBLE_ARRAY,
+    'string_array': Parameter.Type.STRING_ARRAY,
+}
+
+
+def _descriptor(spec: cfg.ParamSpec) -> ParameterDescriptor:
+    desc = ParameterDescriptor(type=_ROS_TYPES[spec.type], description=spec.description)
+    finite = spec.low is not None and spec.high is not None \
+        and abs(spec.low) < 1e300 and abs(spec.high) < 1e300
+    if finite and spec.type == 'double':
+        desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                        to_value=float(spec.high), step=0.0)]
+    elif finite and spec.type == 'integer':
+        desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=0)]
+    if spec.choices:
+        desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    return desc
+
+
+def declare_parameters(node: Node, node_name: str) -> dict[str, Any]:
+    """Declare the node's parameters from the schema and return their validated values."""
+    values: dict[str, Any] = {}
+    for spec in cfg.specs_for(node_name):
+        if spec.name == 'use_sim_time':
+            values[spec.name] = node.get_parameter('use_sim_time').value
+            continue
+        # An empty list carries no element type, so such parameters are declared by type.
+        default = spec.default if spec.default != [] else _PARAM_TYPES[spec.type]
+        try:
+            param = node.declare_parameter(spec.name, default, _descriptor(spec))
+        except Exception as err:  # rclpy raises several types for a bad override
+            raise Robot2RError(f'{node_name}.{spec.name}: {err}') from err
+        values[spec.name] = spec.default if param.value is None else param.value
+    config = {cfg.SHARED: {k: v for k, v in values.items() if k in {s.name for s in cfg.SHARED_SPECS}},
+              node_name: {k: v for k, v in values.items()
+                          if k not in {s.name for s in cfg.SHARED_SPECS}}}
+    checked = cfg.validate(config)
+    return cfg.node_parameters(checked, node_name) | {'use_sim_time': values['use_sim_time']}
+
+
+class Rejections:
+    """Counts and logs (throttled) the messages a node refuses to apply."""
+
+    def __init__(self, node: Node):
+        self._node = node
+        self.counts: dict[str, int] = {}
+        self._clock = Clock(clock_type=ClockType.STEADY_TIME)
+
+    def reject(self, topic: str, reason: str) -> None:
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        self._node.get_logger().warning(
+            f'dropped a message on {topic}: {reason} ({self.counts[topic]} so far)',
+            throttle_duration_sec=1.0, throttle_time_source_type=self._clock)
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+
+class ReadyReporter:
+    """Publishes, until stopped, how many readers each of a node's publishers has matched."""
+
+    def __init__(self, node: Node, publishers: list, subscribes: list[str]):
+        self._node = node
+        self._publishers = publishers
+        self._subscribes = list(subscribes)
+        self._pub = node.create_publisher(String, READY_TOPIC, READY_QOS)
+        self._timer = node.create_timer(0.02, self.report,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.report()
+
+    def report(self) -> None:
+        # Re-sent on every tick, not only on change: a latched sample alone was seen to miss
+        # a late-joining reader in the same process now and then.
+        counts = {p.topic_name: p.get_subscription_count() for p in self._publishers}
+        self._pub.publish(String(data=json.dumps({
+            'node': self._node.get_name(), 'matched': counts, 'subscribes': self._subscribes})))
+
+    def stop(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self._node.destroy_timer(self._timer)
+            self._timer = None
+
+
+def make_executor(context=None):
+    """The events executor where this rclpy has it (about 5x faster here), else the
+    single-threaded one."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor(context=context)
+
+
+def run(node_factory: Callable[..., Node], argv: list[str] | None = None) -> int:
+    """Run one node as a process: parse --ros-args, spin, stop cleanly on SIGINT/SIGTERM.
+
+    Exit codes: 0 done, 1 failed at run time, 2 bad configuration.
+    """
+    argv = sys.argv if argv is None else argv
+    context = rclpy.Context()
+    rclpy.init(args=argv, context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    stop = {'signal': None}
+
+    def on_signal(signum, _frame):
+        stop['signal'] = signum
+        context.try_shutdown()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    node = None
+    code = 0
+    try:
+        node = node_factory(context=context)
+    except Robot2RError as err:
+        print(f'{getattr(node_factory, "NODE_NAME", "node")}: error: {err}', file=sys.stderr)
+        rclpy.try_shutdown(context=context)
+        return 2
+    executor = make_executor(context)
+    executor.add_node(node)
+    try:
+        while context.ok() and not getattr(node, 'finished', False):
+            executor.spin_once(timeout_sec=0.1)
+    except Robot2RError as err:
+        print(f'{node.get_name()}: error: {err}', file=sys.stderr)
+        code = 1
+    except Exception:  # an unexpected failure still closes what the node holds
+        import traceback
+        traceback.print_exc()
+        code = 1
+    finally:
+        failure = getattr(node, 'failure', None)
+        if failure and code == 0:
+            print(f'{node.get_name()}: error: {failure}', file=sys.stderr)
+            code = 1
+        close = getattr(node, 'close', None)
+        if close is not None:
+            close()
+        executor.shutdown(timeout_sec=1.0) if hasattr(executor, 'shutdown') else None
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return code

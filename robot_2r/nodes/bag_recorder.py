@@ -1,0 +1,141 @@
+"""bag_recorder: records every topic of the suite, raw, to a rosbag2 bag (storage mcap,
+metadata version 9) with ``rosbags``; each message is timestamped with its simulation
+time, read from the header stamp inside the CDR bytes it received (so nothing is
+re-serialised). A writer thread keeps disk work off the lockstep's critical path; the bag is
+closed, metadata and all, when the node stops for any reason it can see (done, SIGINT,
+SIGTERM, an error)."""
+from __future__ import annotations
+
+import json
+import queue
+import struct
+import threading
+import time
+from pathlib import Path
+
+from rclpy.node import Node
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from robot_2r import topics
+from robot_2r.errors import Robot2RError
+from robot_2r.nodes._common import DATA_QOS, LATCHED_QOS, ReadyReporter, declare_parameters, run
+
+NODE_NAME = 'bag_recorder'
+_STAMP = struct.Struct('<iI')
+_STAMP_BE = struct.Struct('>iI')
+
+
+def _msg_class(type_name: str):
+    pkg, _, name = type_name.split('/')
+    module = __import__(f'{pkg}.msg', fromlist=[name])
+    return getattr(module, name)
+
+
+def stamp_from_cdr(data: bytes) -> int:
+    """Simulation time (ns) of a serialised message whose first field is a Time (a
+    std_msgs/Header or rosgraph_msgs/Clock): bytes 4..12 after the CDR encapsulation."""
+    sec, nanosec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def typestore():
+    try:
+        return get_typestore(Stores.ROS2_KILTED)
+    except (AttributeError, KeyError):
+        return get_typestore(Stores.ROS2_JAZZY)
+
+
+class BagRecorder(Node):
+    NODE_NAME = NODE_NAME
+
+    def __init__(self, *, context=None, parameter_overrides=None):
+        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides,
+                         automatically_declare_parameters_from_overrides=False)
+        p = declare_parameters(self, NODE_NAME)
+        self.topics = list(p['topics']) or list(topics.TYPES)
+        unknown = [t for t in self.topics if t not in topics.TYPES]
+        if unknown:
+            raise Robot2RError(f'bag_recorder.topics: unknown topic {unknown[0]!r}')
+        self.expected = p['expected_steps']
+        self.step_topics = [t for t in self.topics if t not in topics.LATCHED_TOPICS]
+        path = Path(p['bag_path'] or f'bags/run-{time.strftime("%Y%m%d-%H%M%S")}')
+        if path.exists():
+            raise Robot2RError(f'bag_recorder.bag_path: {path} exists already')
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        store = typestore()
+        plugin = StoragePlugin.MCAP if p['storage'] == 'mcap' else StoragePlugin.SQLITE3
+        self._writer = Writer(path, version=9, storage_plugin=plugin)
+        self._writer.open()
+        if p['run_config']:
+            self._writer.set_custom_data(topics.BAG_CONFIG_KEY, p['run_config'])
+        self.counts = {t: 0 for t in self.topics}
+        self.last_clock_ns = -1
+        self.finished = False
+        self.failure = None
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._closed = False
+        connections = {t: self._writer.add_connection(t, topics.TYPES[t], typestore=store)
+                       for t in self.topics}
+        self._thread = threading.Thread(target=self._drain, name='bag-writer', daemon=True)
+        self._thread.start()
+        for topic in self.topics:
+            qos = LATCHED_QOS if topic in topics.LATCHED_TOPICS else DATA_QOS
+            self.create_subscription(_msg_class(topics.TYPES[topic]), topic,
+                                     self._callback(topic, connections[topic]), qos, raw=True)
+        self.ready = ReadyReporter(self, [], self.step_topics)
+
+    def _callback(self, topic: str, connection):
+        counts, put = self.counts, self._queue.put
+        has_stamp = topic not in topics.LATCHED_TOPICS
+        is_clock = topic == topics.CLOCK
+        check = self.expected > 0
+
+        def on_message(data: bytes) -> None:
+            if has_stamp:
+                ns = stamp_from_cdr(data)
+                if is_clock:
+                    if self.last_clock_ns < 0:
+                        self.ready.stop()
+                    self.last_clock_ns = ns
+            else:
+                ns = max(self.last_clock_ns, 0)
+            put((connection, ns, data))
+            counts[topic] += 1
+            if check and counts[topic] >= self.expected and self.complete():
+                self.finished = True
+        return on_message
+
+    def complete(self) -> bool:
+        return all(self.counts[t] >= self.expected for t in self.step_topics)
+
+    def _drain(self) -> None:
+        write = self._writer.write
+        get = self._queue.get
+        while True:
+            item = get()
+            if item is None:
+                return
+            try:
+                write(*item)
+            except Exception as err:  # keep draining so close() cannot hang; report once
+                self.failure = self.failure or f'writing the bag failed: {err}'
+
+    def close(self) -> None:
+        """Write what is queued and close the bag with its metadata. Safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        self._queue.put(None)
+        self._thread.join()
+        self._writer.close()
+        self.get_logger().info(f'bag closed: {self.path} ({json.dumps(self.counts)})')
+
+
+def main(argv=None) -> int:
+    return run(BagRecorder, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

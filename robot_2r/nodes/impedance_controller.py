@@ -1,0 +1,118 @@
+"""impedance_controller: once it holds the state and the target stamped t_k, publishes
+/effort_command tau = N(q) + b_hat qd + J^T (K (p~ - p) + D (v~ - v)) stamped t_k
+(eqs. 3.9-3.11), and its diagnostics: F on /impedance_controller/force and the three torque
+terms on /impedance_controller/torque_terms."""
+from __future__ import annotations
+
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from robot_2r import config as cfg
+from robot_2r import conversions as conv
+from robot_2r import topics
+from robot_2r.errors import Robot2RError
+from robot_2r.model.control import impedance_control
+from robot_2r.nodes._common import DATA_QOS, ReadyReporter, Rejections, declare_parameters, run
+
+NODE_NAME = 'impedance_controller'
+
+
+class ImpedanceController(Node):
+    NODE_NAME = NODE_NAME
+
+    def __init__(self, *, context=None, parameter_overrides=None):
+        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides,
+                         automatically_declare_parameters_from_overrides=False)
+        p = declare_parameters(self, NODE_NAME)
+        self.arm = cfg.arm_parameters(p)
+        self.gains = cfg.gains(p)
+        self.rejections = Rejections(self)
+        self.answered_ns = -1
+        self.state = None     # (ns, q, qd)
+        self.pose = None      # (ns, p~)
+        self.twist = None     # (ns, v~)
+        self.commands = 0
+        self._cmd = conv.new_joint_state()
+        self.pub_cmd = self.create_publisher(JointState, topics.EFFORT_COMMAND, DATA_QOS)
+        pubs = [self.pub_cmd]
+        self.pub_force = self.pub_terms = None
+        if p['publish_diagnostics']:
+            self._force = conv.new_wrench()
+            self._terms = conv.new_torque_terms()
+            self.pub_force = self.create_publisher(WrenchStamped, topics.CONTROLLER_FORCE, DATA_QOS)
+            self.pub_terms = self.create_publisher(JointState, topics.CONTROLLER_TERMS, DATA_QOS)
+            pubs += [self.pub_force, self.pub_terms]
+        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS)
+        self.create_subscription(PoseStamped, topics.TARGET_POSE, self.on_pose, DATA_QOS)
+        self.create_subscription(TwistStamped, topics.TARGET_TWIST, self.on_twist, DATA_QOS)
+        self.ready = ReadyReporter(self, pubs, [topics.JOINT_STATES, topics.TARGET_POSE,
+                                                topics.TARGET_TWIST])
+
+    def _fresh(self, topic: str, msg) -> int | None:
+        ns = conv.stamp_ns(msg.header.stamp)
+        if ns <= self.answered_ns:
+            self.rejections.reject(topic, f'stamp {ns} ns already answered')
+            return None
+        return ns
+
+    def on_state(self, msg: JointState) -> None:
+        ns = self._fresh(topics.JOINT_STATES, msg)
+        if ns is None:
+            return
+        try:
+            q, qd = conv.read_joint_state(msg)
+        except Robot2RError as err:
+            self.rejections.reject(topics.JOINT_STATES, str(err))
+            return
+        self.state = (ns, q, qd)
+        self.try_answer()
+
+    def on_pose(self, msg: PoseStamped) -> None:
+        ns = self._fresh(topics.TARGET_POSE, msg)
+        if ns is None:
+            return
+        try:
+            self.pose = (ns, conv.read_point(msg))
+        except Robot2RError as err:
+            self.rejections.reject(topics.TARGET_POSE, str(err))
+            return
+        self.try_answer()
+
+    def on_twist(self, msg: TwistStamped) -> None:
+        ns = self._fresh(topics.TARGET_TWIST, msg)
+        if ns is None:
+            return
+        try:
+            self.twist = (ns, conv.read_velocity(msg))
+        except Robot2RError as err:
+            self.rejections.reject(topics.TARGET_TWIST, str(err))
+            return
+        self.try_answer()
+
+    def try_answer(self) -> None:
+        if self.state is None or self.pose is None or self.twist is None:
+            return
+        ns = self.state[0]
+        if self.pose[0] != ns or self.twist[0] != ns:
+            return
+        if self.answered_ns < 0:
+            self.ready.stop()
+        terms = impedance_control(self.state[1], self.state[2], self.pose[1], self.twist[1],
+                                  self.arm, self.gains)
+        self.answered_ns = ns
+        self.state = self.pose = self.twist = None
+        self.commands += 1
+        self.pub_cmd.publish(conv.effort(self._cmd, ns, terms.tau))
+        if self.pub_force is not None:
+            self.pub_force.publish(conv.wrench(self._force, ns, terms.force))
+            self.pub_terms.publish(conv.torque_terms(self._terms, ns, terms.tau_g, terms.tau_f,
+                                                     terms.tau_i))
+
+
+def main(argv=None) -> int:
+    return run(ImpedanceController, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

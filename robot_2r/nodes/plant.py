@@ -1,0 +1,274 @@
+"""plant: the arm's dynamics. Publishes /clock and /joint_states, applies /effort_command
+(and /contact/wrench) held over each step (DESIGN.md section 2).
+
+Lockstep (real_time_factor 0): publish /clock = t_k and the state stamped t_k, wait for the
+command (and the wrench, with use_contact) stamped t_k, integrate to t_k+1, repeat. A message
+stamped anything but the awaited t_k, or malformed, is dropped and counted, never applied.
+Free-running (real_time_factor > 0): a wall-clock timer steps at dt / factor, applying the
+latest valid command; when none arrived for watchdog_timeout s the watchdog holds the arm
+against gravity and brakes the joints (tau = N(q) - watchdog_damping qd), and says so.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+from rclpy.clock import Clock as RosClock, ClockType
+from rclpy.node import Node
+from geometry_msgs.msg import WrenchStamped
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from robot_2r import config as cfg
+from robot_2r import conversions as conv
+from robot_2r import topics
+from robot_2r.errors import Robot2RError
+from robot_2r.model.closed_loop import PlantSettings, plant_step, safe_torque
+from robot_2r.model.simtime import step_ns
+from robot_2r.nodes._common import DATA_QOS, READY_QOS, READY_TOPIC, Rejections, declare_parameters, run
+
+NODE_NAME = 'plant'
+
+
+class Plant(Node):
+    """The simulated arm. ``finished`` turns true when ``duration`` is reached; ``failure``
+    holds a one-line reason when the run cannot go on (a stalled peer, say)."""
+
+    NODE_NAME = NODE_NAME
+
+    def __init__(self, *, context=None, parameter_overrides=None):
+        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides,
+                         automatically_declare_parameters_from_overrides=False)
+        p = declare_parameters(self, NODE_NAME)
+        self.params = p
+        self.settings = PlantSettings(
+            arm=cfg.arm_parameters(p), dt_ns=step_ns(p['dt']), substeps=p['substeps'],
+            friction=np.array(p['friction'], dtype=float).reshape(2, 2),
+            torque_limit=np.array(p['torque_limit'], dtype=float))
+        self.use_contact = p['use_contact']
+        self.rtf = p['real_time_factor']
+        self.steps_total = round(p['duration'] * 1e9) // self.settings.dt_ns if p['duration'] > 0 else None
+        self.expect_nodes = list(p['expect_nodes']) or (
+            ['trajectory_generator', 'impedance_controller']
+            + (['contact_emulator'] if self.use_contact else []))
+
+        self.q = np.array(p['initial_position'], dtype=float)
+        self.qd = np.array(p['initial_velocity'], dtype=float)
+        self.k = 0
+        self.applied = np.zeros(2)
+        self.applied_ext = np.zeros(2)
+        self.command: np.ndarray | None = None
+        self.force: np.ndarray | None = None
+        self.saturated_steps = 0
+        self.watchdog_steps = 0
+        self.watchdog_active = False
+        self.finished = False
+        self.failure: str | None = None
+        self.started = False
+        self.rejections = Rejections(self)
+        self.reports: dict[str, dict] = {}
+        self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        self._last_progress = time.monotonic()
+        self._last_command_wall = None
+        self._started_wall = self._finished_wall = None
+
+        self._clock_msg = Clock()
+        self._state_msg = conv.new_joint_state()
+        self._ext_msg = conv.new_joint_state()
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, DATA_QOS)
+        self.pub_state = self.create_publisher(JointState, topics.JOINT_STATES, DATA_QOS)
+        self.pub_ext = (self.create_publisher(JointState, topics.EXTERNAL_EFFORT, DATA_QOS)
+                        if self.use_contact else None)
+        self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_command, DATA_QOS)
+        if self.use_contact:
+            self.create_subscription(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench, DATA_QOS)
+        self.create_subscription(String, READY_TOPIC, self.on_ready, READY_QOS)
+        self._start_deadline = time.monotonic() + p['start_timeout']
+        self._poll = self.create_timer(0.01, self.poll, clock=self._steady)
+
+    # --- start-up handshake and watchdogs ------------------------------------------------
+    def on_ready(self, msg: String) -> None:
+        try:
+            report = json.loads(msg.data)
+            self.reports[report['node']] = report
+        except (ValueError, KeyError, TypeError):
+            self.rejections.reject(READY_TOPIC, 'not a readiness report')
+
+    def expected_readers(self) -> dict[str, int]:
+        readers: dict[str, int] = {}
+        subscribes = [self.reports[n]['subscribes'] for n in self.expect_nodes if n in self.reports]
+        for topic_list in subscribes:
+            for topic in topic_list:
+                readers[topic] = readers.get(topic, 0) + 1
+        return readers
+
+    def graph_ready(self) -> bool:
+        if any(n not in self.reports for n in self.expect_nodes):
+            return False
+        readers = self.expected_readers()
+        readers[topics.EFFORT_COMMAND] = readers.get(topics.EFFORT_COMMAND, 0) + 1
+        if self.use_contact:
+            readers[topics.CONTACT_WRENCH] = readers.get(topics.CONTACT_WRENCH, 0) + 1
+        own = [self.pub_clock, self.pub_state] + ([self.pub_ext] if self.pub_ext else [])
+        if any(pub.get_subscription_count() < readers.get(pub.topic_name, 0) for pub in own):
+            return False
+        for name in self.expect_nodes:
+            for topic, matched in self.reports[name]['matched'].items():
+                if matched < readers.get(topic, 0):
+                    return False
+        return True
+
+    def poll(self) -> None:
+        now = time.monotonic()
+        if not self.started:
+            if self.graph_ready():
+                self.start()
+            elif now > self._start_deadline:
+                missing = [n for n in self.expect_nodes if n not in self.reports]
+                self.fail(f'start-up: {"no report from " + ", ".join(missing) if missing else "endpoints not matched"} '
+                          f'after {self.params["start_timeout"]:g} s')
+            return
+        if self.rtf == 0.0 and self.params['stall_timeout'] > 0 and not self.finished \
+                and now - self._last_progress > self.params['stall_timeout']:
+            waiting = 'effort_command' if self.command is None else 'contact wrench'
+            self.fail(f'stalled at t = {self.k * self.settings.dt:.3f} s waiting for {waiting} '
+                      f'for {self.params["stall_timeout"]:g} s')
+
+    def fail(self, reason: str) -> None:
+        self.failure = reason
+        self.get_logger().error(reason)
+        self.finished = True
+
+    def start(self) -> None:
+        self.started = True
+        self._started_wall = time.monotonic()
+        self.reports.clear()
+        self._last_progress = time.monotonic()
+        if self.rtf > 0.0:
+            self._last_command_wall = time.monotonic()
+            self._pace = self.create_timer(self.settings.dt / self.rtf, self.free_step, clock=self._steady)
+        self.publish_state()
+
+    # --- lockstep ------------------------------------------------------------------------
+    @property
+    def stamp_ns(self) -> int:
+        return self.k * self.settings.dt_ns
+
+    def publish_state(self) -> None:
+        ns = self.stamp_ns
+        self.pub_clock.publish(conv.clock(self._clock_msg, ns))
+        self.pub_state.publish(conv.joint_state(self._state_msg, ns, self.q, self.qd, self.applied))
+        if self.pub_ext is not None:
+            self.pub_ext.publish(conv.effort(self._ext_msg, ns, self.applied_ext))
+
+    def _accept(self, topic: str, stamp, slot_full: bool) -> bool:
+        ns = conv.stamp_ns(stamp)
+        if self.rtf == 0.0 and ns != self.stamp_ns:
+            when = 'past' if ns < self.stamp_ns else 'future'
+            self.rejections.reject(topic, f'stamp {ns} ns from the {when}, awaiting {self.stamp_ns} ns')
+            return False
+        if self.rtf == 0.0 and slot_full:
+            self.rejections.reject(topic, f'second message for {ns} ns')
+            return False
+        return True
+
+    def on_command(self, msg: JointState) -> None:
+        if self.finished or not self._accept(topics.EFFORT_COMMAND, msg.header.stamp, self.command is not None):
+            return
+        try:
+            self.command = np.array(conv.read_effort(msg))
+        except Robot2RError as err:
+            self.rejections.reject(topics.EFFORT_COMMAND, str(err))
+            return
+        self._last_command_wall = time.monotonic()
+        if self.rtf == 0.0:
+            self.try_step()
+
+    def on_wrench(self, msg: WrenchStamped) -> None:
+        if self.finished or not self._accept(topics.CONTACT_WRENCH, msg.header.stamp, self.force is not None):
+            return
+        try:
+            self.force = np.array(conv.read_force(msg))
+        except Robot2RError as err:
+            self.rejections.reject(topics.CONTACT_WRENCH, str(err))
+            return
+        if self.rtf == 0.0:
+            self.try_step()
+
+    def try_step(self) -> None:
+        if self.command is None or (self.use_contact and self.force is None):
+            return
+        self.advance(self.command, self.force)
+        self.command = None
+        self.force = None
+
+    def advance(self, tau: np.ndarray, force: np.ndarray | None) -> None:
+        self.q, self.qd, self.applied, self.applied_ext, saturated = plant_step(
+            self.q, self.qd, tau, force, self.settings)
+        if saturated:
+            self.saturated_steps += 1
+            self.get_logger().warning(
+                f'command saturated to the torque limit {self.params["torque_limit"]} N m '
+                f'({self.saturated_steps} steps so far)', throttle_duration_sec=1.0,
+                throttle_time_source_type=self._steady)
+        if not (np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.qd))):
+            self.fail(f'state not finite at t = {(self.k + 1) * self.settings.dt:.3f} s')
+            return
+        self.k += 1
+        self._last_progress = time.monotonic()
+        if self.steps_total is not None and self.k >= self.steps_total:
+            self.finished = True
+            self._finished_wall = time.monotonic()
+            return
+        self.publish_state()
+
+    # --- free-running --------------------------------------------------------------------
+    def free_step(self) -> None:
+        if self.finished:
+            return
+        stale = self._last_command_wall is None or \
+            time.monotonic() - self._last_command_wall > self.params['watchdog_timeout']
+        if stale or self.command is None:
+            if not self.watchdog_active:
+                self.get_logger().error(
+                    f'watchdog: no command for {self.params["watchdog_timeout"]:g} s; holding the arm '
+                    'against gravity and braking the joints until commands return')
+            self.watchdog_active = True
+            self.watchdog_steps += 1
+            tau = safe_torque(self.q, self.qd, self.settings.arm, self.params['watchdog_damping'])
+        else:
+            if self.watchdog_active:
+                self.get_logger().info('watchdog: commands are back')
+            self.watchdog_active = False
+            tau = self.command
+        self.advance(tau, self.force if self.use_contact else None)
+
+    def summary(self) -> dict:
+        wall = (self._finished_wall or time.monotonic()) - self._started_wall if self.started else 0.0
+        return {'steps': self.k, 'sim_time': self.k * self.settings.dt, 'wall_time': wall,
+                'rejected': dict(self.rejections.counts), 'saturated_steps': self.saturated_steps,
+                'watchdog_steps': self.watchdog_steps, 'failure': self.failure,
+                'q': self.q.tolist(), 'qd': self.qd.tolist()}
+
+    def close(self) -> None:
+        """Flush what the plant published so the recorder holds every message."""
+        for pub in (self.pub_clock, self.pub_state, self.pub_ext):
+            if pub is not None:
+                try:
+                    pub.wait_for_all_acked(timeout_sec=2.0)
+                except Exception:  # best effort on the way out; nothing left to do with it
+                    pass
+        summary = self.summary()
+        if self.params['summary_path']:
+            with open(self.params['summary_path'], 'w') as f:
+                json.dump(summary, f)
+
+
+def main(argv=None) -> int:
+    return run(Plant, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,53 @@
+"""trajectory_generator: answers each /clock t_k with the target p~(t_k), v~(t_k) of
+eq. 3.12 on /target_pose and /target_twist (frame base, stamped t_k)."""
+from __future__ import annotations
+
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from robot_2r import config as cfg
+from robot_2r import conversions as conv
+from robot_2r import topics
+from robot_2r.model.simtime import seconds_from_ns
+from robot_2r.model.trajectory import target
+from robot_2r.nodes._common import DATA_QOS, ReadyReporter, Rejections, declare_parameters, run
+
+NODE_NAME = 'trajectory_generator'
+
+
+class TrajectoryGenerator(Node):
+    NODE_NAME = NODE_NAME
+
+    def __init__(self, *, context=None, parameter_overrides=None):
+        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides,
+                         automatically_declare_parameters_from_overrides=False)
+        self.ellipse = cfg.ellipse(declare_parameters(self, NODE_NAME))
+        self.rejections = Rejections(self)
+        self.last_ns = -1
+        self._pose = conv.new_pose()
+        self._twist = conv.new_twist()
+        self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_QOS)
+        self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_QOS)
+        self.create_subscription(Clock, topics.CLOCK, self.on_clock, DATA_QOS)
+        self.ready = ReadyReporter(self, [self.pub_pose, self.pub_twist], [topics.CLOCK])
+
+    def on_clock(self, msg: Clock) -> None:
+        ns = conv.stamp_ns(msg.clock)
+        if ns <= self.last_ns:
+            self.rejections.reject(topics.CLOCK, f'time {ns} ns not after {self.last_ns} ns')
+            return
+        if self.last_ns < 0:
+            self.ready.stop()
+        self.last_ns = ns
+        p, v = target(seconds_from_ns(ns), self.ellipse)
+        self.pub_pose.publish(conv.pose(self._pose, ns, p))
+        self.pub_twist.publish(conv.twist(self._twist, ns, v))
+
+
+def main(argv=None) -> int:
+    return run(TrajectoryGenerator, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

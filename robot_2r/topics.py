@@ -1,0 +1,55 @@
+"""The suite's topics: names and message types of the public contract (DESIGN.md section 2).
+
+Pure data, no ROS import, so that nodes, the recorder, the analysis and the tests name the
+same topics. Every stamp is simulation time.
+"""
+from __future__ import annotations
+
+CLOCK = '/clock'                                 # rosgraph_msgs/msg/Clock, t_k
+JOINT_STATES = '/joint_states'                   # q (rad), qd (rad/s), effort = tau applied over the step ending at t_k
+TARGET_POSE = '/target_pose'                     # p~(t_k), frame base, z = 0, identity orientation
+TARGET_TWIST = '/target_twist'                   # v~(t_k), frame base
+EFFORT_COMMAND = '/effort_command'               # total tau (N m) answering the state stamped t_k
+CONTROLLER_FORCE = '/impedance_controller/force'  # F of eq. 3.11 on point C (N, frame base)
+CONTROLLER_TERMS = '/impedance_controller/torque_terms'  # tau_g, tau_f, tau_i per joint (N m)
+CONTACT_WRENCH = '/contact/wrench'               # force of the object on point C (N, frame base)
+CONTACT_STATE = '/contact/state'                 # vector.x = penetration (m), .y = signed distance (m), .z = 1 in contact else 0
+CONTACT_MARKERS = '/contact/markers'             # the object, for RViz / Foxglove (latched)
+EXTERNAL_EFFORT = '/plant/external_effort'       # J(q_k)^T F_k (N m) the plant applied over the step ending at t_k
+
+JOINT_NAMES = ('joint1', 'joint2')
+BASE_FRAME = 'base'
+TERM_NAMES = ('gravity/joint1', 'gravity/joint2', 'friction/joint1', 'friction/joint2',
+              'impedance/joint1', 'impedance/joint2')
+
+TYPES = {
+    CLOCK: 'rosgraph_msgs/msg/Clock',
+    JOINT_STATES: 'sensor_msgs/msg/JointState',
+    TARGET_POSE: 'geometry_msgs/msg/PoseStamped',
+    TARGET_TWIST: 'geometry_msgs/msg/TwistStamped',
+    EFFORT_COMMAND: 'sensor_msgs/msg/JointState',
+    CONTROLLER_FORCE: 'geometry_msgs/msg/WrenchStamped',
+    CONTROLLER_TERMS: 'sensor_msgs/msg/JointState',
+    CONTACT_WRENCH: 'geometry_msgs/msg/WrenchStamped',
+    CONTACT_STATE: 'geometry_msgs/msg/Vector3Stamped',
+    CONTACT_MARKERS: 'visualization_msgs/msg/MarkerArray',
+    EXTERNAL_EFFORT: 'sensor_msgs/msg/JointState',
+}
+
+# Topics carrying exactly one message per lockstep step.
+STEP_TOPICS_CORE = (CLOCK, JOINT_STATES, TARGET_POSE, TARGET_TWIST, EFFORT_COMMAND)
+STEP_TOPICS_DIAGNOSTICS = (CONTROLLER_FORCE, CONTROLLER_TERMS)
+STEP_TOPICS_CONTACT = (CONTACT_WRENCH, CONTACT_STATE, EXTERNAL_EFFORT)
+LATCHED_TOPICS = (CONTACT_MARKERS,)
+
+# Key of the bag's metadata custom_data entry holding the run's resolved parameters (JSON:
+# {node_name: {parameter: value}}), so a bag carries the configuration that produced it.
+BAG_CONFIG_KEY = 'robot_2r.config'
+
+# Who publishes what (the readiness handshake and the recorder derive their lists from it).
+PUBLISHES = {
+    'plant': (CLOCK, JOINT_STATES, EXTERNAL_EFFORT),
+    'trajectory_generator': (TARGET_POSE, TARGET_TWIST),
+    'impedance_controller': (EFFORT_COMMAND, CONTROLLER_FORCE, CONTROLLER_TERMS),
+    'contact_emulator': (CONTACT_WRENCH, CONTACT_STATE, CONTACT_MARKERS),
+}
