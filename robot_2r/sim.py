@@ -112,9 +112,9 @@ def plan(config: cfg.Config, *, bag: str | None, record: bool, scenario: str) ->
 class DomainLock:
     """Holds a ROS domain for the run: the user's ROS_DOMAIN_ID, or the first free one."""
 
-    def __init__(self):
+    def __init__(self, *, use_env: bool = True):
         self._file = None
-        env = os.environ.get('ROS_DOMAIN_ID')
+        env = os.environ.get('ROS_DOMAIN_ID') if use_env else None
         if env:
             self.domain_id = int(env)
             return

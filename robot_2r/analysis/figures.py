@@ -171,10 +171,21 @@ def trajectories(free: Run | None, contact: Run | None, path: str | Path, *,
     ax.set_ylabel('y [m]')
     ax.grid(True, color='#e6e6e6', linewidth=0.8, zorder=0)
     ax.set_axisbelow(True)
-    ax.legend(loc='lower left', fontsize=9, framealpha=0.95)
-    names = ' vs '.join(r.name for r in (free, contact) if r is not None)
-    ax.set_title(title or f'Fig. 3.3c: end-effector trajectories\n{names}', fontsize=11)
+    _figure_legend(fig, [ax], ncols=3)
+    names = ' and '.join(r.name for r in (free, contact) if r is not None)
+    ax.set_title(title or f'Fig. 3.3c: end-effector trajectories ({names})', fontsize=11)
     return _save(fig, path)
+
+
+def _figure_legend(fig: Figure, axes: Iterable, ncols: int | None = None) -> None:
+    """One legend under the figure with every labelled artist of ``axes`` once."""
+    seen: dict[str, object] = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            seen.setdefault(label, handle)
+    if seen:
+        fig.legend(list(seen.values()), list(seen), loc='outside lower center',
+                   ncols=ncols or len(seen), fontsize=9, frameon=False)
 
 
 def _shade_contact(ax, run: Run) -> None:
@@ -209,8 +220,7 @@ def tracking_error(run: Run, path: str | Path, *, settle: float = metrics.SETTLE
     after = t >= t[0] + settle
     rms = metrics._rms(err[after] / 1e3)
     info = f'RMS after {settle:g} s: {rms * 1e3:.2f} mm' if rms is not None else ''
-    top.set_title(f'Tracking error, {run.name}' + (f'  ({info})' if info else ''), fontsize=11)
-    top.legend(loc='upper right', fontsize=8, framealpha=0.95)
+    fig.suptitle(f'Tracking error, {run.name}' + (f'  ({info})' if info else ''), fontsize=11)
     top.grid(True, which='both', color='#eeeeee', linewidth=0.6)
 
     _shade_contact(bottom, run)
@@ -219,9 +229,9 @@ def tracking_error(run: Run, path: str | Path, *, settle: float = metrics.SETTLE
     bottom.axhline(0.0, color='#999999', linewidth=0.6)
     bottom.set_ylabel(f'after {settle:g} s [mm]')
     bottom.set_xlabel('t [s]')
-    bottom.legend(loc='upper right', fontsize=8, ncols=2, framealpha=0.95)
     bottom.grid(True, color='#eeeeee', linewidth=0.6)
     bottom.set_xlim(t[0], t[-1])
+    _figure_legend(fig, [top, bottom], ncols=4)
     return _save(fig, path)
 
 
@@ -273,15 +283,14 @@ def torques(run: Run, path: str | Path) -> Path:
                     ax.set_ylim(lo - pad, hi + pad)
                     ax.text(0.01, 0.97, f'first-step peak {peak:.0f} N m off scale',
                             transform=ax.transAxes, fontsize=8, va='top', color='#555555')
-    axes[0, 0].set_title(f'Joint torques, {run.name}', fontsize=11)
+    fig.suptitle(f'Joint torques and the terms of eq. 3.9, {run.name}', fontsize=11)
+    axes[0, 0].set_title('whole run', fontsize=10)
     axes[0, 1].set_title(f'last target period ({w0:.1f}-{w1:.1f} s)', fontsize=10)
     axes[1, 0].set_xlabel('t [s]')
     axes[1, 1].set_xlabel('t [s]')
     axes[0, 0].set_xlim(run.t[0], run.t[-1])
     axes[0, 1].set_xlim(w0, w1)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc='outside lower center', ncols=len(labels), fontsize=9,
-               frameon=False)
+    _figure_legend(fig, [axes[0, 0]])
     return _save(fig, path)
 
 
@@ -331,19 +340,13 @@ def contact(run: Run, path: str | Path) -> Path:
     if m['max_penetration_m'] is not None:
         summary.append(f'max penetration {m["max_penetration_m"] * 1e3:.2f} mm')
     summary.append(f'{m["time_in_contact_s"]:.3f} s in contact')
-    axes[0, 0].set_title(f'Contact, {run.name}: ' + ', '.join(summary), fontsize=10)
+    fig.suptitle(f'Contact, {run.name}: ' + ', '.join(summary), fontsize=11)
+    axes[0, 0].set_title('whole run', fontsize=10)
     axes[0, 0].set_xlim(run.t[0], run.t[-1])
     if zoom is not None:
         axes[0, 1].set_xlim(*zoom)
         axes[0, 1].set_title(f'one episode ({zoom[0]:.2f}-{zoom[1]:.2f} s)', fontsize=10)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    h2, l2 = axes[1, 0].get_legend_handles_labels()
-    keep = [(h, lab) for h, lab in zip(handles + h2, labels + l2)]
-    seen: dict[str, object] = {}
-    for h, lab in keep:
-        seen.setdefault(lab, h)
-    fig.legend(list(seen.values()), list(seen), loc='outside lower center', ncols=len(seen),
-               fontsize=9, frameon=False)
+    _figure_legend(fig, [axes[0, 0], axes[1, 0]])
     return _save(fig, path)
 
 

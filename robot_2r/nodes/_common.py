@@ -17,6 +17,7 @@ from typing import Any, Callable
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -171,6 +172,8 @@ def run(node_factory: Callable[..., Node], argv: list[str] | None = None) -> int
     try:
         while context.ok() and not getattr(node, 'finished', False):
             executor.spin_once(timeout_sec=0.1)
+    except (ExternalShutdownException, KeyboardInterrupt):
+        pass  # SIGINT / SIGTERM: stop cleanly below
     except Robot2RError as err:
         print(f'{node.get_name()}: error: {err}', file=sys.stderr)
         code = 1

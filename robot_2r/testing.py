@@ -1,0 +1,50 @@
+"""Helpers for in-process integration tests of the suite, ours and our users'.
+
+    with isolated_context() as context:
+        node = TrajectoryGenerator(context=context)
+        ...
+        assert spin_until(executor, lambda: received, max_spins=500)
+
+Each context lives on a ROS domain of its own (a lock file per domain), so tests and test
+runs on one machine never hear each other; spinning is bounded, never sleep-and-hope.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+from typing import Callable, Iterator
+
+
+@contextlib.contextmanager
+def isolated_context() -> Iterator:
+    """An initialised rclpy Context on a free ROS domain, shut down on exit."""
+    import rclpy
+
+    from robot_2r.sim import DomainLock
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    lock = DomainLock(use_env=False)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=lock.domain_id)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+        lock.release()
+
+
+def spin_until(executor, predicate: Callable[[], bool], *, max_spins: int = 2000,
+               timeout_sec: float = 0.01) -> bool:
+    """Spin at most ``max_spins`` times until ``predicate()`` holds; return whether it did."""
+    for _ in range(max_spins):
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=timeout_sec)
+    return predicate()
+
+
+def wait_matched(executor, *endpoints, max_spins: int = 2000) -> bool:
+    """Spin until every publisher has a subscriber and every subscription a publisher."""
+    def matched() -> bool:
+        return all((ep.get_subscription_count() if hasattr(ep, 'get_subscription_count')
+                    else ep.get_publisher_count()) >= 1 for ep in endpoints)
+    return spin_until(executor, matched, max_spins=max_spins)
