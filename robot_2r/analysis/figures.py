@@ -147,7 +147,8 @@ def trajectories(free: Run | None, contact: Run | None, path: str | Path, *,
     shape = _shape_or_none(contact)
     view = _view([target, p_free, p_contact], shape)
 
-    fig = _figure(7.2, 5.6)
+    aspect = (view[3] - view[2]) / (view[1] - view[0])
+    fig = _figure(7.2, min(10.0, max(4.0, 6.4 * aspect + 1.4)))
     ax = fig.add_subplot()
     if shape is not None:
         _draw_object(ax, shape, view, label=f'object ({contact.config["contact_emulator"]["shape"].replace("_", "-")})')
@@ -211,8 +212,8 @@ def tracking_error(run: Run, path: str | Path, *, settle: float = metrics.SETTLE
     top.semilogy(t, np.maximum(err, 1e-6), color='black', linewidth=1.0, label=r'$|\tilde{p} - p|$')
     top.axhline(threshold * 1e3, color='#7f7f7f', linestyle=':', linewidth=1.2,
                 label=f'{threshold * 1e3:g} mm')
-    top.axvline(t[0] + settle, color=TARGET_COLOR, linestyle='--', linewidth=1.0,
-                label=f'end of transient ({settle:g} s)')
+    top.axvspan(t[0], t[0] + settle, color='#888888', alpha=0.12, linewidth=0,
+                label=f'transient (first {settle:g} s)')
     if converge is not None:
         top.axvline(converge, color='#2ca02c', linestyle='-.', linewidth=1.0,
                     label=f'converged to periodic motion ({converge:.2f} s)')
@@ -357,7 +358,7 @@ def animate(run: Run, path: str | Path, *, fps: float = 25.0, seconds: float | N
     ``seconds`` of simulated time from the start (None: the whole run), shown at ``speed``
     x real time, ``fps`` frames per second of the GIF.
     """
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from PIL import Image
 
     arm = run.arm
     p = metrics.positions(run)
@@ -369,23 +370,31 @@ def animate(run: Run, path: str | Path, *, fps: float = 25.0, seconds: float | N
     if frames.size == 0:
         raise Robot2RError(f'{run.path}: nothing to animate')
     shape = _shape_or_none(run)
-    reach = arm.l1 + arm.l2
-    view = (-reach - 0.05, reach + 0.05, -reach - 0.05, reach + 0.05)
+    upto = int(frames[-1]) + 1
+    view = _view([p[:upto], elbow[:upto], run.p_target[:upto], np.zeros((1, 2))], shape,
+                 margin=0.08)
+    # Square-ish frame: pad the short side so the GIF is not a sliver.
+    cx, cy = 0.5 * (view[0] + view[1]), 0.5 * (view[2] + view[3])
+    half = 0.5 * max(view[1] - view[0], view[3] - view[2])
+    view = (cx - half, cx + half, cy - half * 0.8, cy + half * 0.8) \
+        if (view[3] - view[2]) < 0.8 * (view[1] - view[0]) else view
+    force_scale = 2e-3   # m of arrow per N of contact force
 
-    fig = Figure(figsize=(size_px / 80, size_px / 80), dpi=80, layout='constrained')
+    height_px = int(round(size_px * (view[3] - view[2]) / (view[1] - view[0]))) + 40
+    fig = Figure(figsize=(size_px / 80, height_px / 80), dpi=80, layout='constrained')
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     if shape is not None:
         _draw_object(ax, shape, view)
     target = _ellipse_curve(run)
     ax.plot(target[:, 0], target[:, 1], linestyle=(0, (5, 4)), color=TARGET_COLOR, linewidth=1.0)
-    ax.add_patch(Circle((0, 0), reach, fill=False, linestyle=':', edgecolor='#cccccc'))
     trail, = ax.plot([], [], color=CONTACT_COLOR if run.has_contact else FREE_COLOR, linewidth=1.6)
     links, = ax.plot([], [], color='#333333', linewidth=4.0, solid_capstyle='round',
                      marker='o', markersize=7, markerfacecolor='white', markeredgecolor='#333333')
     goal, = ax.plot([], [], marker='x', markersize=9, color=TARGET_COLOR, mew=2, linestyle='none')
-    label = ax.text(0.03, 0.96, '', transform=ax.transAxes, va='top', fontsize=10,
-                    family='monospace')
+    push, = ax.plot([], [], color=TERM_COLORS['external'], linewidth=2.5)
+    label = ax.text(0.98, 0.03, '', transform=ax.transAxes, va='bottom', ha='right',
+                    fontsize=10, family='monospace')
     ax.plot(0, 0, marker='^', markersize=10, color='black')
     ax.set_xlim(view[0], view[1])
     ax.set_ylim(view[2], view[3])
@@ -402,11 +411,36 @@ def animate(run: Run, path: str | Path, *, fps: float = 25.0, seconds: float | N
         trail.set_data(p[a:k + 1, 0], p[a:k + 1, 1])
         goal.set_data([run.p_target[k, 0]], [run.p_target[k, 1]])
         touching = flag is not None and bool(flag[k])
-        label.set_text(f't = {run.t[k]:5.2f} s' + ('  contact' if touching else ''))
-        return links, trail, goal, label
+        if touching and run.contact_force is not None and not np.isnan(run.contact_force[k]).any():
+            f = run.contact_force[k] * force_scale
+            push.set_data([p[k, 0], p[k, 0] + f[0]], [p[k, 1], p[k, 1] + f[1]])
+            label.set_text(f't = {run.t[k]:5.2f} s  |Fc| = {np.hypot(*run.contact_force[k]):5.1f} N')
+        else:
+            push.set_data([], [])
+            label.set_text(f't = {run.t[k]:5.2f} s')
+        return trail, links, push, goal, label
 
-    anim = FuncAnimation(fig, draw, frames=frames, blit=False)
+    # Lay the figure out and draw the static part once, then blit the moving artists on a
+    # copy of it for every frame (a full draw with layout costs ~150 ms a frame).
+    moving = (trail, links, push, goal, label)
+    for artist in moving:
+        artist.set_animated(True)
+    canvas = fig.canvas
+    canvas.draw()
+    fig.set_layout_engine('none')
+    background = canvas.copy_from_bbox(fig.bbox)
+
+    def render(k: int) -> Image.Image:
+        canvas.restore_region(background)
+        for artist in draw(k):
+            ax.draw_artist(artist)
+        return Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy())
+
+    # One palette for all frames, from a frame showing every colour (the trail is long).
+    palette = render(int(frames[len(frames) // 2])).quantize(colors=96, method=Image.Quantize.MEDIANCUT)
+    images = [render(int(k)).quantize(palette=palette, dither=Image.Dither.NONE) for k in frames]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    anim.save(path, writer=PillowWriter(fps=fps))
+    images[0].save(path, save_all=True, append_images=images[1:], loop=0,
+                   duration=max(20, int(round(1000.0 / fps))), optimize=False, disposal=1)
     return path

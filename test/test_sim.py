@@ -1,0 +1,188 @@
+"""End to end: robot-2r-sim runs the real node suite over DDS; the bag is read back message by
+message and checked against the pure-model references (issue 3)."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from scipy.integrate import solve_ivp
+
+from robot_2r import config as cfg
+from robot_2r import sim, topics
+from robot_2r.model.arm import forward_dynamics, forward_kinematics
+from robot_2r.model.closed_loop import PlantSettings, simulate
+from robot_2r.model.control import impedance_control
+from robot_2r.model.trajectory import target
+
+DT_NS = 1_000_000
+
+
+def read_bag(path: Path) -> dict[str, list]:
+    """{topic: [(bag timestamp ns, message), ...]} in bag order."""
+    out: dict[str, list] = {}
+    with AnyReader([Path(path)]) as reader:
+        for conn, ns, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((ns, reader.deserialize(raw, conn.msgtype)))
+    return out
+
+
+def stamp(msg) -> int:
+    t = msg.clock if hasattr(msg, 'clock') else msg.header.stamp
+    return t.sec * 1_000_000_000 + t.nanosec
+
+
+def fields(msg):
+    """A message as nested plain values, for comparing payloads field by field."""
+    if hasattr(msg, '__dataclass_fields__'):
+        return {k: fields(getattr(msg, k)) for k in msg.__dataclass_fields__}
+    if isinstance(msg, np.ndarray):
+        return msg.tolist()
+    if isinstance(msg, (list, tuple)):
+        return [fields(m) for m in msg]
+    return msg
+
+
+def run_sim(tmp_path: Path, name: str, *args: str) -> Path:
+    bag = tmp_path / name
+    code = sim.main(['--bag', str(bag), '--quiet', *args])
+    assert code == 0
+    return bag
+
+
+@pytest.fixture(scope='module')
+def free_bag(tmp_path_factory) -> Path:
+    return run_sim(tmp_path_factory.mktemp('free'), 'free', '--scenario', 'free', '--duration', '10')
+
+
+@pytest.fixture(scope='module')
+def free_messages(free_bag) -> dict[str, list]:
+    return read_bag(free_bag)
+
+
+def arrays(messages) -> dict[str, np.ndarray]:
+    states = [m for _, m in messages[topics.JOINT_STATES]]
+    return {
+        'q': np.array([m.position for m in states]),
+        'qd': np.array([m.velocity for m in states]),
+        'applied': np.array([m.effort for m in states]),
+        'tau': np.array([m.effort for _, m in messages[topics.EFFORT_COMMAND]]),
+        'p_target': np.array([(m.pose.position.x, m.pose.position.y) for _, m in messages[topics.TARGET_POSE]]),
+    }
+
+
+def test_every_topic_holds_one_message_per_step_with_exact_stamps(free_bag, free_messages):
+    steps = 10_000
+    expected = topics.STEP_TOPICS_CORE + topics.STEP_TOPICS_DIAGNOSTICS
+    assert sorted(free_messages) == sorted(expected)
+    with AnyReader([free_bag]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+    meta = (free_bag / 'metadata.yaml').read_text()
+    assert 'version: 9' in meta and 'storage_identifier: mcap' in meta
+    for topic in expected:
+        assert types[topic] == topics.TYPES[topic]
+        msgs = free_messages[topic]
+        assert len(msgs) == steps, topic
+        stamps = np.array([stamp(m) for _, m in msgs])
+        bag_times = np.array([ns for ns, _ in msgs])
+        np.testing.assert_array_equal(stamps, np.arange(steps) * DT_NS)
+        np.testing.assert_array_equal(bag_times, stamps)
+    for topic in (topics.JOINT_STATES, topics.EFFORT_COMMAND):
+        assert all(list(m.name) == ['joint1', 'joint2'] for _, m in free_messages[topic])
+    assert all(len(m.position) == 2 and len(m.velocity) == 2 and len(m.effort) == 2
+               for _, m in free_messages[topics.JOINT_STATES])
+    assert all(m.header.frame_id == 'base' and m.pose.position.z == 0.0 and m.pose.orientation.w == 1.0
+               for _, m in free_messages[topics.TARGET_POSE])
+    assert all(list(m.name) == list(topics.TERM_NAMES) for _, m in free_messages[topics.CONTROLLER_TERMS])
+
+
+def test_state_effort_is_the_command_of_the_step_before(free_messages):
+    a = arrays(free_messages)
+    np.testing.assert_array_equal(a['applied'][0], [0.0, 0.0])
+    np.testing.assert_array_equal(a['applied'][1:], a['tau'][:-1])
+
+
+def reference_settings(config) -> tuple:
+    arm = cfg.arm_parameters(config[cfg.SHARED])
+    settings = PlantSettings(arm=arm, dt_ns=DT_NS)
+    return arm, settings, cfg.ellipse(config['trajectory_generator']), cfg.gains(config['impedance_controller'])
+
+
+def test_path_equals_the_monolithic_discrete_closed_loop(free_messages):
+    config = cfg.load(scenario='free')
+    arm, settings, ellipse, gains = reference_settings(config)
+    ref = simulate(settings=settings, ellipse=ellipse, gains=gains, steps=10_000)
+    a = arrays(free_messages)
+    p_bag = np.array([forward_kinematics(q, arm) for q in a['q']])
+    p_ref = np.array([forward_kinematics(q, arm) for q in ref['q']])
+    assert np.max(np.linalg.norm(p_bag - p_ref, axis=1)) <= 1e-9
+    np.testing.assert_allclose(a['tau'], ref['tau'], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a['p_target'], ref['p_target'], rtol=0, atol=1e-12)
+    # the three torque terms add up to the command, and F is the controller's force
+    terms = np.array([m.effort for _, m in free_messages[topics.CONTROLLER_TERMS]])
+    np.testing.assert_allclose(terms[:, 0:2] + terms[:, 2:4] + terms[:, 4:6], a['tau'], rtol=0, atol=1e-9)
+    force = np.array([(m.wrench.force.x, m.wrench.force.y) for _, m in free_messages[topics.CONTROLLER_FORCE]])
+    np.testing.assert_allclose(force, ref['force'], rtol=0, atol=1e-9)
+
+
+def test_path_stays_near_the_continuous_time_closed_loop(free_messages):
+    """The 1 kHz sampled-and-held suite against the same loop in continuous time: within
+    5 mm during the first-second transient (holding ~300 N m for 1 ms costs ~2 mm), then
+    within 0.5 mm for the rest of 10 s."""
+    config = cfg.load(scenario='free')
+    arm, _, ellipse, gains = reference_settings(config)
+
+    def rhs(t, x):
+        q, qd = x[:2], x[2:]
+        p_t, v_t = target(t, ellipse)
+        tau = impedance_control(q, qd, p_t, v_t, arm, gains).tau
+        return np.concatenate([qd, forward_dynamics(q, qd, tau, arm)])
+
+    t_eval = np.arange(10_000) * 1e-3
+    sol = solve_ivp(rhs, (0.0, t_eval[-1]), np.zeros(4), method='DOP853', t_eval=t_eval,
+                    rtol=1e-11, atol=1e-12)
+    assert sol.success
+    p_cont = np.array([forward_kinematics(q, arm) for q in sol.y[:2].T])
+    p_bag = np.array([forward_kinematics(q, arm) for q in arrays(free_messages)['q']])
+    err = np.linalg.norm(p_bag - p_cont, axis=1)
+    first = t_eval < 1.0
+    assert err[first].max() < 5e-3
+    assert err[~first].max() < 5e-4
+    assert err.max() > 1e-5  # the sampled loop really is a different system
+
+
+def test_summary_reports_steps_and_tracking_error(tmp_path, capfd):
+    bag = tmp_path / 'short'
+    assert sim.main(['--scenario', 'free', '--duration', '0.5', '--bag', str(bag), '--quiet', '--json']) == 0
+    summary = json.loads(capfd.readouterr().out.strip().splitlines()[-1])
+    assert summary['steps'] == 500 and summary['bag'] == str(bag) and summary['failure'] is None
+    assert summary['real_time_factor'] > 0 and 0.1 < summary['rms_tracking_error'] < 1.0
+
+
+def payloads(messages) -> dict[str, list]:
+    return {t: [(ns, fields(m)) for ns, m in msgs] for t, msgs in messages.items()}
+
+
+@pytest.mark.parametrize('scenario', ['contact_wall'])
+def test_processes_and_in_process_give_identical_messages(tmp_path, scenario):
+    a = run_sim(tmp_path, 'a', '--scenario', scenario, '--duration', '1.5', '--mode', 'in-process')
+    b = run_sim(tmp_path, 'b', '--scenario', scenario, '--duration', '1.5', '--mode', 'processes')
+    c = run_sim(tmp_path, 'c', '--scenario', scenario, '--duration', '1.5', '--mode', 'in-process')
+    pa, pb, pc = (payloads(read_bag(x)) for x in (a, b, c))
+    assert len(pa[topics.JOINT_STATES]) == 1500
+    assert pa == pb
+    assert pa == pc
+    contact = [m for _, m in read_bag(a)[topics.CONTACT_STATE]]
+    assert any(m.vector.z == 1.0 for m in contact)  # the comparison covers a contact phase
+
+
+def test_bad_configuration_stops_before_any_node_starts(tmp_path, capfd):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    m1: -1.0\n')
+    assert sim.main(['--params-file', str(bad), '--bag', str(tmp_path / 'never')]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert err == ['robot-2r-sim: error: /**.m1: must be positive, got -1.0']
+    assert not (tmp_path / 'never').exists()
