@@ -10,10 +10,10 @@
     g: 9.80665       # m/s^2, along -y
     I1: 0.0          # kg m^2, link 1 inertia about its centre
     I2: 0.0          # kg m^2, link 2 inertia about its centre
+    dt: 0.001        # s, the lockstep step (integration, control, contact sampling)
 
 plant:
   ros__parameters:
-    dt: 0.001                       # s, integration and control step
     substeps: 1                     # RK4 sub-steps per step
     duration: 10.0                  # s of simulated time; 0 runs until stopped
     initial_position: [0.0, 0.0]    # rad

@@ -58,12 +58,12 @@ ARM = (
     _d('I1', 0.0, 'kg m^2, rotational inertia of link 1 about its centre', 0.0, INF),
     _d('I2', 0.0, 'kg m^2, rotational inertia of link 2 about its centre', 0.0, INF),
 )
-SHARED_SPECS = (ParamSpec('use_sim_time', 'bool', True, 'follow /clock (always true in the suite)'),) + ARM
+SHARED_SPECS = (ParamSpec('use_sim_time', 'bool', True, 'follow /clock (always true in the suite)'),) + ARM + (
+    _d('dt', 0.001, 's, the lockstep step: integration, control and contact sampling (a whole number of ns)', 0.0, 1.0, positive=True),)
 
 SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
     SHARED: SHARED_SPECS,
     'plant': (
-        _d('dt', 0.001, 's, integration and control step (a whole number of ns)', 0.0, 1.0, positive=True),
         ParamSpec('substeps', 'integer', 1, 'RK4 sub-steps per step', 1, 1000),
         _d('duration', 10.0, 's of simulated time to run; 0 runs until stopped', 0.0, 1e7),
         ParamSpec('initial_position', 'double_array', [0.0, 0.0], 'rad, initial q', length=2),
@@ -281,9 +281,9 @@ def _check_cross_fields(cfg: Config) -> None:
     from robot_2r.model.simtime import step_ns
     from robot_2r.model.trajectory import Ellipse
     try:
-        step_ns(cfg['plant']['dt'])
+        step_ns(cfg[SHARED]['dt'])
     except ValueError as err:
-        raise Robot2RError(f'plant.dt: {err}') from err
+        raise Robot2RError(f'/**.dt: {err}') from err
     ctl = cfg['impedance_controller']
     _check_spd('impedance_controller.stiffness', ctl['stiffness'])
     _check_spd('impedance_controller.damping', ctl['damping'])

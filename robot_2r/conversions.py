@@ -153,17 +153,25 @@ def read_joint_state(msg: JointState) -> tuple[tuple[float, float], tuple[float,
     return _finite_pair(msg.position, 'position'), _finite_pair(msg.velocity, 'velocity')
 
 
-def read_force(msg: WrenchStamped) -> tuple[float, float]:
-    """(fx, fy) in N from a WrenchStamped in frame base; raises Robot2RError if malformed."""
+def _check_frame(msg) -> None:
     if msg.header.frame_id not in (BASE_FRAME, ''):
         raise Robot2RError(f'frame {msg.header.frame_id!r}, expected {BASE_FRAME!r}')
+
+
+def read_force(msg: WrenchStamped) -> tuple[float, float]:
+    """(fx, fy) in N from a WrenchStamped in frame base; raises Robot2RError if malformed."""
+    _check_frame(msg)
     f = msg.wrench.force
     return _finite_pair((f.x, f.y), 'force')
 
 
 def read_point(msg: PoseStamped) -> tuple[float, float]:
+    """(x, y) in m from a PoseStamped in frame base; raises Robot2RError if malformed."""
+    _check_frame(msg)
     return _finite_pair((msg.pose.position.x, msg.pose.position.y), 'target position')
 
 
 def read_velocity(msg: TwistStamped) -> tuple[float, float]:
+    """(vx, vy) in m/s from a TwistStamped in frame base; raises Robot2RError if malformed."""
+    _check_frame(msg)
     return _finite_pair((msg.twist.linear.x, msg.twist.linear.y), 'target velocity')

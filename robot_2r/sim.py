@@ -35,6 +35,7 @@ from robot_2r.errors import Robot2RError
 NODE_ORDER = ('bag_recorder', 'trajectory_generator', 'impedance_controller', 'contact_emulator', 'plant')
 DOMAIN_RANGE = range(100, 0, -1)
 _LOCK_DIR = Path(tempfile.gettempdir())
+RECORDER_GRACE = 10.0  # s of wall time the recorder may take to catch up after the last step
 
 
 @dataclass
@@ -97,7 +98,7 @@ def plan(config: cfg.Config, *, bag: str | None, record: bool, scenario: str) ->
             recorded += topics.STEP_TOPICS_DIAGNOSTICS
         if use_contact:
             recorded += topics.STEP_TOPICS_CONTACT + topics.LATCHED_TOPICS
-        steps = round(config['plant']['duration'] * 1e9) // round(config['plant']['dt'] * 1e9)
+        steps = round(config['plant']['duration'] * 1e9) // round(config[cfg.SHARED]['dt'] * 1e9)
         rec = config['bag_recorder']
         rec['topics'] = recorded
         free_running = config['plant']['real_time_factor'] > 0
@@ -261,35 +262,38 @@ def run_processes(config: cfg.Config, nodes: list[str], *, domain_id: int, quiet
             procs[name] = subprocess.Popen(
                 executable(name) + ['--ros-args', '--params-file', str(params_file)],
                 env=env, stdin=subprocess.DEVNULL, start_new_session=True)
-        must_finish = ['plant'] + (['bag_recorder'] if 'bag_recorder' in nodes
-                                   and config['bag_recorder']['expected_steps'] > 0 else [])
+        recording = 'bag_recorder' in nodes and config['bag_recorder']['expected_steps'] > 0
         next_report = wall0 + 2.0
+        plant_done_at = None
         while True:
             if stop_event is not None and stop_event.is_set():
                 failure = 'stopped by a signal'
                 break
-            done = all(procs[n].poll() is not None for n in must_finish)
-            died = [(n, p.returncode) for n, p in procs.items()
-                    if p.poll() is not None and (p.returncode != 0 or n not in must_finish)]
+            died = [(n, p.returncode) for n, p in procs.items() if p.poll() is not None
+                    and not (n == 'bag_recorder' and recording and p.returncode == 0)]
             if died:
                 name, code = died[0]
                 how = f'signal {-code}' if code < 0 else f'exit code {code}'
-                failure = f'node {name} died ({how})' if name not in must_finish or code != 0 \
-                    else f'node {name} stopped early'
-                break
-            if done:
+                failure = f'node {name} died ({how})'
                 break
             now = time.monotonic()
+            if plant_done_at is None and summary_path.is_file():
+                plant_done_at = now
+            if plant_done_at is not None:
+                if not recording or procs['bag_recorder'].poll() == 0:
+                    break
+                if now - plant_done_at > RECORDER_GRACE:
+                    failure = (f'bag_recorder still missing messages {RECORDER_GRACE:g} s '
+                               'after the last step')
+                    break
             if now >= next_report and not quiet:
                 print(f'  running ({now - wall0:.0f} s wall)', file=sys.stderr, flush=True)
                 next_report = now + 5.0
-            time.sleep(0.05)
+            time.sleep(0.02)
     finally:
         _stop_all(procs)
     plant = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
-    failure = failure or plant.get('failure')
-    if failure is None and procs.get('plant') is not None and procs['plant'].returncode not in (0, None):
-        failure = f'node plant died (exit code {procs["plant"].returncode})'
+    failure = plant.get('failure') or failure
     return RunResult(steps=plant.get('steps', 0), sim_time=plant.get('sim_time', 0.0),
                      wall_time=plant.get('wall_time', time.monotonic() - wall0), bag=recorder_path,
                      domain_id=domain_id, failure=failure, plant=plant)

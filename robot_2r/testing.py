@@ -48,3 +48,27 @@ def wait_matched(executor, *endpoints, max_spins: int = 2000) -> bool:
         return all((ep.get_subscription_count() if hasattr(ep, 'get_subscription_count')
                     else ep.get_publisher_count()) >= 1 for ep in endpoints)
     return spin_until(executor, matched, max_spins=max_spins)
+
+
+def read_bag_messages(path) -> dict[str, list]:
+    """Every message of a bag, deserialised: {topic: [(bag timestamp ns, message), ...]}."""
+    from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
+    out: dict[str, list] = {}
+    with AnyReader([Path(path)]) as reader:
+        for conn, ns, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((ns, reader.deserialize(raw, conn.msgtype)))
+    return out
+
+
+def message_fields(msg):
+    """A deserialised message as nested plain values, to compare payloads field by field."""
+    import numpy as np
+    if hasattr(msg, '__dataclass_fields__'):
+        return {k: message_fields(getattr(msg, k)) for k in msg.__dataclass_fields__}
+    if isinstance(msg, np.ndarray):
+        return msg.tolist()
+    if isinstance(msg, (list, tuple)):
+        return [message_fields(m) for m in msg]
+    return msg

@@ -22,3 +22,22 @@ def executor(ros_context):
     ex = make_executor(ros_context)
     yield ex
     ex.shutdown(timeout_sec=1.0)
+
+
+def _run(tmp_path_factory, name: str, *args: str):
+    from robot_2r import sim
+    bag = tmp_path_factory.mktemp(name) / name
+    assert sim.main(['--bag', str(bag), '--quiet', *args]) == 0
+    return bag
+
+
+@pytest.fixture(scope='session')
+def free_bag(tmp_path_factory):
+    """A real 10 s run of the free scenario (Table 3.1), in-process."""
+    return _run(tmp_path_factory, 'free', '--scenario', 'free', '--duration', '10')
+
+
+@pytest.fixture(scope='session')
+def wall_bag(tmp_path_factory):
+    """A real 10 s run of the contact_wall scenario, in-process."""
+    return _run(tmp_path_factory, 'contact_wall', '--scenario', 'contact_wall', '--duration', '10')

@@ -17,17 +17,9 @@ from robot_2r.model.arm import forward_dynamics, forward_kinematics
 from robot_2r.model.closed_loop import PlantSettings, simulate
 from robot_2r.model.control import impedance_control
 from robot_2r.model.trajectory import target
+from robot_2r.testing import message_fields as fields, read_bag_messages as read_bag
 
 DT_NS = 1_000_000
-
-
-def read_bag(path: Path) -> dict[str, list]:
-    """{topic: [(bag timestamp ns, message), ...]} in bag order."""
-    out: dict[str, list] = {}
-    with AnyReader([Path(path)]) as reader:
-        for conn, ns, raw in reader.messages():
-            out.setdefault(conn.topic, []).append((ns, reader.deserialize(raw, conn.msgtype)))
-    return out
 
 
 def stamp(msg) -> int:
@@ -35,27 +27,11 @@ def stamp(msg) -> int:
     return t.sec * 1_000_000_000 + t.nanosec
 
 
-def fields(msg):
-    """A message as nested plain values, for comparing payloads field by field."""
-    if hasattr(msg, '__dataclass_fields__'):
-        return {k: fields(getattr(msg, k)) for k in msg.__dataclass_fields__}
-    if isinstance(msg, np.ndarray):
-        return msg.tolist()
-    if isinstance(msg, (list, tuple)):
-        return [fields(m) for m in msg]
-    return msg
-
-
 def run_sim(tmp_path: Path, name: str, *args: str) -> Path:
     bag = tmp_path / name
     code = sim.main(['--bag', str(bag), '--quiet', *args])
     assert code == 0
     return bag
-
-
-@pytest.fixture(scope='module')
-def free_bag(tmp_path_factory) -> Path:
-    return run_sim(tmp_path_factory.mktemp('free'), 'free', '--scenario', 'free', '--duration', '10')
 
 
 @pytest.fixture(scope='module')

@@ -23,6 +23,7 @@ layered on the defaults (``config/robot_2r.yaml``); ``Run.config_source`` says w
 from __future__ import annotations
 
 import json
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -86,11 +87,14 @@ class Run:
 
     @property
     def dt(self) -> float:
-        """Step (s): the configured plant.dt, else the median stamp spacing."""
-        dt = self.config.get('plant', {}).get('dt')
-        if isinstance(dt, (int, float)) and dt > 0:
-            return float(dt)
-        return float(np.median(np.diff(self.t))) if self.n > 1 else 0.0
+        """Step (s): the median spacing of the stamps (exact ns), else the configured dt."""
+        if self.n > 1:
+            return float(np.median(np.diff(self.stamp_ns))) / NS
+        for section in (_config.SHARED, 'plant'):   # dt moved from plant to /**
+            dt = self.config.get(section, {}).get('dt')
+            if isinstance(dt, (int, float)) and dt > 0:
+                return float(dt)
+        return 0.0
 
     @property
     def duration(self) -> float:
@@ -257,9 +261,16 @@ def _read_raw(path: Path) -> tuple[dict[str, str], dict[str, list[bytes]], dict[
                 counts[topic] = len(lst)
             return custom, raws, stamps, counts, msgtypes, _lenient_deserializer(reader.typestore)
     except (AnyReaderError, ReaderError) as err:
-        raise Robot2RError(f'{path}: cannot read bag: {err}') from err
-    except (OSError, ValueError, KeyError, AssertionError) as err:
-        raise Robot2RError(f'{path}: cannot read bag: {type(err).__name__}: {err}') from err
+        raise Robot2RError(f'{path}: cannot read bag: {_first_line(err)}') from err
+    except (OSError, ValueError, KeyError, IndexError, TypeError, EOFError, AssertionError,
+            struct.error) as err:
+        # A damaged file surfaces from deep inside the reader as any of these.
+        raise Robot2RError(f'{path}: cannot read bag: {type(err).__name__}: {_first_line(err)}') from err
+
+
+def _first_line(err: BaseException) -> str:
+    lines = str(err).strip().splitlines()
+    return lines[0].rstrip(':') if lines else type(err).__name__
 
 
 def _columns(decoded: cdr.Decoded, block: str, names: tuple[str, ...], topic: str,

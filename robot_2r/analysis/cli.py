@@ -73,6 +73,15 @@ def _pair(values: list[float | None] | None, unit: str) -> str:
     return ' / '.join(f'{v:.2f}' for v in values) + f' {unit}'
 
 
+def _converged(tr: dict[str, Any], duration: float) -> str:
+    period = tr.get('period_s')
+    if tr['time_to_converge_s'] is None and period is not None:
+        if duration < period:
+            return f'- (run shorter than T = {period:.3g} s)'
+        return f'not by {duration - period:.3f} s'   # only t <= end - T can be checked
+    return _s(tr['time_to_converge_s'])
+
+
 def _rows(m: dict[str, Any]) -> list[tuple[str, str]]:
     tr, ct, tq, pb, cons = m['tracking'], m['contact'], m['torques'], m['power_balance'], m['consistency']
     settle = f'{tr["settle_s"]:g} s'
@@ -85,7 +94,7 @@ def _rows(m: dict[str, Any]) -> list[tuple[str, str]]:
         ('tracking error max', _mm(tr['max_m'])),
         (f'RMS after {settle}', _mm(tr['rms_after_settle_m'])),
         (f'max after {settle}', _mm(tr['max_after_settle_m'])),
-        (f'converged (periodic, {tr["converge_tolerance_m"] * 1e3:g} mm)', _s(tr['time_to_converge_s'])),
+        (f'converged (periodic, {tr["converge_tolerance_m"] * 1e3:g} mm)', _converged(tr, m['duration_s'])),
         (f'error <= {tr["threshold_m"] * 1e3:g} mm from', _s(tr['time_within_threshold_s'])),
     ]
     if ct is not None:
@@ -258,7 +267,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return run(args)
     except Robot2RError as err:
-        print(f'{PROG}: error: {err}', file=sys.stderr)
+        message = ' '.join(str(err).split()) or type(err).__name__   # one line, always
+        print(f'{PROG}: error: {message}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f'{PROG}: interrupted', file=sys.stderr)

@@ -283,7 +283,8 @@ def torques(run: Run, path: str | Path) -> Path:
                 if peak > max(abs(lo), abs(hi)) * 1.5:
                     ax.set_ylim(lo - pad, hi + pad)
                     ax.text(0.01, 0.97, f'first-step peak {peak:.0f} N m off scale',
-                            transform=ax.transAxes, fontsize=8, va='top', color='#555555')
+                            transform=ax.transAxes, fontsize=8, va='top', color='#555555',
+                            bbox=dict(facecolor='white', alpha=0.85, edgecolor='none', pad=1.5))
     fig.suptitle(f'Joint torques and the terms of eq. 3.9, {run.name}', fontsize=11)
     axes[0, 0].set_title('whole run', fontsize=10)
     axes[0, 1].set_title(f'last target period ({w0:.1f}-{w1:.1f} s)', fontsize=10)
@@ -373,7 +374,7 @@ def animate(run: Run, path: str | Path, *, fps: float = 25.0, seconds: float | N
     upto = int(frames[-1]) + 1
     view = _view([p[:upto], elbow[:upto], run.p_target[:upto], np.zeros((1, 2))], shape,
                  margin=0.08)
-    # Square-ish frame: pad the short side so the GIF is not a sliver.
+    # Pad the height to at least 0.8 x the width so the GIF is not a sliver.
     cx, cy = 0.5 * (view[0] + view[1]), 0.5 * (view[2] + view[3])
     half = 0.5 * max(view[1] - view[0], view[3] - view[2])
     view = (cx - half, cx + half, cy - half * 0.8, cy + half * 0.8) \
@@ -438,9 +439,13 @@ def animate(run: Run, path: str | Path, *, fps: float = 25.0, seconds: float | N
 
     # One palette for all frames, from a frame showing every colour (the trail is long).
     palette = render(int(frames[len(frames) // 2])).quantize(colors=96, method=Image.Quantize.MEDIANCUT)
-    images = [render(int(k)).quantize(palette=palette, dither=Image.Dither.NONE) for k in frames]
+    def quantized(ks):   # a generator: frames are rendered while the GIF is written
+        for k in ks:
+            yield render(int(k)).quantize(palette=palette, dither=Image.Dither.NONE)
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    images[0].save(path, save_all=True, append_images=images[1:], loop=0,
+    first = next(quantized(frames[:1]))
+    first.save(path, save_all=True, append_images=quantized(frames[1:]), loop=0,
                    duration=max(20, int(round(1000.0 / fps))), optimize=False, disposal=1)
     return path

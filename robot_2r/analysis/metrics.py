@@ -246,6 +246,7 @@ def compute(run: Run, *, settle: float = SETTLE, threshold: float = THRESHOLD,
     err = tracking_error(run, p)
     t = run.t
     after = t >= t[0] + settle
+    period = target_period(run)
     tracking = {
         'rms_m': _rms(err),
         'max_m': _max(err),
@@ -253,7 +254,8 @@ def compute(run: Run, *, settle: float = SETTLE, threshold: float = THRESHOLD,
         'rms_after_settle_m': _rms(err[after]),
         'max_after_settle_m': _max(err[after]),
         'final_m': float(err[-1]) if err.size and not np.isnan(err[-1]) else None,
-        'time_to_converge_s': _time(time_to_converge(t, p, target_period(run), converge_tol)),
+        'time_to_converge_s': _time(time_to_converge(t, p, period, converge_tol)),
+        'period_s': period,
         'converge_tolerance_m': converge_tol,
         'time_within_threshold_s': _time(time_within(t, err, threshold)),
         'threshold_m': threshold,

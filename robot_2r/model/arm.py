@@ -180,6 +180,15 @@ def external_torque(q: ArrayLike, f_ext: ArrayLike, params: ArmParameters) -> Ve
                      -l2 * s12 * fx + l2 * c12 * fy))
 
 
+def end_effector_mobility(q: ArrayLike, params: ArmParameters) -> Matrix:
+    """J M^-1 J^T (1/kg): the acceleration of point C per newton applied at C, base frame."""
+    jac = jacobian(q, params)
+    m11, m12, m22 = _mass_entries(float(q[1]), params)
+    det = m11 * m22 - m12 * m12
+    m_inv = np.array(((m22, -m12), (-m12, m11))) / det
+    return jac @ m_inv @ jac.T
+
+
 def forward_dynamics(q: ArrayLike, qd: ArrayLike, tau: ArrayLike, params: ArmParameters,
                      f_ext: ArrayLike | None = None) -> Vector:
     """Joint accelerations qdd, rad/s^2, from M qdd + C qd + N = tau + J^T f_ext (eq. 3.8).

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from robot_2r.model.arm import ArmParameters, external_torque, forward_kinematics, gravity_vector, jacobian
+from robot_2r.model.arm import ArmParameters, end_effector_mobility, external_torque, forward_kinematics, gravity_vector, jacobian
 from robot_2r.model.control import ImpedanceGains, impedance_control
 from robot_2r.model.integrate import rk4_step
 from robot_2r.model.simtime import seconds_from_ns
@@ -103,7 +103,8 @@ def simulate(*, settings: PlantSettings, ellipse: Ellipse, gains: ImpedanceGains
         if contact is not None:
             shape, cparams = contact
             wrench = contact_force(forward_kinematics(q, arm), jacobian(q, arm) @ qd,
-                                   shape, cparams).force
+                                   shape, cparams, mobility=end_effector_mobility(q, arm),
+                                   dt=settings.dt).force
         out['t'][k] = t
         out['q'][k], out['qd'][k] = q, qd
         out['applied'][k], out['tau_ext'][k] = applied, applied_ext

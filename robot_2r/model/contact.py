@@ -244,8 +244,17 @@ class ContactResult:
 
 
 def contact_force(p: ArrayLike, v: ArrayLike, shape: Shape,
-                  params: ContactParameters) -> ContactResult:
+                  params: ContactParameters, *, mobility: ArrayLike | None = None,
+                  dt: float | None = None) -> ContactResult:
     """Contact force on point C at position ``p`` (m) moving at ``v`` (m/s), base frame.
+
+    With ``mobility`` (J M^-1 J^T, 1/kg: how point C accelerates per newton, see
+    :func:`robot_2r.model.arm.end_effector_mobility`) and ``dt`` (s, the step over which the
+    force will be held), friction is capped at ``m_t |v_t| / dt``, m_t = 1 / (t^T mobility t)
+    the arm's effective mass along the tangent t: the most a held force can take out of the sliding momentum in
+    one step without reversing it. Without the cap, the regularised law's slope
+    ``mu Fn / slip_velocity`` (thousands of N s/m) held for 1 ms overshoots and chatters at
+    stiction, pumping energy in; the cap keeps sampled friction dissipative.
 
     Implements the force law of the module docstring. Out of contact (distance > 0) the
     force is exactly zero and ``in_contact`` is False. Exactly on the surface (distance 0)
@@ -285,6 +294,13 @@ def contact_force(p: ArrayLike, v: ArrayLike, shape: Shape,
     v_t = -vx * ny + vy * nx
     ft = -params.friction * fn * v_t / math.sqrt(v_t * v_t
                                                   + params.slip_velocity * params.slip_velocity)
+    if mobility is not None and dt is not None:
+        tx, ty = -ny, nx
+        inv_mass = (tx * (float(mobility[0][0]) * tx + float(mobility[0][1]) * ty)
+                    + ty * (float(mobility[1][0]) * tx + float(mobility[1][1]) * ty))
+        cap = abs(v_t) / (inv_mass * dt)
+        if abs(ft) > cap:
+            ft = math.copysign(cap, ft)
     return ContactResult(force=np.array((fn * nx - ft * ny, fn * ny + ft * nx)),
                          penetration=delta, distance=dist, in_contact=True,
                          normal=np.array((nx, ny)), normal_force=fn, tangential_force=ft)

@@ -169,8 +169,11 @@ def run(node_factory: Callable[..., Node], argv: list[str] | None = None) -> int
         return 2
     executor = make_executor(context)
     executor.add_node(node)
+    # A node that lingers (the plant) keeps spinning after it has finished, so its writers
+    # stay alive until every reader holds every message; robot-2r-sim stops it then.
+    linger = getattr(node, 'LINGER', False)
     try:
-        while context.ok() and not getattr(node, 'finished', False):
+        while context.ok() and (linger or not getattr(node, 'finished', False)):
             executor.spin_once(timeout_sec=0.1)
     except (ExternalShutdownException, KeyboardInterrupt):
         pass  # SIGINT / SIGTERM: stop cleanly below

@@ -15,7 +15,7 @@ from robot_2r import config as cfg
 from robot_2r import conversions as conv
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
-from robot_2r.model.arm import forward_kinematics, jacobian
+from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian
 from robot_2r.model.contact import Box, Disk, HalfPlane, contact_force
 from robot_2r.nodes._common import DATA_QOS, LATCHED_QOS, ReadyReporter, Rejections, declare_parameters, run
 
@@ -61,6 +61,7 @@ class ContactEmulator(Node):
         self.arm = cfg.arm_parameters(p)
         self.shape = cfg.contact_shape(p)
         self.contact_params = cfg.contact_parameters(p)
+        self.dt = p['dt']
         self.rejections = Rejections(self)
         self.last_ns = -1
         self.contact_steps = 0
@@ -86,8 +87,10 @@ class ContactEmulator(Node):
         if self.last_ns < 0:
             self.ready.stop()
         self.last_ns = ns
-        result = contact_force(forward_kinematics(q, self.arm), jacobian(q, self.arm) @ qd,
-                               self.shape, self.contact_params)
+        jac = jacobian(q, self.arm)
+        result = contact_force(forward_kinematics(q, self.arm), jac @ qd, self.shape,
+                               self.contact_params, mobility=end_effector_mobility(q, self.arm),
+                               dt=self.dt)
         self.contact_steps += result.in_contact
         self.pub_wrench.publish(conv.wrench(self._wrench, ns, result.force))
         self.pub_state.publish(conv.contact_state(self._state, ns, result.penetration,

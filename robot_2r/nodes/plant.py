@@ -11,6 +11,7 @@ against gravity and brakes the joints (tau = N(q) - watchdog_damping qd), and sa
 from __future__ import annotations
 
 import json
+import os
 import time
 
 import numpy as np
@@ -37,6 +38,7 @@ class Plant(Node):
     holds a one-line reason when the run cannot go on (a stalled peer, say)."""
 
     NODE_NAME = NODE_NAME
+    LINGER = True  # as a process, keep publishers alive after the last step until stopped
 
     def __init__(self, *, context=None, parameter_overrides=None):
         super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides,
@@ -139,7 +141,19 @@ class Plant(Node):
     def fail(self, reason: str) -> None:
         self.failure = reason
         self.get_logger().error(reason)
+        self.finish()
+
+    def finish(self) -> None:
+        """Stop stepping; write the summary file (robot-2r-sim waits for it)."""
+        if self.finished:
+            return
         self.finished = True
+        self._finished_wall = time.monotonic()
+        if self.params['summary_path']:
+            tmp = self.params['summary_path'] + '.tmp'
+            with open(tmp, 'w') as f:
+                json.dump(self.summary(), f)
+            os.replace(tmp, self.params['summary_path'])
 
     def start(self) -> None:
         self.started = True
@@ -164,6 +178,9 @@ class Plant(Node):
             self.pub_ext.publish(conv.effort(self._ext_msg, ns, self.applied_ext))
 
     def _accept(self, topic: str, stamp, slot_full: bool) -> bool:
+        if not self.started:  # it answers no state of ours: t_0 is not even published yet
+            self.rejections.reject(topic, 'received before the first step')
+            return False
         ns = conv.stamp_ns(stamp)
         if self.rtf == 0.0 and ns != self.stamp_ns:
             when = 'past' if ns < self.stamp_ns else 'future'
@@ -219,8 +236,7 @@ class Plant(Node):
         self.k += 1
         self._last_progress = time.monotonic()
         if self.steps_total is not None and self.k >= self.steps_total:
-            self.finished = True
-            self._finished_wall = time.monotonic()
+            self.finish()
             return
         self.publish_state()
 
@@ -260,10 +276,8 @@ class Plant(Node):
                     pub.wait_for_all_acked(timeout_sec=2.0)
                 except Exception:  # best effort on the way out; nothing left to do with it
                     pass
-        summary = self.summary()
-        if self.params['summary_path']:
-            with open(self.params['summary_path'], 'w') as f:
-                json.dump(summary, f)
+        if not self.finished:  # stopped early (a signal): still say how far it got
+            self.finish()
 
 
 def main(argv=None) -> int:

@@ -18,8 +18,7 @@ trailing junk bytes, as ``rclpy`` subscriptions may deliver.
 from __future__ import annotations
 
 import json
-import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
@@ -82,7 +81,8 @@ def simulate(config: dict, duration: float) -> Recording:
     if use_contact:
         shape = cfg.contact_shape(config['contact_emulator'])
         cparams = cfg.contact_parameters(config['contact_emulator'])
-    dt_ns = round(plant['dt'] * NS)
+    dt = shared['dt'] if 'dt' in shared else plant['dt']   # dt lives in /** (formerly plant)
+    dt_ns = round(dt * NS)
     n = int(round(duration * NS)) // dt_ns + 1
     b = np.array(plant['friction'], dtype=float).reshape(2, 2)
     limit = np.array(plant['torque_limit'], dtype=float)
@@ -116,7 +116,7 @@ def simulate(config: dict, duration: float) -> Recording:
         out['contact_force'][k] = f_contact
         applied = np.clip(ct.tau, -limit, limit)
         tau_ext = external_torque(q, f_contact, arm)
-        q, qd = rk4_step(q, qd, applied, plant['dt'], arm, tau_ext=tau_ext, b=b,
+        q, qd = rk4_step(q, qd, applied, dt, arm, tau_ext=tau_ext, b=b,
                          substeps=int(plant['substeps']))
     rec = Recording(stamps_ns=stamps, q=out['q'], qd=out['qd'],
                     effort_applied=out['effort_applied'], p_target=out['p_target'],
@@ -339,50 +339,35 @@ def write_bag(path: str | Path, rec: Recording, *, dirty: bool = False,
 
 
 def _marker_array(store, stamp, config: dict) -> Any:
-    """A one-marker MarkerArray of the object (a cube for every shape, good enough here)."""
+    """A one-marker MarkerArray of the object (the analysis only counts it)."""
     T = store.types
-    marker_cls = T['visualization_msgs/msg/Marker']
-    kwargs = {}
-    for name, (_, spec) in zip(*_field_specs(store, 'visualization_msgs/msg/Marker')):
-        kwargs[name] = _default_value(store, spec)
-    kwargs.update(
+    fields_ = _zero(store, 'visualization_msgs/msg/Marker')
+    fields_.update(
         header=T['std_msgs/msg/Header'](stamp=stamp, frame_id=topics.BASE_FRAME),
         ns='contact', id=0, type=1, action=0,
         scale=T['geometry_msgs/msg/Vector3'](x=0.2, y=0.2, z=0.01),
         color=T['std_msgs/msg/ColorRGBA'](r=0.5, g=0.5, b=0.5, a=1.0))
-    return T['visualization_msgs/msg/MarkerArray'](markers=[marker_cls(**kwargs)])
+    return T['visualization_msgs/msg/MarkerArray'](markers=[T['visualization_msgs/msg/Marker'](**fields_)])
 
 
-def _field_specs(store, msgtype: str):
-    fields_ = store.fielddefs[msgtype][1]
-    return [f[0] for f in fields_], fields_
+def _zero(store, msgtype: str) -> dict[str, Any]:
+    """Zero values of every field of ``msgtype``, by the typestore's field definitions."""
+    return {name: _zero_value(store, desc) for name, desc in store.fielddefs[msgtype][1]}
 
 
-def _default_value(store, spec):
-    """A zero value for a field spec of the typestore (recursive)."""
-    kind, detail = spec[1] if isinstance(spec, tuple) and len(spec) == 2 and isinstance(spec[0], str) else spec
-    kind = int(kind)
-    if kind == 1:  # BASE
+def _zero_value(store, desc) -> Any:
+    kind, detail = int(desc[0]), desc[1]
+    if kind == 1:                       # base type: (name, string bound)
         typ = detail[0]
-        if typ == 'string':
-            return ''
-        if typ == 'bool':
-            return False
-        return 0.0 if typ.startswith('float') else 0
-    if kind == 2:  # NAME
-        cls = store.types[detail]
-        names, fields_ = _field_specs(store, detail)
-        return cls(**{n: _default_value(store, f) for n, f in zip(names, fields_)})
-    if kind == 3:  # ARRAY
-        inner, count = detail
-        if int(inner[0]) == 1 and inner[1][0] not in ('string', 'bool'):
-            return np.zeros(count, dtype=np.dtype(inner[1][0].replace('float', 'float').replace('uint8', 'uint8')))
-        return [_default_value(store, inner) for _ in range(count)]
-    # SEQUENCE
-    inner = detail[0]
+        return '' if typ == 'string' else False if typ == 'bool' else \
+            0.0 if typ.startswith('float') else 0
+    if kind == 2:                       # nested message
+        return store.types[detail](**_zero(store, detail))
+    inner, count = detail               # 3: array of count, 4: sequence
+    n = count if kind == 3 else 0
     if int(inner[0]) == 1 and inner[1][0] not in ('string', 'bool'):
-        return np.zeros(0, dtype=np.dtype(inner[1][0]))
-    return []
+        return np.zeros(n, dtype=np.dtype(inner[1][0]))
+    return [_zero_value(store, inner) for _ in range(n)]
 
 
 def with_offset_config(config: dict, **changes: dict[str, Any]) -> dict:
@@ -394,4 +379,4 @@ def with_offset_config(config: dict, **changes: dict[str, Any]) -> dict:
 
 
 __all__ = ['Recording', 'resolved_config', 'simulate', 'tracking_recording', 'write_bag',
-           'inverse_kinematics', 'with_offset_config', 'replace', 'math']
+           'inverse_kinematics', 'with_offset_config']

@@ -2,7 +2,7 @@
 Context and ROS domain (``ros_context`` / ``executor`` of test/conftest.py).
 
 * ``make_node(NodeClass, name=value, ...)`` builds one of the suite's nodes with those
-  parameter overrides and adds it to the executor.
+  parameter overrides and adds it to the executor (or to ``spinner=`` another one).
 * ``probe(name)`` builds a plain rclpy test node (:class:`Probe`) that publishes, listens and,
   when asked, publishes a fake readiness report on /robot_2r/ready.
 * ``spin(predicate)`` spins a bounded number of times and fails the test if the predicate
@@ -83,14 +83,14 @@ def _probe_class():
 @pytest.fixture
 def nodes(ros_context, executor):
     """Every node a test builds, removed and destroyed at teardown (closing what holds a
-    file first)."""
-    created = []
+    file first). It asks for the context and executor so that it is torn down before them."""
+    created = []   # (node, the executor it spins in)
     yield created
-    for node in reversed(created):
+    for node, spinner in reversed(created):
         close = getattr(node, 'close', None)
         if close is not None:
             close()
-        executor.remove_node(node)
+        spinner.remove_node(node)
         node.destroy_node()
 
 
@@ -98,11 +98,12 @@ def nodes(ros_context, executor):
 def make_node(ros_context, executor, nodes):
     from rclpy.parameter import Parameter
 
-    def make(cls, **params):
+    def make(cls, *, spinner=None, **params):
         overrides = [Parameter(k, value=v) for k, v in params.items()]
         node = cls(context=ros_context, parameter_overrides=overrides)
-        nodes.append(node)
-        executor.add_node(node)
+        spinner = spinner or executor
+        nodes.append((node, spinner))
+        spinner.add_node(node)
         return node
     return make
 
@@ -111,10 +112,11 @@ def make_node(ros_context, executor, nodes):
 def probe(ros_context, executor, nodes):
     Probe = _probe_class()
 
-    def make(name: str = 'probe'):
+    def make(name: str = 'probe', *, spinner=None):
         node = Probe(name, ros_context)
-        nodes.append(node)
-        executor.add_node(node)
+        spinner = spinner or executor
+        nodes.append((node, spinner))
+        spinner.add_node(node)
         return node
     return make
 

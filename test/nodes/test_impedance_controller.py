@@ -187,13 +187,17 @@ def test_bad_targets_are_rejected_and_counted(rig, spin):
     rig.state.publish(state_msg(3 * MS, q, qd))
     rig.pose.publish(pose_msg(3 * MS, (math.nan, 0.4)))
     rig.twist.publish(twist_msg(3 * MS, (0.0, -math.inf)))
-    spin(lambda: ctl.rejections.total == 2 and ctl.state is not None)
+    other_frame_pose, other_frame_twist = pose_msg(3 * MS, p), twist_msg(3 * MS, v)
+    other_frame_pose.header.frame_id = other_frame_twist.header.frame_id = 'world'
+    rig.pose.publish(other_frame_pose)
+    rig.twist.publish(other_frame_twist)
+    spin(lambda: ctl.rejections.total == 4 and ctl.state is not None)
     assert ctl.pose is None and ctl.twist is None and ctl.commands == 0
     rig.pose.publish(pose_msg(3 * MS, p))
     rig.twist.publish(twist_msg(3 * MS, v))
     spin(lambda: len(rig.commands) == 1)
     assert list(rig.commands[0].effort) == expected(q, qd, p, v).tau.tolist()
-    assert ctl.rejections.counts == {topics.TARGET_POSE: 1, topics.TARGET_TWIST: 1}
+    assert ctl.rejections.counts == {topics.TARGET_POSE: 2, topics.TARGET_TWIST: 2}
 
 
 def test_already_answered_stamps_are_rejected(rig, spin, spin_idle):

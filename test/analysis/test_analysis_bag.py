@@ -1,0 +1,189 @@
+"""Reading bags: values exactly as written, the vectorised decoder against the typestore,
+missing messages, configuration, bad paths."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+import synthetic
+from robot_2r import topics
+from robot_2r.analysis import cdr
+from robot_2r.analysis.bag import load_run
+from robot_2r.errors import Robot2RError
+
+STORE = get_typestore(Stores.ROS2_KILTED)
+
+
+def _assert_run_equals(run, rec):
+    assert run.n == rec.n
+    np.testing.assert_array_equal(run.stamp_ns, rec.stamps_ns)
+    for name in ('q', 'qd', 'effort_applied', 'p_target', 'v_target', 'tau_command', 'force',
+                 'terms', 'contact_force', 'contact_state', 'external_effort'):
+        want = getattr(rec, name)
+        got = getattr(run, name)
+        if want is None:
+            assert got is None, name
+        else:
+            np.testing.assert_array_equal(got, want, err_msg=name)
+
+
+@pytest.mark.parametrize('scenario', ['free', 'contact_wall'])
+@pytest.mark.parametrize('dirty', [False, True])
+def test_values_round_trip_exactly(tmp_path, sim_recordings, scenario, dirty):
+    rec = sim_recordings[scenario]
+    run = load_run(synthetic.write_bag(tmp_path / 'bag', rec, dirty=dirty))
+    _assert_run_equals(run, rec)
+    assert run.config_source == 'bag'
+    assert run.config['contact_emulator'] == rec.config['contact_emulator']
+    assert run.has_contact == (scenario != 'free')
+    step_topics = [t for t in run.topics if t != topics.CONTACT_MARKERS]
+    # Junk in the CDR padding and trailing bytes do not push the decoder off its fast path.
+    assert all(run.topics[t].decoded == 'vectorised' for t in step_topics)
+    assert all(run.topics[t].count == rec.n for t in step_topics)
+    assert all(run.topics[t].missing == 0 and run.topics[t].stamp_mismatch == 0
+               for t in step_topics)
+    np.testing.assert_array_equal(run.clock_ns, rec.stamps_ns)
+    if scenario != 'free':
+        assert run.topics[topics.CONTACT_MARKERS].count == 1
+
+
+def test_time_is_read_like_a_ros_stamp(tmp_path, sim_recordings):
+    rec = sim_recordings['free']
+    run = load_run(synthetic.write_bag(tmp_path / 'bag', rec))
+    expect = [ns // 10**9 + (ns % 10**9) * 1e-9 for ns in rec.stamps_ns.tolist()]
+    assert run.t.tolist() == expect
+    assert run.dt == 1e-3
+    assert run.duration == pytest.approx(0.6)
+
+
+def test_the_mcap_file_itself_is_accepted(tmp_path, sim_recordings):
+    bag = synthetic.write_bag(tmp_path / 'bag', sim_recordings['free'])
+    (mcap,) = bag.glob('*.mcap')
+    run = load_run(mcap)
+    assert run.n == sim_recordings['free'].n and run.config_source == 'bag'
+
+
+def test_missing_messages_are_nan_and_counted(tmp_path, sim_recordings):
+    rec = sim_recordings['contact_wall']
+    drop = {topics.EFFORT_COMMAND: [5, 6, 7], topics.CONTACT_WRENCH: [0], topics.CLOCK: [3]}
+    run = load_run(synthetic.write_bag(tmp_path / 'bag', rec, drop=drop))
+    assert run.topics[topics.EFFORT_COMMAND].missing == 3
+    assert run.topics[topics.CONTACT_WRENCH].missing == 1
+    assert run.topics[topics.CLOCK].missing == 1
+    assert np.isnan(run.tau_command[5:8]).all()
+    np.testing.assert_array_equal(run.tau_command[8:], rec.tau_command[8:])
+    assert np.isnan(run.contact_force[0]).all()
+
+
+def test_without_diagnostics_or_config(tmp_path, sim_recordings):
+    rec = sim_recordings['free']
+    run = load_run(synthetic.write_bag(tmp_path / 'bag', rec, with_config=False,
+                                       diagnostics=False))
+    assert run.config_source == 'defaults'
+    assert run.dt == 1e-3 and run.config['trajectory_generator']['ax'] == 0.3
+    assert run.force is None and run.terms is None and run.tau_i is None
+    assert topics.CONTROLLER_FORCE not in run.topics
+
+
+def _write_joint_states(path, rows):
+    """A bag of /joint_states only; rows = [(stamp_ns, names, position)]."""
+    T = STORE.types
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection(topics.JOINT_STATES, topics.TYPES[topics.JOINT_STATES],
+                                     typestore=STORE)
+        for ns, names, pos in rows:
+            msg = T['sensor_msgs/msg/JointState'](
+                header=T['std_msgs/msg/Header'](
+                    stamp=T['builtin_interfaces/msg/Time'](sec=ns // 10**9, nanosec=ns % 10**9),
+                    frame_id=''),
+                name=list(names), position=np.array(pos, dtype=float),
+                velocity=np.zeros(len(pos)), effort=np.zeros(len(pos)))
+            writer.write(conn, ns, STORE.serialize_cdr(msg, topics.TYPES[topics.JOINT_STATES]))
+    return path
+
+
+def test_joint_names_are_honoured_on_the_slow_path(tmp_path):
+    # Names in another order in some messages: the layout check fails, the typestore path
+    # takes over and puts every value under its joint's column.
+    rows = [(k * 10**6, ('joint1', 'joint2') if k % 2 == 0 else ('joint2', 'joint1'),
+             (0.1 * k, -0.1 * k) if k % 2 == 0 else (-0.1 * k, 0.1 * k)) for k in range(6)]
+    run = load_run(_write_joint_states(tmp_path / 'bag', rows))
+    assert run.topics[topics.JOINT_STATES].decoded == 'typestore'
+    np.testing.assert_allclose(run.q[:, 0], 0.1 * np.arange(6))
+    np.testing.assert_allclose(run.q[:, 1], -0.1 * np.arange(6))
+    assert run.config_source == 'defaults'
+    assert np.isnan(run.tau_command).all()   # no /effort_command in this bag
+
+
+def test_a_repeated_stamp_keeps_the_first_message(tmp_path):
+    names = ('joint1', 'joint2')
+    rows = [(0, names, (0, 0)), (10**6, names, (1, 1)), (10**6, names, (9, 9)),
+            (2 * 10**6, names, (2, 2))]
+    run = load_run(_write_joint_states(tmp_path / 'bag', rows))
+    assert run.n == 3 and run.topics[topics.JOINT_STATES].duplicates == 1
+    np.testing.assert_array_equal(run.q, [[0, 0], [1, 1], [2, 2]])
+
+
+CDR_CASES = {
+    'rosgraph_msgs/msg/Clock': lambda T, s: T['rosgraph_msgs/msg/Clock'](clock=s),
+    'sensor_msgs/msg/JointState': lambda T, s: T['sensor_msgs/msg/JointState'](
+        header=T['std_msgs/msg/Header'](stamp=s, frame_id='abc'), name=['a', 'bb', 'ccc'],
+        position=np.array([1.5, -2.5, 3.25]), velocity=np.zeros(0), effort=np.array([7.0])),
+    'geometry_msgs/msg/PoseStamped': lambda T, s: T['geometry_msgs/msg/PoseStamped'](
+        header=T['std_msgs/msg/Header'](stamp=s, frame_id='base'),
+        pose=T['geometry_msgs/msg/Pose'](position=T['geometry_msgs/msg/Point'](x=1.0, y=2.0, z=3.0),
+                                         orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.6, w=0.8))),
+    'geometry_msgs/msg/Vector3Stamped': lambda T, s: T['geometry_msgs/msg/Vector3Stamped'](
+        header=T['std_msgs/msg/Header'](stamp=s, frame_id='xy'),
+        vector=T['geometry_msgs/msg/Vector3'](x=-1.0, y=1e-300, z=np.pi)),
+}
+
+
+@pytest.mark.parametrize('msgtype', sorted(CDR_CASES))
+def test_vectorised_decoder_matches_the_typestore(msgtype):
+    T = STORE.types
+    raws = []
+    for k in range(5):
+        stamp = T['builtin_interfaces/msg/Time'](sec=k, nanosec=1000 * k + 1)
+        raws.append(bytes(STORE.serialize_cdr(CDR_CASES[msgtype](T, stamp), msgtype)))
+    out = cdr.decode_topic(raws, msgtype, STORE.deserialize_cdr)
+    assert out.fast
+    assert out.stamp_ns.tolist() == [k * 10**9 + 1000 * k + 1 for k in range(5)]
+    slow = cdr._slow(raws, msgtype, STORE.deserialize_cdr)
+    assert set(slow.blocks) == set(out.blocks)
+    for key in slow.blocks:
+        np.testing.assert_array_equal(out.blocks[key], slow.blocks[key])
+    assert out.strings == slow.strings
+
+
+def test_bad_paths_raise_one_line_errors(tmp_path):
+    with pytest.raises(Robot2RError, match='no such file'):
+        load_run(tmp_path / 'nope')
+    with pytest.raises(Robot2RError, match='no metadata.yaml'):
+        load_run(tmp_path)
+    text = tmp_path / 'notes.txt'
+    text.write_text('hello')
+    with pytest.raises(Robot2RError, match='not a rosbag2 bag'):
+        load_run(text)
+    broken = tmp_path / 'broken'
+    broken.mkdir()
+    (broken / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9}\n')
+    with pytest.raises(Robot2RError, match='cannot read bag') as info:
+        load_run(broken)
+    assert '\n' not in str(info.value)
+
+
+def test_a_bag_without_joint_states_is_rejected(tmp_path):
+    with Writer(tmp_path / 'bag', version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection(topics.CLOCK, topics.TYPES[topics.CLOCK], typestore=STORE)
+        T = STORE.types
+        writer.write(conn, 0, STORE.serialize_cdr(
+            T['rosgraph_msgs/msg/Clock'](clock=T['builtin_interfaces/msg/Time'](sec=0, nanosec=0)),
+            topics.TYPES[topics.CLOCK]))
+        writer.set_custom_data(topics.BAG_CONFIG_KEY, json.dumps({}))
+    with pytest.raises(Robot2RError, match='no /joint_states'):
+        load_run(tmp_path / 'bag')

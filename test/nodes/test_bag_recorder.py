@@ -1,0 +1,178 @@
+"""bag_recorder: raw messages to an mcap bag (metadata version 9) readable by rosbags, each
+timestamped with its header stamp; done when every per-step topic holds expected_steps."""
+from __future__ import annotations
+
+import json
+
+import pytest
+import yaml
+
+pytest.importorskip('rclpy')
+
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
+
+from robot_2r import topics  # noqa: E402
+from robot_2r.errors import Robot2RError  # noqa: E402
+from robot_2r.nodes._common import LATCHED_QOS  # noqa: E402
+from robot_2r.nodes.bag_recorder import BagRecorder, stamp_from_cdr, typestore  # noqa: E402
+
+NS = 1_000_000_000
+RECORDED = [topics.CLOCK, topics.JOINT_STATES, topics.TARGET_POSE, topics.CONTACT_MARKERS]
+# Stamps with non-zero seconds and nanoseconds, so both halves of the stamp are checked.
+STAMPS = [0, 1_000_000, 2_500_000_007, 3 * NS + 999_999_999]
+RUN_CONFIG = json.dumps({'plant': {'dt': 0.001}, 'note': 'node-level test'}, sort_keys=True)
+
+
+def set_stamp(stamp, ns):
+    stamp.sec, stamp.nanosec = divmod(ns, NS)
+
+
+def clock(ns):
+    msg = Clock()
+    set_stamp(msg.clock, ns)
+    return msg
+
+
+def state(ns, k):
+    msg = JointState()
+    set_stamp(msg.header.stamp, ns)
+    msg.name = ['joint1', 'joint2']
+    msg.position = [0.1 * k, -0.2 * k]
+    msg.velocity = [1.0 + k, 2.0]
+    msg.effort = [float(k), 0.5]
+    return msg
+
+
+def pose(ns, k):
+    msg = PoseStamped()
+    set_stamp(msg.header.stamp, ns)
+    msg.header.frame_id = 'base'
+    msg.pose.position.x, msg.pose.position.y = 0.3 + k, 0.5 - k
+    msg.pose.orientation.w = 1.0
+    return msg
+
+
+def read_bag(path):
+    out = {}
+    with AnyReader([path], default_typestore=typestore()) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        for conn, timestamp, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((timestamp, bytes(raw),
+                                                   reader.deserialize(raw, conn.msgtype)))
+    return types, out
+
+
+@pytest.fixture
+def marker_source(probe):
+    """A latched marker publisher that exists before the recorder (which joins late)."""
+    node = probe('marker_source')
+    pub = node.pub(topics.CONTACT_MARKERS, MarkerArray, LATCHED_QOS)
+    marker = Marker()
+    marker.header.frame_id = 'base'
+    marker.type = Marker.CUBE
+    marker.scale.x = marker.scale.y = marker.scale.z = 0.1
+    msg = MarkerArray(markers=[marker])
+    pub.publish(msg)
+    return msg
+
+
+def test_records_raw_messages_to_an_mcap_bag(tmp_path, marker_source, make_node, probe, matched,
+                                             spin, spin_idle):
+    bag = tmp_path / 'bag'
+    rec = make_node(BagRecorder, bag_path=str(bag), topics=RECORDED,
+                    expected_steps=len(STAMPS), run_config=RUN_CONFIG)
+    assert rec.step_topics == RECORDED[:3]
+    src = probe('source')
+    pubs = {topics.CLOCK: src.pub(topics.CLOCK, Clock),
+            topics.JOINT_STATES: src.pub(topics.JOINT_STATES, JointState),
+            topics.TARGET_POSE: src.pub(topics.TARGET_POSE, PoseStamped)}
+    matched(*pubs.values())
+    sent = {t: [] for t in RECORDED}
+    sent[topics.CONTACT_MARKERS].append(marker_source)
+
+    # Every clock and state first: two topics complete, one not, so not finished.
+    for k, ns in enumerate(STAMPS):
+        for topic, msg in ((topics.CLOCK, clock(ns)), (topics.JOINT_STATES, state(ns, k))):
+            pubs[topic].publish(msg)
+            sent[topic].append(msg)
+    spin(lambda: rec.counts[topics.CLOCK] == rec.counts[topics.JOINT_STATES] == len(STAMPS))
+    spin_idle(5)
+    assert not rec.finished
+    for k, ns in enumerate(STAMPS[:-1]):
+        msg = pose(ns, k)
+        pubs[topics.TARGET_POSE].publish(msg)
+        sent[topics.TARGET_POSE].append(msg)
+    spin(lambda: rec.counts[topics.TARGET_POSE] == len(STAMPS) - 1)
+    assert not rec.finished
+    msg = pose(STAMPS[-1], len(STAMPS) - 1)
+    pubs[topics.TARGET_POSE].publish(msg)
+    sent[topics.TARGET_POSE].append(msg)
+    spin(lambda: rec.finished, what='the recorder completes')
+    spin(lambda: rec.counts[topics.CONTACT_MARKERS] == 1, what='the latched marker')
+
+    assert not (bag / 'metadata.yaml').exists()       # written by close()
+    rec.close()
+    rec.close()                                        # safe twice
+    assert rec.failure is None
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['version'] == 9
+    assert meta['storage_identifier'] == 'mcap'
+    assert meta['custom_data'] == {topics.BAG_CONFIG_KEY: RUN_CONFIG}
+    assert meta['message_count'] == 3 * len(STAMPS) + 1
+    assert meta['files'] and all(f['path'].endswith('.mcap') for f in meta['files'])
+    assert {t['topic_metadata']['name']: t['message_count']
+            for t in meta['topics_with_message_count']} == rec.counts
+    assert rec.counts == {topics.CLOCK: 4, topics.JOINT_STATES: 4, topics.TARGET_POSE: 4,
+                          topics.CONTACT_MARKERS: 1}
+
+    types, got = read_bag(bag)
+    assert types == {t: topics.TYPES[t] for t in RECORDED}
+    for topic in RECORDED:
+        assert len(got[topic]) == len(sent[topic]) == rec.counts[topic], topic
+        for (timestamp, raw, decoded), msg in zip(got[topic], sent[topic]):
+            # The bytes as received (CDR padding aside, which serialisers fill as they like).
+            assert deserialize_message(raw, type(msg)) == msg, topic
+            if topic != topics.CONTACT_MARKERS:
+                stamp = decoded.clock if topic == topics.CLOCK else decoded.header.stamp
+                assert timestamp == stamp.sec * NS + stamp.nanosec == stamp_from_cdr(raw)
+    assert [t for t, _, _ in got[topics.CLOCK]] == STAMPS
+    assert [t for t, _, _ in got[topics.TARGET_POSE]] == STAMPS
+    # The latched marker has no stamp: it is filed at the latest clock seen (or 0).
+    assert got[topics.CONTACT_MARKERS][0][0] in [0] + STAMPS
+
+
+def test_default_topics_are_every_suite_topic(tmp_path, make_node):
+    rec = make_node(BagRecorder, bag_path=str(tmp_path / 'bag'))
+    assert rec.topics == list(topics.TYPES)
+    assert topics.CONTACT_MARKERS not in rec.step_topics
+    assert rec.expected == 0 and not rec.finished
+    for topic in topics.TYPES:
+        assert any(info.node_name == 'bag_recorder'
+                   for info in rec.get_subscriptions_info_by_topic(topic)), topic
+    rec.close()
+    meta = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())
+    assert meta['rosbag2_bagfile_information']['message_count'] == 0
+    assert meta['rosbag2_bagfile_information']['custom_data'] in (None, {})
+
+
+def test_bag_path_that_exists_is_refused(tmp_path, ros_context):
+    from rclpy.parameter import Parameter
+    (tmp_path / 'bag').mkdir()
+    with pytest.raises(Robot2RError, match='exists'):
+        BagRecorder(context=ros_context,
+                    parameter_overrides=[Parameter('bag_path', value=str(tmp_path / 'bag'))])
+    assert list((tmp_path / 'bag').iterdir()) == []
+
+
+def test_unknown_topic_is_refused(tmp_path, ros_context):
+    from rclpy.parameter import Parameter
+    with pytest.raises(Robot2RError, match='unknown topic'):
+        BagRecorder(context=ros_context, parameter_overrides=[
+            Parameter('bag_path', value=str(tmp_path / 'bag')),
+            Parameter('topics', value=['/clock', '/no_such_topic'])])
+    assert not (tmp_path / 'bag').exists()
