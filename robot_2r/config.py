@@ -163,33 +163,71 @@ def scenario_path(name_or_file: str) -> Path:
     path = Path(name_or_file)
     if path.suffix in ('.yaml', '.yml') or os.sep in name_or_file:
         if not path.is_file():
-            raise Robot2RError(f'scenario: no such file {name_or_file!r}')
+            raise Robot2RError(f'--scenario: no such file {name_or_file!r}')
         return path
     path = config_dir() / f'{name_or_file}.yaml'
     if not path.is_file():
-        raise Robot2RError(f'scenario: unknown scenario {name_or_file!r} '
+        raise Robot2RError(f'--scenario: unknown scenario {name_or_file!r} '
                            f'(known: {", ".join(scenarios())})')
     return path
 
 
-def read_params_file(path: Path) -> Config:
-    """Read a ROS 2 parameter file into {node: {param: value}}, checking its layout."""
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader with two fixes for parameter files: ``1e-3`` is a number (as in
+    YAML 1.2 and the ROS parameter parser; YAML 1.1 reads it as a string), and a key given
+    twice in one mapping is an error instead of silently keeping the last value."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f'duplicate key {key!r} (line {key_node.start_mark.line + 1})',
+                    key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_FLOAT_1_2 = __import__('re').compile(
+    r'^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$')
+_Loader.add_implicit_resolver('tag:yaml.org,2002:float', _FLOAT_1_2, list('-+0123456789'))
+
+
+def _yaml_problem(err: yaml.YAMLError) -> str:
+    """A YAML error as one line: what is wrong and where."""
+    mark = getattr(err, 'problem_mark', None)
+    problem = getattr(err, 'problem', None) or str(err).splitlines()[0]
+    where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark is not None else ''
+    return f'{problem}{where}'
+
+
+def read_params_file(path: Path, field: str | None = None) -> Config:
+    """Read a ROS 2 parameter file into {node: {param: value}}, checking its layout.
+    Errors start with ``field`` (default: the file's path)."""
+    label = field or str(path)
     try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
+        data = yaml.load(Path(path).read_text(), Loader=_Loader) or {}
     except OSError as err:
-        raise Robot2RError(f'{path}: cannot read: {err.strerror}') from err
+        raise Robot2RError(f'{label}: cannot read {str(path)!r}: {err.strerror}') from err
+    except UnicodeDecodeError as err:
+        raise Robot2RError(f'{label}: {str(path)!r} is not a text file ({err.reason})') from err
     except yaml.YAMLError as err:
-        raise Robot2RError(f'{path}: not valid YAML: {str(err).splitlines()[0]}') from err
+        raise Robot2RError(f'{label}: {str(path)!r} is not valid YAML: {_yaml_problem(err)}') from err
     if not isinstance(data, dict):
-        raise Robot2RError(f'{path}: expected "node_name: ros__parameters: ..." mappings')
+        raise Robot2RError(f'{label}: expected "node_name: ros__parameters: ..." mappings '
+                           f'in {str(path)!r}, got a {type(data).__name__}')
     out: Config = {}
     for node, section in data.items():
         node_name = str(node).lstrip('/') if node != SHARED else SHARED
         if node_name not in SCHEMA:
-            raise Robot2RError(f'{path}: unknown node {node!r} (known: {", ".join(SCHEMA)})')
+            raise Robot2RError(f'{label}: unknown node section {node!r} (known: {", ".join(SCHEMA)})')
         if not isinstance(section, dict) or set(section) != {'ros__parameters'} \
                 or not isinstance(section['ros__parameters'], dict):
-            raise Robot2RError(f'{path}: {node}: expected a single "ros__parameters:" mapping')
+            raise Robot2RError(f'{label}: {node}: expected a single "ros__parameters:" mapping')
+        if node_name in out:
+            raise Robot2RError(f'{label}: node section {node!r} given twice')
         out[node_name] = dict(section['ros__parameters'])
     return out
 
@@ -257,7 +295,7 @@ def validate(config: Config) -> Config:
         shared_names = {s.name for s in SHARED_SPECS}
         clean[node] = {}
         for name, value in values.items():
-            if name not in specs:
+            if not isinstance(name, str) or name not in specs:
                 hint = ' (it belongs under /**)' if name in shared_names and node != SHARED else ''
                 raise Robot2RError(f'{node}.{name}: unknown parameter{hint}')
             clean[node][name] = _coerce(node, specs[name], value)
@@ -296,8 +334,20 @@ def _check_cross_fields(cfg: Config) -> None:
             f'outside the reachable annulus {inner:.3f}..{outer:.3f} m of l1, l2')
     if any(v <= 0.0 for v in cfg['plant']['torque_limit']):
         raise Robot2RError('plant.torque_limit: each limit must be positive')
+    plant = cfg['plant']
+    steps = round(plant['duration'] * 1e9) // step_ns(cfg[SHARED]['dt'])
+    if plant['duration'] > 0 and steps < 1:
+        raise Robot2RError(f'plant.duration: {plant["duration"]!r} s is shorter than one step '
+                           f'(/**.dt = {cfg[SHARED]["dt"]!r} s)')
+    # expect_nodes is not checked against the suite's names: a user's own node (a different
+    # controller, a test peer) may take part in the handshake.
+    from robot_2r import topics
+    for topic in cfg['bag_recorder']['topics']:
+        if topic not in topics.TYPES:
+            raise Robot2RError(f'bag_recorder.topics: unknown topic {topic!r} '
+                               f'(known: {", ".join(topics.TYPES)})')
     contact = cfg['contact_emulator']
-    if cfg['plant']['use_contact']:
+    if plant['use_contact']:
         contact_shape(contact)
 
 
@@ -306,11 +356,11 @@ def load(*, scenario: str | None = None, params_files: tuple[str, ...] | list[st
     """Resolve and validate a run's configuration (see the module docstring)."""
     layers = [read_params_file(config_dir() / 'robot_2r.yaml')]
     if scenario:
-        layers.append(read_params_file(scenario_path(scenario)))
+        layers.append(read_params_file(scenario_path(scenario), '--scenario'))
     for path in params_files:
         if not Path(path).is_file():
-            raise Robot2RError(f'params-file: no such file {path!r}')
-        layers.append(read_params_file(Path(path)))
+            raise Robot2RError(f'--params-file: no such file {str(path)!r}')
+        layers.append(read_params_file(Path(path), '--params-file'))
     if overrides:
         layers.append(overrides)
     return validate(merge(defaults(), *layers))

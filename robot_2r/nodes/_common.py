@@ -154,8 +154,9 @@ def run(node_factory: Callable[..., Node], argv: list[str] | None = None) -> int
     stop = {'signal': None}
 
     def on_signal(signum, _frame):
+        # Only note it: the loop below stops between callbacks. (Shutting the context down
+        # here, inside whatever callback was running, made its next publish raise.)
         stop['signal'] = signum
-        context.try_shutdown()
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
@@ -173,8 +174,11 @@ def run(node_factory: Callable[..., Node], argv: list[str] | None = None) -> int
     # stay alive until every reader holds every message; robot-2r-sim stops it then.
     linger = getattr(node, 'LINGER', False)
     try:
-        while context.ok() and (linger or not getattr(node, 'finished', False)):
+        while context.ok() and stop['signal'] is None and (linger or not getattr(node, 'finished', False)):
             executor.spin_once(timeout_sec=0.1)
+        drain = getattr(node, 'drain', None)
+        if stop['signal'] is not None and drain is not None:
+            drain(executor)  # the recorder takes what the middleware already holds for it
     except (ExternalShutdownException, KeyboardInterrupt):
         pass  # SIGINT / SIGTERM: stop cleanly below
     except Robot2RError as err:
@@ -196,3 +200,22 @@ def run(node_factory: Callable[..., Node], argv: list[str] | None = None) -> int
         node.destroy_node()
         rclpy.try_shutdown(context=context)
     return code
+
+
+def share_time_source(nodes: list[Node]) -> None:
+    """Let one /clock subscription drive the ROS clock of every node in this process.
+
+    Each node with use_sim_time keeps its own /clock subscription; composed in one process
+    that is one extra delivery and Python callback per node per step for the same number.
+    The first node's time source keeps its subscription and the others' clocks are attached
+    to it; every node still runs with use_sim_time true and follows /clock.
+    """
+    shared = getattr(nodes[0], '_time_source', None)
+    if shared is None or not shared.ros_time_is_active:
+        return
+    for node in nodes[1:]:
+        own = getattr(node, '_time_source', None)
+        if own is None or not own.ros_time_is_active:
+            continue
+        own.detach_node()
+        shared.attach_clock(node.get_clock())

@@ -1,15 +1,14 @@
 """bag_recorder: records every topic of the suite, raw, to a rosbag2 bag (storage mcap,
 metadata version 9) with ``rosbags``; each message is timestamped with its simulation
 time, read from the header stamp inside the CDR bytes it received (so nothing is
-re-serialised). A writer thread keeps disk work off the lockstep's critical path; the bag is
-closed, metadata and all, when the node stops for any reason it can see (done, SIGINT,
-SIGTERM, an error)."""
+re-serialised). Messages are written in the callback that takes them: about 6 us each into
+the MCAP chunk buffer. A writer thread was tried and measured slower by far (the GIL
+hand-off on every message cost ~100 us). The bag is closed, metadata and all, when the node
+stops for any reason it can see (done, SIGINT, SIGTERM, an error)."""
 from __future__ import annotations
 
 import json
-import queue
 import struct
-import threading
 import time
 from pathlib import Path
 
@@ -73,13 +72,11 @@ class BagRecorder(Node):
         self.counts = {t: 0 for t in self.topics}
         self.last_clock_ns = -1
         self.finished = False
+        self.on_finished: list = []  # called once when every step topic is complete
         self.failure = None
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._closed = False
         connections = {t: self._writer.add_connection(t, topics.TYPES[t], typestore=store)
                        for t in self.topics}
-        self._thread = threading.Thread(target=self._drain, name='bag-writer', daemon=True)
-        self._thread.start()
         for topic in self.topics:
             qos = LATCHED_QOS if topic in topics.LATCHED_TOPICS else DATA_QOS
             self.create_subscription(_msg_class(topics.TYPES[topic]), topic,
@@ -87,7 +84,7 @@ class BagRecorder(Node):
         self.ready = ReadyReporter(self, [], self.step_topics)
 
     def _callback(self, topic: str, connection):
-        counts, put = self.counts, self._queue.put
+        counts, write = self.counts, self._write
         has_stamp = topic not in topics.LATCHED_TOPICS
         is_clock = topic == topics.CLOCK
         check = self.expected > 0
@@ -101,34 +98,46 @@ class BagRecorder(Node):
                     self.last_clock_ns = ns
             else:
                 ns = max(self.last_clock_ns, 0)
-            put((connection, ns, data))
+            write(connection, ns, data)
             counts[topic] += 1
-            if check and counts[topic] >= self.expected and self.complete():
+            if check and not self.finished and counts[topic] >= self.expected and self.complete():
                 self.finished = True
+                for callback in self.on_finished:
+                    callback()
         return on_message
 
     def complete(self) -> bool:
         return all(self.counts[t] >= self.expected for t in self.step_topics)
 
-    def _drain(self) -> None:
-        write = self._writer.write
-        get = self._queue.get
-        while True:
-            item = get()
-            if item is None:
+    def _write(self, connection, ns: int, data: bytes) -> None:
+        try:
+            self._writer.write(connection, ns, data)
+        except Exception as err:  # a full disk, say: stop the run, keep what is written
+            self.failure = self.failure or f'writing the bag failed: {err}'
+            self.finished = True
+            for callback in self.on_finished:
+                callback()
+
+    def drain(self, executor, quiet_for: float = 0.2, limit: float = 3.0) -> None:
+        """On a stop signal: keep taking messages until none came for ``quiet_for`` s (at
+        most ``limit`` s), so what the middleware already delivered reaches the bag.
+        robot-2r-sim stops the recorder last, once every publisher has exited."""
+        deadline = time.monotonic() + limit
+        last, since = -1, time.monotonic()
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+            total = sum(self.counts.values())
+            now = time.monotonic()
+            if total != last:
+                last, since = total, now
+            elif now - since > quiet_for:
                 return
-            try:
-                write(*item)
-            except Exception as err:  # keep draining so close() cannot hang; report once
-                self.failure = self.failure or f'writing the bag failed: {err}'
 
     def close(self) -> None:
         """Write what is queued and close the bag with its metadata. Safe to call twice."""
         if self._closed:
             return
         self._closed = True
-        self._queue.put(None)
-        self._thread.join()
         self._writer.close()
         self.get_logger().info(f'bag closed: {self.path} ({json.dumps(self.counts)})')
 

@@ -65,24 +65,21 @@ class ContactEmulator(Node):
         self.rejections = Rejections(self)
         self.last_ns = -1
         self.contact_steps = 0
-        self._wrench = conv.new_wrench()
-        self._state = conv.new_vector3()
         self.pub_wrench = self.create_publisher(WrenchStamped, topics.CONTACT_WRENCH, DATA_QOS)
         self.pub_state = self.create_publisher(Vector3Stamped, topics.CONTACT_STATE, DATA_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, topics.CONTACT_MARKERS, LATCHED_QOS)
         self.pub_markers.publish(MarkerArray(markers=[object_marker(self.shape)]))
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS)
+        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
         self.ready = ReadyReporter(self, [self.pub_wrench, self.pub_state], [topics.JOINT_STATES])
 
-    def on_state(self, msg: JointState) -> None:
-        ns = conv.stamp_ns(msg.header.stamp)
-        if ns <= self.last_ns:
-            self.rejections.reject(topics.JOINT_STATES, f'stamp {ns} ns not after {self.last_ns} ns')
-            return
+    def on_state(self, data: bytes) -> None:
         try:
-            q, qd = conv.read_joint_state(msg)
+            ns, q, qd = conv.read_joint_state_raw(data)
         except Robot2RError as err:
             self.rejections.reject(topics.JOINT_STATES, str(err))
+            return
+        if ns <= self.last_ns:
+            self.rejections.reject(topics.JOINT_STATES, f'stamp {ns} ns not after {self.last_ns} ns')
             return
         if self.last_ns < 0:
             self.ready.stop()
@@ -92,9 +89,9 @@ class ContactEmulator(Node):
                                self.contact_params, mobility=end_effector_mobility(q, self.arm),
                                dt=self.dt)
         self.contact_steps += result.in_contact
-        self.pub_wrench.publish(conv.wrench(self._wrench, ns, result.force))
-        self.pub_state.publish(conv.contact_state(self._state, ns, result.penetration,
-                                                  result.distance, result.in_contact))
+        self.pub_wrench.publish(conv.encode_wrench(ns, result.force))
+        self.pub_state.publish(conv.encode_contact_state(ns, result.penetration, result.distance,
+                                                         result.in_contact))
 
 
 def main(argv=None) -> int:

@@ -33,62 +33,49 @@ class ImpedanceController(Node):
         self.pose = None      # (ns, p~)
         self.twist = None     # (ns, v~)
         self.commands = 0
-        self._cmd = conv.new_joint_state()
         self.pub_cmd = self.create_publisher(JointState, topics.EFFORT_COMMAND, DATA_QOS)
         pubs = [self.pub_cmd]
         self.pub_force = self.pub_terms = None
         if p['publish_diagnostics']:
-            self._force = conv.new_wrench()
-            self._terms = conv.new_torque_terms()
             self.pub_force = self.create_publisher(WrenchStamped, topics.CONTROLLER_FORCE, DATA_QOS)
             self.pub_terms = self.create_publisher(JointState, topics.CONTROLLER_TERMS, DATA_QOS)
             pubs += [self.pub_force, self.pub_terms]
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS)
-        self.create_subscription(PoseStamped, topics.TARGET_POSE, self.on_pose, DATA_QOS)
-        self.create_subscription(TwistStamped, topics.TARGET_TWIST, self.on_twist, DATA_QOS)
+        # Hot-path topics travel as raw CDR (see conversions): decoded and checked here.
+        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
+        self.create_subscription(PoseStamped, topics.TARGET_POSE, self.on_pose, DATA_QOS, raw=True)
+        self.create_subscription(TwistStamped, topics.TARGET_TWIST, self.on_twist, DATA_QOS, raw=True)
         self.ready = ReadyReporter(self, pubs, [topics.JOINT_STATES, topics.TARGET_POSE,
                                                 topics.TARGET_TWIST])
 
-    def _fresh(self, topic: str, msg) -> int | None:
-        ns = conv.stamp_ns(msg.header.stamp)
+    def _read(self, topic: str, read, data: bytes):
+        """Decode and check a message; None (counted) if malformed or already answered."""
+        try:
+            ns, *values = read(data)
+        except Robot2RError as err:
+            self.rejections.reject(topic, str(err))
+            return None
         if ns <= self.answered_ns:
             self.rejections.reject(topic, f'stamp {ns} ns already answered')
             return None
-        return ns
+        return (ns, *values)
 
-    def on_state(self, msg: JointState) -> None:
-        ns = self._fresh(topics.JOINT_STATES, msg)
-        if ns is None:
-            return
-        try:
-            q, qd = conv.read_joint_state(msg)
-        except Robot2RError as err:
-            self.rejections.reject(topics.JOINT_STATES, str(err))
-            return
-        self.state = (ns, q, qd)
-        self.try_answer()
+    def on_state(self, data: bytes) -> None:
+        state = self._read(topics.JOINT_STATES, conv.read_joint_state_raw, data)
+        if state is not None:
+            self.state = state
+            self.try_answer()
 
-    def on_pose(self, msg: PoseStamped) -> None:
-        ns = self._fresh(topics.TARGET_POSE, msg)
-        if ns is None:
-            return
-        try:
-            self.pose = (ns, conv.read_point(msg))
-        except Robot2RError as err:
-            self.rejections.reject(topics.TARGET_POSE, str(err))
-            return
-        self.try_answer()
+    def on_pose(self, data: bytes) -> None:
+        pose = self._read(topics.TARGET_POSE, conv.read_point_raw, data)
+        if pose is not None:
+            self.pose = pose
+            self.try_answer()
 
-    def on_twist(self, msg: TwistStamped) -> None:
-        ns = self._fresh(topics.TARGET_TWIST, msg)
-        if ns is None:
-            return
-        try:
-            self.twist = (ns, conv.read_velocity(msg))
-        except Robot2RError as err:
-            self.rejections.reject(topics.TARGET_TWIST, str(err))
-            return
-        self.try_answer()
+    def on_twist(self, data: bytes) -> None:
+        twist = self._read(topics.TARGET_TWIST, conv.read_velocity_raw, data)
+        if twist is not None:
+            self.twist = twist
+            self.try_answer()
 
     def try_answer(self) -> None:
         if self.state is None or self.pose is None or self.twist is None:
@@ -103,11 +90,11 @@ class ImpedanceController(Node):
         self.answered_ns = ns
         self.state = self.pose = self.twist = None
         self.commands += 1
-        self.pub_cmd.publish(conv.effort(self._cmd, ns, terms.tau))
+        self.pub_cmd.publish(conv.EFFORT.encode_effort(ns, terms.tau))
         if self.pub_force is not None:
-            self.pub_force.publish(conv.wrench(self._force, ns, terms.force))
-            self.pub_terms.publish(conv.torque_terms(self._terms, ns, terms.tau_g, terms.tau_f,
-                                                     terms.tau_i))
+            self.pub_force.publish(conv.encode_wrench(ns, terms.force))
+            self.pub_terms.publish(conv.TORQUE_TERMS.encode_effort(
+                ns, (*terms.tau_g, *terms.tau_f, *terms.tau_i)))
 
 
 def main(argv=None) -> int:

@@ -67,6 +67,7 @@ class Plant(Node):
         self.watchdog_steps = 0
         self.watchdog_active = False
         self.finished = False
+        self.on_finished: list = []  # called once when stepping stops (an in-process host waits on it)
         self.failure: str | None = None
         self.started = False
         self.rejections = Rejections(self)
@@ -76,16 +77,15 @@ class Plant(Node):
         self._last_command_wall = None
         self._started_wall = self._finished_wall = None
 
-        self._clock_msg = Clock()
-        self._state_msg = conv.new_joint_state()
-        self._ext_msg = conv.new_joint_state()
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, DATA_QOS)
         self.pub_state = self.create_publisher(JointState, topics.JOINT_STATES, DATA_QOS)
         self.pub_ext = (self.create_publisher(JointState, topics.EXTERNAL_EFFORT, DATA_QOS)
                         if self.use_contact else None)
-        self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_command, DATA_QOS)
+        # Hot-path topics travel as raw CDR (see conversions): decoded and checked here.
+        self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_command, DATA_QOS, raw=True)
         if self.use_contact:
-            self.create_subscription(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench, DATA_QOS)
+            self.create_subscription(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench, DATA_QOS,
+                                     raw=True)
         self.create_subscription(String, READY_TOPIC, self.on_ready, READY_QOS)
         self._start_deadline = time.monotonic() + p['start_timeout']
         self._poll = self.create_timer(0.01, self.poll, clock=self._steady)
@@ -149,6 +149,8 @@ class Plant(Node):
             return
         self.finished = True
         self._finished_wall = time.monotonic()
+        for callback in self.on_finished:
+            callback()
         if self.params['summary_path']:
             tmp = self.params['summary_path'] + '.tmp'
             with open(tmp, 'w') as f:
@@ -172,16 +174,15 @@ class Plant(Node):
 
     def publish_state(self) -> None:
         ns = self.stamp_ns
-        self.pub_clock.publish(conv.clock(self._clock_msg, ns))
-        self.pub_state.publish(conv.joint_state(self._state_msg, ns, self.q, self.qd, self.applied))
+        self.pub_clock.publish(conv.encode_clock(ns))
+        self.pub_state.publish(conv.JOINT_STATE.encode(ns, self.q, self.qd, self.applied))
         if self.pub_ext is not None:
-            self.pub_ext.publish(conv.effort(self._ext_msg, ns, self.applied_ext))
+            self.pub_ext.publish(conv.EFFORT.encode_effort(ns, self.applied_ext))
 
-    def _accept(self, topic: str, stamp, slot_full: bool) -> bool:
+    def _accept(self, topic: str, ns: int, slot_full: bool) -> bool:
         if not self.started:  # it answers no state of ours: t_0 is not even published yet
             self.rejections.reject(topic, 'received before the first step')
             return False
-        ns = conv.stamp_ns(stamp)
         if self.rtf == 0.0 and ns != self.stamp_ns:
             when = 'past' if ns < self.stamp_ns else 'future'
             self.rejections.reject(topic, f'stamp {ns} ns from the {when}, awaiting {self.stamp_ns} ns')
@@ -191,26 +192,32 @@ class Plant(Node):
             return False
         return True
 
-    def on_command(self, msg: JointState) -> None:
-        if self.finished or not self._accept(topics.EFFORT_COMMAND, msg.header.stamp, self.command is not None):
+    def on_command(self, data: bytes) -> None:
+        if self.finished:
             return
         try:
-            self.command = np.array(conv.read_effort(msg))
+            ns, tau = conv.read_effort_raw(data)
         except Robot2RError as err:
             self.rejections.reject(topics.EFFORT_COMMAND, str(err))
             return
+        if not self._accept(topics.EFFORT_COMMAND, ns, self.command is not None):
+            return
+        self.command = np.array(tau)
         self._last_command_wall = time.monotonic()
         if self.rtf == 0.0:
             self.try_step()
 
-    def on_wrench(self, msg: WrenchStamped) -> None:
-        if self.finished or not self._accept(topics.CONTACT_WRENCH, msg.header.stamp, self.force is not None):
+    def on_wrench(self, data: bytes) -> None:
+        if self.finished:
             return
         try:
-            self.force = np.array(conv.read_force(msg))
+            ns, force = conv.read_force_raw(data)
         except Robot2RError as err:
             self.rejections.reject(topics.CONTACT_WRENCH, str(err))
             return
+        if not self._accept(topics.CONTACT_WRENCH, ns, self.force is not None):
+            return
+        self.force = np.array(force)
         if self.rtf == 0.0:
             self.try_step()
 

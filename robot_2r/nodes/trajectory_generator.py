@@ -9,6 +9,7 @@ from rosgraph_msgs.msg import Clock
 from robot_2r import config as cfg
 from robot_2r import conversions as conv
 from robot_2r import topics
+from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns
 from robot_2r.model.trajectory import target
 from robot_2r.nodes._common import DATA_QOS, ReadyReporter, Rejections, declare_parameters, run
@@ -25,15 +26,17 @@ class TrajectoryGenerator(Node):
         self.ellipse = cfg.ellipse(declare_parameters(self, NODE_NAME))
         self.rejections = Rejections(self)
         self.last_ns = -1
-        self._pose = conv.new_pose()
-        self._twist = conv.new_twist()
         self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_QOS)
-        self.create_subscription(Clock, topics.CLOCK, self.on_clock, DATA_QOS)
+        self.create_subscription(Clock, topics.CLOCK, self.on_clock, DATA_QOS, raw=True)
         self.ready = ReadyReporter(self, [self.pub_pose, self.pub_twist], [topics.CLOCK])
 
-    def on_clock(self, msg: Clock) -> None:
-        ns = conv.stamp_ns(msg.clock)
+    def on_clock(self, data: bytes) -> None:
+        try:
+            ns = conv.decode_clock(data)
+        except Robot2RError as err:
+            self.rejections.reject(topics.CLOCK, str(err))
+            return
         if ns <= self.last_ns:
             self.rejections.reject(topics.CLOCK, f'time {ns} ns not after {self.last_ns} ns')
             return
@@ -41,8 +44,8 @@ class TrajectoryGenerator(Node):
             self.ready.stop()
         self.last_ns = ns
         p, v = target(seconds_from_ns(ns), self.ellipse)
-        self.pub_pose.publish(conv.pose(self._pose, ns, p))
-        self.pub_twist.publish(conv.twist(self._twist, ns, v))
+        self.pub_pose.publish(conv.encode_pose(ns, p))
+        self.pub_twist.publish(conv.encode_twist(ns, v))
 
 
 def main(argv=None) -> int:

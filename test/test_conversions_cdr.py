@@ -1,0 +1,128 @@
+"""The raw CDR encoders and decoders of robot_2r.conversions against rclpy's own
+serialisation, both ways, at random values."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseStamped, TwistStamped, Vector3Stamped, WrenchStamped
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from robot_2r import conversions as conv
+from robot_2r.errors import Robot2RError
+from robot_2r.topics import TERM_NAMES
+
+rng = np.random.default_rng(7)
+STAMPS = [0, 1, 999_999_999, 1_000_000_000, 1_234_567_891, 2**31 * 1_000_000_000 - 1]
+
+
+def stamp_of(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+@pytest.mark.parametrize('ns', STAMPS)
+def test_joint_state_encodes_what_rclpy_reads(ns):
+    q, qd, tau = rng.normal(size=2), rng.normal(size=2), rng.normal(size=2) * 100
+    msg = deserialize_message(conv.JOINT_STATE.encode(ns, q, qd, tau), JointState)
+    assert stamp_of(msg) == ns and msg.header.frame_id == ''
+    assert list(msg.name) == ['joint1', 'joint2']
+    assert list(msg.position) == q.tolist() and list(msg.velocity) == qd.tolist()
+    assert list(msg.effort) == tau.tolist()
+
+
+def test_effort_only_and_torque_terms_encode_empty_state_arrays():
+    msg = deserialize_message(conv.EFFORT.encode_effort(5, (1.5, -2.5)), JointState)
+    assert list(msg.position) == [] and list(msg.velocity) == [] and list(msg.effort) == [1.5, -2.5]
+    values = rng.normal(size=6).tolist()
+    msg = deserialize_message(conv.TORQUE_TERMS.encode_effort(5, values), JointState)
+    assert list(msg.name) == list(TERM_NAMES) and list(msg.effort) == values
+
+
+@pytest.mark.parametrize('ns', STAMPS)
+def test_decoders_read_what_rclpy_writes(ns):
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+    msg.header.frame_id = 'some_frame_of_odd_length'
+    msg.name = ['joint1', 'joint2']
+    msg.position, msg.velocity, msg.effort = [0.25, -1.5], [3.0, 4.0], [5.0, 6.0]
+    assert conv.read_joint_state_raw(bytes(serialize_message(msg))) == (ns, (0.25, -1.5), (3.0, 4.0))
+    assert conv.read_effort_raw(bytes(serialize_message(msg))) == (ns, (5.0, 6.0))
+    pose = PoseStamped()
+    pose.header.stamp = msg.header.stamp
+    pose.header.frame_id = 'base'
+    pose.pose.position.x, pose.pose.position.y = 0.3, 0.5
+    assert conv.read_point_raw(bytes(serialize_message(pose))) == (ns, (0.3, 0.5))
+    twist = TwistStamped()
+    twist.header = pose.header
+    twist.twist.linear.x, twist.twist.linear.y = -0.1, 0.2
+    assert conv.read_velocity_raw(bytes(serialize_message(twist))) == (ns, (-0.1, 0.2))
+    wrench = WrenchStamped()
+    wrench.header = pose.header
+    wrench.wrench.force.x, wrench.wrench.force.y = 7.0, -8.0
+    assert conv.read_force_raw(bytes(serialize_message(wrench))) == (ns, (7.0, -8.0))
+    clock = Clock()
+    clock.clock = msg.header.stamp
+    assert conv.decode_clock(bytes(serialize_message(clock))) == ns
+
+
+@pytest.mark.parametrize('ns', STAMPS)
+def test_stamped_vectors_encode_what_rclpy_reads(ns):
+    p, v, f = rng.normal(size=2), rng.normal(size=2), rng.normal(size=2)
+    pose = deserialize_message(conv.encode_pose(ns, p), PoseStamped)
+    assert stamp_of(pose) == ns and pose.header.frame_id == 'base'
+    assert (pose.pose.position.x, pose.pose.position.y, pose.pose.position.z) == (p[0], p[1], 0.0)
+    assert (pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z,
+            pose.pose.orientation.w) == (0.0, 0.0, 0.0, 1.0)
+    twist = deserialize_message(conv.encode_twist(ns, v), TwistStamped)
+    assert (twist.twist.linear.x, twist.twist.linear.y, twist.twist.angular.z) == (v[0], v[1], 0.0)
+    wrench = deserialize_message(conv.encode_wrench(ns, f), WrenchStamped)
+    assert (wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.torque.z) == (f[0], f[1], 0.0)
+    state = deserialize_message(conv.encode_contact_state(ns, 0.01, -0.01, True), Vector3Stamped)
+    assert (state.vector.x, state.vector.y, state.vector.z) == (0.01, -0.01, 1.0)
+    assert deserialize_message(conv.encode_clock(ns), Clock).clock.nanosec == ns % 1_000_000_000
+
+
+def test_round_trips_through_our_own_codecs():
+    for ns in STAMPS:
+        q, qd = tuple(rng.normal(size=2)), tuple(rng.normal(size=2))
+        assert conv.read_joint_state_raw(conv.JOINT_STATE.encode(ns, q, qd, (0.0, 0.0))) == (ns, q, qd)
+        assert conv.read_point_raw(conv.encode_pose(ns, q)) == (ns, q)
+        assert conv.read_velocity_raw(conv.encode_twist(ns, q)) == (ns, q)
+        assert conv.read_force_raw(conv.encode_wrench(ns, q)) == (ns, q)
+        assert conv.decode_clock(conv.encode_clock(ns)) == ns
+
+
+def bad_joint_state(**fields) -> bytes:
+    msg = JointState()
+    msg.name = fields.get('name', ['joint1', 'joint2'])
+    msg.position = fields.get('position', [0.0, 0.0])
+    msg.velocity = fields.get('velocity', [0.0, 0.0])
+    msg.effort = fields.get('effort', [0.0, 0.0])
+    return bytes(serialize_message(msg))
+
+
+@pytest.mark.parametrize('data, reason', [
+    (bad_joint_state(effort=[math.nan, 0.0]), 'not finite'),
+    (bad_joint_state(effort=[math.inf, 0.0]), 'not finite'),
+    (bad_joint_state(effort=[1.0]), 'expected 2 values'),
+    (bad_joint_state(effort=[1.0, 2.0, 3.0]), 'expected 2 values'),
+    (bad_joint_state(name=['joint2', 'joint1']), 'joint names'),
+    (bad_joint_state(name=['joint1']), 'joint names'),
+    (bad_joint_state(name=[]), 'joint names'),
+    (bad_joint_state()[:-5], 'malformed'),
+    (b'\x00\x00\x00\x00' + bad_joint_state()[4:], 'not little-endian'),
+    (b'\x00\x01', 'not little-endian'),
+])
+def test_malformed_commands_are_refused_with_a_reason(data, reason):
+    with pytest.raises(Robot2RError, match=reason):
+        conv.read_effort_raw(data)
+
+
+def test_targets_in_another_frame_are_refused():
+    pose = PoseStamped()
+    pose.header.frame_id = 'world'
+    with pytest.raises(Robot2RError, match='frame'):
+        conv.read_point_raw(bytes(serialize_message(pose)))
