@@ -172,9 +172,10 @@ class Plant(Node):
     def stamp_ns(self) -> int:
         return self.k * self.settings.dt_ns
 
-    def publish_state(self) -> None:
+    def publish_state(self, *, clock: bool = True) -> None:
         ns = self.stamp_ns
-        self.pub_clock.publish(conv.encode_clock(ns))
+        if clock:
+            self.pub_clock.publish(conv.encode_clock(ns))
         self.pub_state.publish(conv.JOINT_STATE.encode(ns, self.q, self.qd, self.applied))
         if self.pub_ext is not None:
             self.pub_ext.publish(conv.EFFORT.encode_effort(ns, self.applied_ext))
@@ -229,6 +230,12 @@ class Plant(Node):
         self.force = None
 
     def advance(self, tau: np.ndarray, force: np.ndarray | None) -> None:
+        last = self.steps_total is not None and self.k + 1 >= self.steps_total
+        if not last:
+            # The target at t_k+1 does not depend on the state: announcing the time before
+            # integrating lets the trajectory generator (another process, perhaps) work
+            # while the plant does. /clock still precedes the state it belongs to.
+            self.pub_clock.publish(conv.encode_clock((self.k + 1) * self.settings.dt_ns))
         self.q, self.qd, self.applied, self.applied_ext, saturated = plant_step(
             self.q, self.qd, tau, force, self.settings)
         if saturated:
@@ -242,10 +249,10 @@ class Plant(Node):
             return
         self.k += 1
         self._last_progress = time.monotonic()
-        if self.steps_total is not None and self.k >= self.steps_total:
+        if last:
             self.finish()
             return
-        self.publish_state()
+        self.publish_state(clock=False)
 
     # --- free-running --------------------------------------------------------------------
     def free_step(self) -> None:
