@@ -2,7 +2,7 @@
 
 ``bag.load_run`` reads a bag into arrays, ``metrics.compute`` reports tracking error,
 contact and the power balance, ``figures`` draws Fig. 3.3c and friends, ``cli`` is
-``robot-2r-analyze``. Nothing here imports rclpy.
+``robot-2r-analyze``. Nothing here imports rclpy except replay.py (it publishes).
 """
 from robot_2r.analysis.bag import Run, TopicInfo, load_run
 

@@ -322,6 +322,8 @@ def load_run(path: str | Path) -> Run:
 
     decoded: dict[str, cdr.Decoded] = {}
     for topic, lst in raws.items():
+        if not lst:  # a topic that never got a message (say, no controller ran): nothing to place
+            continue
         try:
             decoded[topic] = cdr.decode_topic(lst, msgtypes[topic], deserialize)
         except Exception as err:  # noqa: BLE001 - any decoding failure is a bad bag
