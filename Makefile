@@ -20,5 +20,9 @@ test: $(VENV)/.installed
 bench: $(VENV)/.installed
 	$(PY) benchmarks/bench_graph.py
 
+# Not part of CI: a 10-minute simulated, recorded run with its memory watched (issue 7).
+soak: $(VENV)/.installed
+	$(PY) scripts/soak.py $(SOAK_ARGS)
+
 clean:
 	rm -rf $(VENV) $(OUT) build install log

@@ -22,7 +22,12 @@ plant:
     torque_limit: [1000.0, 1000.0]  # N m per joint; commands are saturated to it
     use_contact: false              # wait for /contact/wrench each step
     real_time_factor: 0.0           # 0: lockstep (default); > 0: free-running at that pace
-    watchdog_timeout: 0.05          # s of wall time; free-running only
+    watchdog_timeout: 0.05          # s of wall time without a fresh command; free-running only
+    watchdog_damping: 2.0           # N m s/rad; the watchdog holds gravity and brakes: tau = N(q) - c qd
+    expect_nodes: []                # nodes to wait for before the first step; []: those the run needs
+    start_timeout: 30.0             # s of wall time to wait for them
+    stall_timeout: 10.0             # s of wall time without an answer in lockstep before failing; 0: forever
+    summary_path: ''                # JSON run summary written on stop; '' none (robot-2r-sim sets it)
 
 trajectory_generator:
   ros__parameters:
@@ -58,3 +63,5 @@ bag_recorder:
     bag_path: ''                  # folder of the bag; '' picks bags/run-<time>
     storage: mcap
     expected_steps: 0             # stop once every step topic holds this many; 0: until stopped
+    topics: []                    # topics to record; []: the suite topics of the run
+    run_config: ''                # JSON of the run configuration for the bag metadata (robot-2r-sim sets it)

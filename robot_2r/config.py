@@ -183,7 +183,7 @@ class _Loader(yaml.SafeLoader):
             key = self.construct_object(key_node, deep=deep)
             if key in seen:
                 raise yaml.constructor.ConstructorError(
-                    None, None, f'duplicate key {key!r} (line {key_node.start_mark.line + 1})',
+                    None, None, f'duplicate key {key!r}',
                     key_node.start_mark)
             seen.add(key)
         return super().construct_mapping(node, deep=deep)
@@ -330,8 +330,8 @@ def _check_cross_fields(cfg: Config) -> None:
     r_min, r_max = Ellipse(**cfg['trajectory_generator']).radius_range()
     if r_max > outer or r_min < inner:
         raise Robot2RError(
-            f'trajectory_generator: the target ellipse spans radii {r_min:.3f}..{r_max:.3f} m, '
-            f'outside the reachable annulus {inner:.3f}..{outer:.3f} m of l1, l2')
+            f'trajectory_generator.ax/ay/bx/by: the target ellipse spans radii {r_min:.3f}..{r_max:.3f} m, '
+            f'outside the reachable annulus |l1 - l2| <= r <= l1 + l2 = {inner:.3f}..{outer:.3f} m')
     if any(v <= 0.0 for v in cfg['plant']['torque_limit']):
         raise Robot2RError('plant.torque_limit: each limit must be positive')
     plant = cfg['plant']

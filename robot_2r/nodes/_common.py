@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import signal
 import sys
+import time
 from typing import Any, Callable
 
 import rclpy
@@ -122,8 +123,14 @@ class ReadyReporter:
         # Re-sent on every tick, not only on change: a latched sample alone was seen to miss
         # a late-joining reader in the same process now and then.
         counts = {p.topic_name: p.get_subscription_count() for p in self._publishers}
+        # The reader side too: how many writers each of its subscriptions has matched. A
+        # volatile reader that matches a writer only after the writer's first sample never
+        # gets that sample (seen as a stall at t = 0 in --mode processes now and then).
+        heard = {s.topic_name: s.get_publisher_count() for s in self._node.subscriptions
+                 if s.topic_name in self._subscribes}
         self._pub.publish(String(data=json.dumps({
-            'node': self._node.get_name(), 'matched': counts, 'subscribes': self._subscribes})))
+            'node': self._node.get_name(), 'matched': counts, 'subscribes': self._subscribes,
+            'heard': heard})))
 
     def stop(self) -> None:
         if self._timer is not None:
@@ -193,6 +200,7 @@ def run(node_factory: Callable[..., Node], argv: list[str] | None = None) -> int
         if failure and code == 0:
             print(f'{node.get_name()}: error: {failure}', file=sys.stderr)
             code = 1
+        flush_publishers(node)
         close = getattr(node, 'close', None)
         if close is not None:
             close()
@@ -200,6 +208,23 @@ def run(node_factory: Callable[..., Node], argv: list[str] | None = None) -> int
         node.destroy_node()
         rclpy.try_shutdown(context=context)
     return code
+
+
+def flush_publishers(node: Node, limit: float = 2.0) -> None:
+    """Before a node's process exits: wait (at most ``limit`` s in all) until every reader
+    has acknowledged everything the node published. A sample a reader missed on the first
+    send (a full shared-memory queue, say) is re-sent only while its writer lives; without
+    this, a recorder lagging behind lost the last messages of a node that was stopped."""
+    from rclpy.duration import Duration
+    deadline = time.monotonic() + limit
+    for pub in list(node.publishers):
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return
+        try:
+            pub.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9)))
+        except Exception:  # best effort on the way out (a destroyed handle, say)
+            pass
 
 
 def share_time_source(nodes: list[Node]) -> None:

@@ -120,7 +120,21 @@ class Plant(Node):
             for topic, matched in self.reports[name]['matched'].items():
                 if matched < readers.get(topic, 0):
                     return False
-        return True
+        return self.readers_matched()
+
+    def readers_matched(self) -> bool:
+        """The reader side of the handshake: every expected node that reports it ('heard')
+        has matched, on each topic it reads, a writer of the plant's or of such a node, and
+        so have the plant's own subscriptions (a reader that matches a writer after its
+        first sample never gets that sample)."""
+        reporting = ['plant'] + [n for n in self.expect_nodes if 'heard' in self.reports[n]]
+        written = {t for n in reporting for t in topics.PUBLISHES.get(n, ())}
+        for name in reporting[1:]:
+            heard = self.reports[name]['heard']
+            if any(heard.get(t, 0) < 1 for t in self.reports[name]['subscribes'] if t in written):
+                return False
+        return all(sub.get_publisher_count() >= 1 for sub in self.subscriptions
+                   if sub.topic_name in written and sub.topic_name not in topics.PUBLISHES['plant'])
 
     def poll(self) -> None:
         now = time.monotonic()
