@@ -1,21 +1,52 @@
-"""The one figure robot-2r-sim prints after a run: RMS tracking error, from the bag."""
+"""The one figure robot-2r-sim prints after a run: RMS tracking error, from the bag.
+
+It streams the two topics it needs, so its memory does not grow with the run (the full
+analysis, robot-2r-analyze, holds every topic in arrays)."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
-
-import numpy as np
 
 from robot_2r.errors import Robot2RError
 
 
 def rms_tracking_error(bag: Path) -> float | None:
     """RMS over the run of |p~(t_k) - p(q_k)| (m), p recomputed from /joint_states with the
-    arm parameters the bag's own configuration holds."""
-    from robot_2r.analysis.bag import load_run
-    from robot_2r.analysis.metrics import tracking_error
-    run = load_run(Path(bag))
-    err = tracking_error(run)
-    err = err[np.isfinite(err)]
-    if err.size == 0:
-        return None
-    return float(np.sqrt(np.mean(err * err)))
+    arm parameters the bag's own configuration holds; states and targets paired by stamp."""
+    from rosbags.highlevel import AnyReader
+
+    from robot_2r import config as cfg
+    from robot_2r import conversions as conv
+    from robot_2r import topics
+    from robot_2r.analysis.bag import _config_from, _custom_data
+    from robot_2r.model.arm import forward_kinematics
+    path = Path(bag)
+    try:
+        with AnyReader([path]) as reader:
+            config, _source = _config_from(_custom_data(reader, path))
+            arm = cfg.arm_parameters(config[cfg.SHARED])
+            wanted = [c for c in reader.connections if c.topic in (topics.JOINT_STATES, topics.TARGET_POSE)]
+            pending_q: dict[int, tuple] = {}
+            pending_p: dict[int, tuple] = {}
+            total, count = 0.0, 0
+            for conn, _ns, raw in reader.messages(connections=wanted):
+                if conn.topic == topics.JOINT_STATES:
+                    ns, q, _qd = conv.read_joint_state_raw(bytes(raw))
+                    mine, other = pending_q, pending_p
+                    value = q
+                else:
+                    ns, value = conv.read_point_raw(bytes(raw))
+                    mine, other = pending_p, pending_q
+                if ns in other:
+                    partner = other.pop(ns)
+                    q, p_t = (value, partner) if mine is pending_q else (partner, value)
+                    p = forward_kinematics(q, arm)
+                    total += (p_t[0] - p[0]) ** 2 + (p_t[1] - p[1]) ** 2
+                    count += 1
+                else:
+                    mine[ns] = value
+    except Robot2RError:
+        raise
+    except Exception as err:
+        raise Robot2RError(f'{bag}: {err}') from err
+    return math.sqrt(total / count) if count else None

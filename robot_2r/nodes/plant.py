@@ -297,13 +297,7 @@ class Plant(Node):
                 'q': self.q.tolist(), 'qd': self.qd.tolist()}
 
     def close(self) -> None:
-        """Flush what the plant published so the recorder holds every message."""
-        for pub in (self.pub_clock, self.pub_state, self.pub_ext):
-            if pub is not None:
-                try:
-                    pub.wait_for_all_acked(timeout_sec=2.0)
-                except Exception:  # best effort on the way out; nothing left to do with it
-                    pass
+        """On the way out (its publishers are flushed by the node runner)."""
         if not self.finished:  # stopped early (a signal): still say how far it got
             self.finish()
 
