@@ -182,11 +182,19 @@ def external_torque(q: ArrayLike, f_ext: ArrayLike, params: ArmParameters) -> Ve
 
 def end_effector_mobility(q: ArrayLike, params: ArmParameters) -> Matrix:
     """J M^-1 J^T (1/kg): the acceleration of point C per newton applied at C, base frame."""
-    jac = jacobian(q, params)
-    m11, m12, m22 = _mass_entries(float(q[1]), params)
+    q1, q2 = _q(q)
+    q12 = q1 + q2
+    s1, c1, s12, c12 = math.sin(q1), math.cos(q1), math.sin(q12), math.cos(q12)
+    l1, l2 = params.l1, params.l2
+    j11, j12, j21, j22 = -l1 * s1 - l2 * s12, -l2 * s12, l1 * c1 + l2 * c12, l2 * c12
+    m11, m12, m22 = _mass_entries(q2, params)
     det = m11 * m22 - m12 * m12
-    m_inv = np.array(((m22, -m12), (-m12, m11))) / det
-    return jac @ m_inv @ jac.T
+    a11, a12, a22 = m22 / det, -m12 / det, m11 / det   # M^-1, symmetric
+    # rows of J M^-1
+    r11, r12 = j11 * a11 + j12 * a12, j11 * a12 + j12 * a22
+    r21, r22 = j21 * a11 + j22 * a12, j21 * a12 + j22 * a22
+    off = r11 * j21 + r12 * j22
+    return np.array(((r11 * j11 + r12 * j12, off), (off, r21 * j21 + r22 * j22)))
 
 
 def forward_dynamics(q: ArrayLike, qd: ArrayLike, tau: ArrayLike, params: ArmParameters,

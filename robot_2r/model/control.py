@@ -13,12 +13,13 @@ controller's own estimate of b (N m s/rad). F is the virtual spring-damper force
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from robot_2r.model.arm import ArmParameters, forward_kinematics, gravity_vector, jacobian
+from robot_2r.model.arm import ArmParameters, _gravity
 
 Vector = NDArray[np.float64]
 
@@ -44,6 +45,13 @@ class ImpedanceGains:
     D: Vector
     b_hat: Vector
 
+    def __post_init__(self) -> None:
+        # The same matrices as nested float tuples, for the scalar control law.
+        for name, rows in (('K', 'K_rows'), ('D', 'D_rows'), ('b_hat', 'b_rows')):
+            m = np.asarray(getattr(self, name), dtype=float).reshape(2, 2)
+            object.__setattr__(self, rows, ((float(m[0, 0]), float(m[0, 1])),
+                                            (float(m[1, 0]), float(m[1, 1]))))
+
     @classmethod
     def isotropic(cls, k: float = 600.0, d: float = 100.0, b_hat: float = 0.0) -> 'ImpedanceGains':
         eye = np.eye(2)
@@ -63,15 +71,27 @@ def impedance_control(q: ArrayLike, qd: ArrayLike, p_target: ArrayLike, v_target
     >>> np.round(terms.tau, 9).tolist()
     [255.69064, 123.92266]
     """
-    q = np.asarray(q, dtype=float)
-    qd = np.asarray(qd, dtype=float)
-    jac = jacobian(q, params)
-    p = forward_kinematics(q, params)
-    v = jac @ qd
-    force = gains.K @ (np.asarray(p_target, dtype=float) - p) \
-        + gains.D @ (np.asarray(v_target, dtype=float) - v)
-    tau_g = gravity_vector(q, params)
-    tau_f = gains.b_hat @ qd
-    tau_i = jac.T @ force
-    return ControlTerms(tau=tau_g + tau_f + tau_i, tau_g=tau_g, tau_f=tau_f, tau_i=tau_i,
-                        force=force, p=p, v=v)
+    # Scalar arithmetic: 2x2 numpy products cost more in overhead than the sums themselves,
+    # and the controller evaluates this every step.
+    q1, q2 = float(q[0]), float(q[1])
+    w1, w2 = float(qd[0]), float(qd[1])
+    q12 = q1 + q2
+    s1, c1, s12, c12 = math.sin(q1), math.cos(q1), math.sin(q12), math.cos(q12)
+    l1, l2 = params.l1, params.l2
+    j11, j12 = -l1 * s1 - l2 * s12, -l2 * s12
+    j21, j22 = l1 * c1 + l2 * c12, l2 * c12
+    px, py = l1 * c1 + l2 * c12, l1 * s1 + l2 * s12
+    vx, vy = j11 * w1 + j12 * w2, j21 * w1 + j22 * w2
+    ex, ey = float(p_target[0]) - px, float(p_target[1]) - py
+    dx, dy = float(v_target[0]) - vx, float(v_target[1]) - vy
+    (k11, k12), (k21, k22) = gains.K_rows
+    (d11, d12), (d21, d22) = gains.D_rows
+    (b11, b12), (b21, b22) = gains.b_rows
+    fx = k11 * ex + k12 * ey + d11 * dx + d12 * dy
+    fy = k21 * ex + k22 * ey + d21 * dx + d22 * dy
+    g1, g2 = _gravity(q1, q2, params)
+    f1, f2 = b11 * w1 + b12 * w2, b21 * w1 + b22 * w2
+    i1, i2 = j11 * fx + j21 * fy, j12 * fx + j22 * fy
+    return ControlTerms(tau=np.array((g1 + f1 + i1, g2 + f2 + i2)), tau_g=np.array((g1, g2)),
+                        tau_f=np.array((f1, f2)), tau_i=np.array((i1, i2)),
+                        force=np.array((fx, fy)), p=np.array((px, py)), v=np.array((vx, vy)))

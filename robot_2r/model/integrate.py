@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from robot_2r.model.arm import ArmParameters, forward_dynamics
+from robot_2r.model.arm import ArmParameters, _coriolis, _gravity, _mass_entries, _solve_2x2, forward_dynamics
 
 Vector = NDArray[np.float64]
 
@@ -35,23 +35,44 @@ def rk4_step(q: ArrayLike, qd: ArrayLike, tau: ArrayLike, dt: float, params: Arm
     >>> bool(np.allclose(q, 0.0, atol=1e-9) and np.allclose(qd, 0.0, atol=1e-9))
     True
     """
-    q = np.asarray(q, dtype=float)
-    qd = np.asarray(qd, dtype=float)
-    u = np.asarray(tau, dtype=float)
+    # Scalar arithmetic throughout: the plant calls this every step, and small numpy
+    # arrays cost more in overhead (~25 us a step) than the sums themselves.
+    q1, q2 = float(q[0]), float(q[1])
+    w1, w2 = float(qd[0]), float(qd[1])
+    u1, u2 = float(tau[0]), float(tau[1])
     if tau_ext is not None:
-        u = u + np.asarray(tau_ext, dtype=float)
-    bm = None if b is None else np.asarray(b, dtype=float)
+        u1 += float(tau_ext[0])
+        u2 += float(tau_ext[1])
+    if b is None:
+        b11 = b12 = b21 = b22 = 0.0
+    else:
+        (b11, b12), (b21, b22) = ((float(b[0][0]), float(b[0][1])), (float(b[1][0]), float(b[1][1])))
+    friction = b is not None and (b11 or b12 or b21 or b22)
     h = dt / substeps
     half = 0.5 * h
+    sixth = h / 6.0
+
+    def accel(a1: float, a2: float, v1: float, v2: float) -> tuple[float, float]:
+        t1, t2 = u1, u2
+        if friction:
+            t1 -= b11 * v1 + b12 * v2
+            t2 -= b21 * v1 + b22 * v2
+        c1, c2 = _coriolis(a2, v1, v2, params)
+        n1, n2 = _gravity(a1, a2, params)
+        m11, m12, m22 = _mass_entries(a2, params)
+        return _solve_2x2(m11, m12, m22, t1 - c1 - n1, t2 - c2 - n2)
+
     for _ in range(substeps):
-        k1v = plant_acceleration(q, qd, u, params, bm)
-        k1q = qd
-        k2q = qd + half * k1v
-        k2v = plant_acceleration(q + half * k1q, k2q, u, params, bm)
-        k3q = qd + half * k2v
-        k3v = plant_acceleration(q + half * k2q, k3q, u, params, bm)
-        k4q = qd + h * k3v
-        k4v = plant_acceleration(q + h * k3q, k4q, u, params, bm)
-        q = q + (h / 6.0) * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
-        qd = qd + (h / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        k1a1, k1a2 = accel(q1, q2, w1, w2)
+        k2w1, k2w2 = w1 + half * k1a1, w2 + half * k1a2
+        k2a1, k2a2 = accel(q1 + half * w1, q2 + half * w2, k2w1, k2w2)
+        k3w1, k3w2 = w1 + half * k2a1, w2 + half * k2a2
+        k3a1, k3a2 = accel(q1 + half * k2w1, q2 + half * k2w2, k3w1, k3w2)
+        k4w1, k4w2 = w1 + h * k3a1, w2 + h * k3a2
+        k4a1, k4a2 = accel(q1 + h * k3w1, q2 + h * k3w2, k4w1, k4w2)
+        q1 += sixth * (w1 + 2.0 * k2w1 + 2.0 * k3w1 + k4w1)
+        q2 += sixth * (w2 + 2.0 * k2w2 + 2.0 * k3w2 + k4w2)
+        w1 += sixth * (k1a1 + 2.0 * k2a1 + 2.0 * k3a1 + k4a1)
+        w2 += sixth * (k1a2 + 2.0 * k2a2 + 2.0 * k3a2 + k4a2)
+    q, qd = np.array((q1, q2)), np.array((w1, w2))
     return q, qd

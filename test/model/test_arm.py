@@ -600,3 +600,15 @@ def test_model_imports_nothing_of_ros():
     run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=60)
     assert run.returncode == 0, f'robot_2r.model imported {run.stdout.strip()} {run.stderr}'
+
+
+def test_end_effector_mobility_is_j_minv_jt_at_random_states():
+    from robot_2r.model.arm import end_effector_mobility
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        params = ArmParameters(m1=rng.uniform(0.5, 5), m2=rng.uniform(0.5, 5), l1=rng.uniform(0.1, 1),
+                               l2=rng.uniform(0.1, 1), I1=rng.uniform(0, 0.1), I2=rng.uniform(0, 0.1))
+        q = rng.uniform(-np.pi, np.pi, size=2)
+        jac = jacobian(q, params)
+        expected = jac @ np.linalg.inv(mass_matrix(q, params)) @ jac.T
+        np.testing.assert_allclose(end_effector_mobility(q, params), expected, rtol=1e-10, atol=1e-12)
