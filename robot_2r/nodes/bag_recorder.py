@@ -38,6 +38,17 @@ def stamp_from_cdr(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+def stamp_of_marker_array(data: bytes) -> int:
+    """Simulation time (ns) of a serialised MarkerArray: its first marker's header stamp
+    (after the uint32 marker count); 0 for an empty array. The object's markers carry the
+    time they describe, so the bag does not depend on when the latched sample arrived."""
+    (count,) = struct.unpack_from('<I' if data[1] & 1 else '>I', data, 4)
+    if count == 0:
+        return 0
+    sec, nanosec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 8)
+    return sec * 1_000_000_000 + nanosec
+
+
 def typestore():
     try:
         return get_typestore(Stores.ROS2_KILTED)
@@ -97,7 +108,7 @@ class BagRecorder(Node):
                         self.ready.stop()
                     self.last_clock_ns = ns
             else:
-                ns = max(self.last_clock_ns, 0)
+                ns = stamp_of_marker_array(data)
             write(connection, ns, data)
             counts[topic] += 1
             if check and not self.finished and counts[topic] >= self.expected and self.complete():
