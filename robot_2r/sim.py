@@ -254,7 +254,7 @@ def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quie
     from rclpy.task import Future
 
     from robot_2r.nodes import NODE_CLASSES
-    from robot_2r.nodes._common import make_executor, share_time_source
+    from robot_2r.nodes._common import lean_garbage_collection, make_executor, share_time_source
 
     os.environ.update({k: v for k, v in ros_environment(domain_id).items()
                        if k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION')})
@@ -302,10 +302,11 @@ def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quie
                 _progress(quiet, plant.k * plant.settings.dt, duration, time.monotonic() - wall0)
                 next_report[0] += PROGRESS_PERIOD
         supervisor = plant.create_timer(SIGNAL_POLL, supervise, clock=SteadyClock(clock_type=ClockType.STEADY_TIME))
-        while context.ok() and not done.done():
-            executor.spin_until_future_complete(done, timeout_sec=SIGNAL_POLL)
-            if stop_event is not None and stop_event.is_set():
-                break
+        with lean_garbage_collection():
+            while context.ok() and not done.done():
+                executor.spin_until_future_complete(done, timeout_sec=SIGNAL_POLL)
+                if stop_event is not None and stop_event.is_set():
+                    break
         plant.destroy_timer(supervisor)
         stopped = stop_event is not None and stop_event.is_set()
         if stopped:

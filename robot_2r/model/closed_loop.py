@@ -21,6 +21,8 @@ from robot_2r.model.simtime import seconds_from_ns
 from robot_2r.model.trajectory import Ellipse, target
 
 Vector = NDArray[np.float64]
+_ZERO2 = np.zeros(2)
+_ZERO2.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -40,13 +42,19 @@ class PlantSettings:
 
     @property
     def has_friction(self) -> bool:
-        return bool(np.any(self.friction != 0.0))
+        return self._has_friction
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'torque_limit', tuple(float(v) for v in self.torque_limit))
+        object.__setattr__(self, '_has_friction', bool(np.any(np.asarray(self.friction) != 0.0)))
 
 
 def saturate(tau: Vector, limit: Vector) -> tuple[Vector, bool]:
     """Clip each joint torque to +-limit (N m); also say whether any was clipped."""
-    clipped = np.clip(tau, -limit, limit)
-    return clipped, bool(np.any(clipped != tau))
+    t1, t2 = float(tau[0]), float(tau[1])
+    c1 = min(max(t1, -limit[0]), limit[0])
+    c2 = min(max(t2, -limit[1]), limit[1])
+    return np.array((c1, c2)), (c1 != t1 or c2 != t2)
 
 
 def plant_step(q: Vector, qd: Vector, tau_command: Vector, force: Vector | None,
@@ -57,9 +65,9 @@ def plant_step(q: Vector, qd: Vector, tau_command: Vector, force: Vector | None,
     external joint torque applied, J(q_k)^T F_k (N m, zero without a force), and whether
     the command was saturated.
     """
-    tau, saturated = saturate(np.asarray(tau_command, dtype=float), settings.torque_limit)
+    tau, saturated = saturate(tau_command, settings.torque_limit)
     if force is None:
-        tau_ext = np.zeros(2)
+        tau_ext = _ZERO2
         ext = None
     else:
         tau_ext = external_torque(q, force, settings.arm)

@@ -9,6 +9,8 @@ can be published into the void.
 """
 from __future__ import annotations
 
+import contextlib
+import gc
 import json
 import signal
 import sys
@@ -19,6 +21,7 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
+from rclpy.task import Future
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -180,9 +183,15 @@ def run(node_factory: Callable[..., Node], argv: list[str] | None = None) -> int
     # A node that lingers (the plant) keeps spinning after it has finished, so its writers
     # stay alive until every reader holds every message; robot-2r-sim stops it then.
     linger = getattr(node, 'LINGER', False)
+    # Spin in C++ until the node finishes (or every 0.1 s, to see a signal): returning to a
+    # Python loop after each callback costs a good part of a lockstep step.
+    finished = Future()
+    if not linger and hasattr(node, 'on_finished'):
+        node.on_finished.append(lambda: finished.done() or finished.set_result(True))
     try:
-        while context.ok() and stop['signal'] is None and (linger or not getattr(node, 'finished', False)):
-            executor.spin_once(timeout_sec=0.1)
+        with lean_garbage_collection():
+            while context.ok() and stop['signal'] is None and (linger or not getattr(node, 'finished', False)):
+                executor.spin_until_future_complete(finished, timeout_sec=0.1)
         drain = getattr(node, 'drain', None)
         if stop['signal'] is not None and drain is not None:
             drain(executor)  # the recorder takes what the middleware already holds for it
@@ -244,3 +253,22 @@ def share_time_source(nodes: list[Node]) -> None:
             continue
         own.detach_node()
         shared.attach_clock(node.get_clock())
+
+
+@contextlib.contextmanager
+def lean_garbage_collection():
+    """While stepping: move everything allocated so far out of the collector's sight and
+    collect young objects less often. Each step allocates a few hundred short-lived objects
+    (messages, tuples, small arrays) that reference counting frees at once, yet they trip
+    the cyclic collector's generation-0 threshold (700) every few steps, and each pass
+    then walks the young survivors of rclpy, rosbags and numpy. Measured here: contact_wall
+    in-process went from about 1.8x to 2.4x real time."""
+    thresholds = gc.get_threshold()
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(100_000, 50, 100)
+    try:
+        yield
+    finally:
+        gc.set_threshold(*thresholds)
+        gc.unfreeze()
