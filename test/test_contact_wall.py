@@ -151,3 +151,31 @@ def test_pressed_into_the_wall_the_energy_never_grows(tmp_path):
     work_on_arm = np.cumsum(np.sum(ext[1:] * np.diff(q, axis=0), axis=1))
     contact_energy = 0.5 * K_WALL * pen[1:] ** 2 + work_on_arm - 0.5 * K_WALL * pen[0] ** 2
     assert contact_energy.max() < 1e-5
+
+
+@pytest.mark.parametrize('scenario', ['contact_box', 'contact_disk'])
+def test_box_and_disk_scenarios_touch_push_out_and_match_the_monolithic_loop(tmp_path, scenario):
+    """The other two shapes end to end (2 s): the tip meets the object, the wrench is non-zero
+    exactly while the tip is on or inside it, pushes outward along the surface normal, and
+    the path equals the pure-model loop with the same shape."""
+    from robot_2r.model.contact import signed_distance
+    bag = tmp_path / scenario
+    assert sim.main(['--scenario', scenario, '--duration', '2', '--bag', str(bag), '--quiet']) == 0
+    messages = read_bag_messages(bag)
+    q, _qd, p, _v = arm_path(messages)
+    wrench = np.array([(m.wrench.force.x, m.wrench.force.y) for _, m in messages[topics.CONTACT_WRENCH]])
+    config = cfg.load(scenario=scenario)
+    shape = cfg.contact_shape(config['contact_emulator'])
+    dist, normals = zip(*(signed_distance(x, shape) for x in p))
+    dist = np.array(dist)
+    loaded = np.linalg.norm(wrench, axis=1) > 0.0
+    assert loaded.sum() > 50
+    assert np.all(dist[loaded] <= 0.0) and np.all(loaded[dist < -1e-9])
+    along_normal = np.einsum('ij,ij->i', wrench, np.array(normals))
+    assert np.all(along_normal[loaded] > 0.0)
+    assert -dist.min() < 0.015
+    ref = simulate(settings=PlantSettings(arm=ARM), ellipse=cfg.ellipse(config['trajectory_generator']),
+                   gains=cfg.gains(config['impedance_controller']), steps=2000,
+                   contact=(shape, cfg.contact_parameters(config['contact_emulator'])))
+    p_ref = np.array([forward_kinematics(x, ARM) for x in ref['q']])
+    assert np.max(np.linalg.norm(p - p_ref, axis=1)) <= 1e-9
