@@ -454,8 +454,8 @@ def run_processes(config: cfg.Config, nodes: list[str], *, domain_id: int, quiet
                                'after the last step')
                     break
             if now >= next_report and not quiet:
-                print(f'  running ({now - wall0:.0f} s wall)', file=sys.stderr, flush=True)
-                next_report = now + 5.0
+                _progress_from_file(summary_path, config['plant']['duration'], now - wall0)
+                next_report = now + PROGRESS_PERIOD
             time.sleep(0.02)
     finally:
         killed = _stop_all(procs)
@@ -479,6 +479,16 @@ def _read_json(path: Path) -> dict:
         return json.loads(path.read_text())
     except (OSError, ValueError):
         return {}
+
+
+def _progress_from_file(summary_path: Path, duration: float, wall: float) -> None:
+    """Show the plant's own progress file (it lives in another process)."""
+    try:
+        progress = json.loads(Path(str(summary_path) + '.progress').read_text())
+    except (OSError, ValueError):
+        print(f'  starting ({wall:.0f} s wall)', file=sys.stderr, flush=True)
+        return
+    _progress(False, progress['sim_time'], duration, progress['wall_time'])
 
 
 def _stop_all(procs: dict[str, subprocess.Popen], grace: float = STOP_GRACE) -> list[str]:

@@ -31,6 +31,7 @@ from robot_2r.model.simtime import step_ns
 from robot_2r.nodes._common import DATA_QOS, READY_QOS, READY_TOPIC, Rejections, declare_parameters, run
 
 NODE_NAME = 'plant'
+PROGRESS_PERIOD = 2.0  # s of wall time between progress files (robot-2r-sim shows them)
 
 
 class Plant(Node):
@@ -76,6 +77,7 @@ class Plant(Node):
         self._last_progress = time.monotonic()
         self._last_command_wall = None
         self._started_wall = self._finished_wall = None
+        self._next_progress = 0.0
 
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, DATA_QOS)
         self.pub_state = self.create_publisher(JointState, topics.JOINT_STATES, DATA_QOS)
@@ -138,6 +140,9 @@ class Plant(Node):
 
     def poll(self) -> None:
         now = time.monotonic()
+        if self.started and not self.finished and now >= self._next_progress:
+            self._next_progress = now + PROGRESS_PERIOD
+            self.write_progress()
         if not self.started:
             if self.graph_ready():
                 self.start()
@@ -156,6 +161,17 @@ class Plant(Node):
         self.failure = reason
         self.get_logger().error(reason)
         self.finish()
+
+    def write_progress(self) -> None:
+        """With summary_path set, <summary_path>.progress holds how far the run has got:
+        robot-2r-sim, in another process, shows it as the run's progress."""
+        if not self.params['summary_path']:
+            return
+        wall = time.monotonic() - self._started_wall
+        path = self.params['summary_path'] + '.progress'
+        with open(path + '.tmp', 'w') as f:
+            json.dump({'steps': self.k, 'sim_time': self.k * self.settings.dt, 'wall_time': wall}, f)
+        os.replace(path + '.tmp', path)
 
     def finish(self) -> None:
         """Stop stepping; write the summary file (robot-2r-sim waits for it)."""
