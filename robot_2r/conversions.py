@@ -3,6 +3,10 @@ arrays (the suite runs its tests with ROS_PYTHON_CHECK_FIELDS=1).
 
 Inbound checks raise :class:`Robot2RError` with a short reason, which the node logs
 (throttled), counts and drops; nothing invalid reaches the model.
+
+Two halves: typed message builders and readers (``joint_state``, ``read_effort``, ...) for
+tools, tests and users' own nodes; and, below, the raw CDR codecs the suite's nodes use on
+the lockstep hot path. Both read and write the same fields with the same checks.
 """
 from __future__ import annotations
 
