@@ -129,8 +129,13 @@ class ReadyReporter:
         # The reader side too: how many writers each of its subscriptions has matched. A
         # volatile reader that matches a writer only after the writer's first sample never
         # gets that sample (seen as a stall at t = 0 in --mode processes now and then).
-        heard = {s.topic_name: s.get_publisher_count() for s in self._node.subscriptions
-                 if s.topic_name in self._subscribes}
+        # The least over a topic's subscriptions: a node with use_sim_time also holds the
+        # time source's own /clock subscription, which may match before the node's data one.
+        heard: dict[str, int] = {}
+        for sub in self._node.subscriptions:
+            if sub.topic_name in self._subscribes:
+                count = sub.get_publisher_count()
+                heard[sub.topic_name] = min(count, heard.get(sub.topic_name, count))
         self._pub.publish(String(data=json.dumps({
             'node': self._node.get_name(), 'matched': counts, 'subscribes': self._subscribes,
             'heard': heard})))

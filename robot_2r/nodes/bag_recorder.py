@@ -81,6 +81,7 @@ class BagRecorder(Node):
         if p['run_config']:
             self._writer.set_custom_data(topics.BAG_CONFIG_KEY, p['run_config'])
         self.counts = {t: 0 for t in self.topics}
+        self.repeats = 0
         self.last_clock_ns = -1
         self.finished = False
         self.on_finished: list = []  # called once when every step topic is complete
@@ -100,9 +101,16 @@ class BagRecorder(Node):
         is_clock = topic == topics.CLOCK
         check = self.expected > 0
 
+        last = [-1]
+
         def on_message(data: bytes) -> None:
             if has_stamp:
                 ns = stamp_from_cdr(data)
+                if ns <= last[0]:
+                    # a step the plant re-announced: the same bytes again, kept once
+                    self.repeats += 1
+                    return
+                last[0] = ns
                 if is_clock:
                     if self.last_clock_ns < 0:
                         self.ready.stop()

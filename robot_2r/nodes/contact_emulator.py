@@ -64,6 +64,7 @@ class ContactEmulator(Node):
         self.dt = p['dt']
         self.rejections = Rejections(self)
         self.last_ns = -1
+        self.last_answer = (b'', b'')
         self.contact_steps = 0
         self.pub_wrench = self.create_publisher(WrenchStamped, topics.CONTACT_WRENCH, DATA_QOS)
         self.pub_state = self.create_publisher(Vector3Stamped, topics.CONTACT_STATE, DATA_QOS)
@@ -78,7 +79,10 @@ class ContactEmulator(Node):
         except Robot2RError as err:
             self.rejections.reject(topics.JOINT_STATES, str(err))
             return
-        if ns <= self.last_ns:
+        if ns == self.last_ns:
+            self.resend()  # the plant re-announced a step whose answer went missing
+            return
+        if ns < self.last_ns:
             self.rejections.reject(topics.JOINT_STATES, f'stamp {ns} ns not after {self.last_ns} ns')
             return
         if self.last_ns < 0:
@@ -89,9 +93,16 @@ class ContactEmulator(Node):
                                self.contact_params, mobility=end_effector_mobility(q, self.arm),
                                dt=self.dt)
         self.contact_steps += result.in_contact
-        self.pub_wrench.publish(conv.encode_wrench(ns, result.force))
-        self.pub_state.publish(conv.encode_contact_state(ns, result.penetration, result.distance,
-                                                         result.in_contact))
+        self.last_answer = (conv.encode_wrench(ns, result.force),
+                            conv.encode_contact_state(ns, result.penetration, result.distance,
+                                                      result.in_contact))
+        self.resend()
+
+    def resend(self) -> None:
+        """Publish the answer to the latest state (again, when the plant asks twice)."""
+        wrench, state = self.last_answer
+        self.pub_wrench.publish(wrench)
+        self.pub_state.publish(state)
 
 
 def main(argv=None) -> int:

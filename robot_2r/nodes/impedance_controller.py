@@ -29,6 +29,7 @@ class ImpedanceController(Node):
         self.gains = cfg.gains(p)
         self.rejections = Rejections(self)
         self.answered_ns = -1
+        self.last_answer: list = []
         self.state = None     # (ns, q, qd)
         self.pose = None      # (ns, p~)
         self.twist = None     # (ns, v~)
@@ -54,9 +55,13 @@ class ImpedanceController(Node):
         except Robot2RError as err:
             self.rejections.reject(topic, str(err))
             return None
-        if ns <= self.answered_ns:
-            self.rejections.reject(topic, f'stamp {ns} ns already answered')
+        if ns == self.answered_ns and topic == topics.JOINT_STATES:
+            self.resend()  # the plant re-announced a step whose answer went missing
             return None
+        if ns <= self.answered_ns:
+            if ns < self.answered_ns:
+                self.rejections.reject(topic, f'stamp {ns} ns already answered')
+            return None  # a target repeated with its clock: answered with the state above
         return (ns, *values)
 
     def on_state(self, data: bytes) -> None:
@@ -90,11 +95,18 @@ class ImpedanceController(Node):
         self.answered_ns = ns
         self.state = self.pose = self.twist = None
         self.commands += 1
-        self.pub_cmd.publish(conv.EFFORT.encode_effort(ns, terms.tau))
+        answer = [(self.pub_cmd, conv.EFFORT.encode_effort(ns, terms.tau))]
         if self.pub_force is not None:
-            self.pub_force.publish(conv.encode_wrench(ns, terms.force))
-            self.pub_terms.publish(conv.TORQUE_TERMS.encode_effort(
-                ns, (*terms.tau_g, *terms.tau_f, *terms.tau_i)))
+            answer.append((self.pub_force, conv.encode_wrench(ns, terms.force)))
+            answer.append((self.pub_terms, conv.TORQUE_TERMS.encode_effort(
+                ns, (*terms.tau_g, *terms.tau_f, *terms.tau_i))))
+        self.last_answer = answer
+        self.resend()
+
+    def resend(self) -> None:
+        """Publish the answer to the latest step (again, when the plant asks twice)."""
+        for pub, data in self.last_answer:
+            pub.publish(data)
 
 
 def main(argv=None) -> int:

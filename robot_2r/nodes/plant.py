@@ -32,6 +32,7 @@ from robot_2r.nodes._common import DATA_QOS, READY_QOS, READY_TOPIC, Rejections,
 
 NODE_NAME = 'plant'
 PROGRESS_PERIOD = 2.0  # s of wall time between progress files (robot-2r-sim shows them)
+RESEND_AFTER = 1.0     # s of wall time without an answer before the plant announces the step again
 
 
 class Plant(Node):
@@ -78,6 +79,9 @@ class Plant(Node):
         self._last_command_wall = None
         self._started_wall = self._finished_wall = None
         self._next_progress = 0.0
+        self._last_resend = 0.0
+        self._resent_ns = -1
+        self.resends = 0
 
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, DATA_QOS)
         self.pub_state = self.create_publisher(JointState, topics.JOINT_STATES, DATA_QOS)
@@ -151,6 +155,9 @@ class Plant(Node):
                 self.fail(f'start-up: {"no report from " + ", ".join(missing) if missing else "endpoints not matched"} '
                           f'after {self.params["start_timeout"]:g} s')
             return
+        if self.rtf == 0.0 and not self.finished and now - self._last_progress > RESEND_AFTER \
+                and now - self._last_resend > RESEND_AFTER:
+            self.resend_state()
         if self.rtf == 0.0 and self.params['stall_timeout'] > 0 and not self.finished \
                 and now - self._last_progress > self.params['stall_timeout']:
             waiting = 'effort_command' if self.command is None else 'contact wrench'
@@ -210,10 +217,24 @@ class Plant(Node):
         if self.pub_ext is not None:
             self.pub_ext.publish(conv.EFFORT.encode_effort(ns, self.applied_ext))
 
+    def resend_state(self) -> None:
+        """Announce the awaited step again. Reliable DDS can still lose a writer's first
+        samples to a reader that matched it a moment too late (seen, rarely, at t = 0 in
+        --mode processes); every node answers a repeat of its latest stamp with its answer
+        again, and the recorder keeps one copy, so a resend changes no recorded message."""
+        self._last_resend = time.monotonic()
+        self._resent_ns = self.stamp_ns
+        self.resends += 1
+        self.get_logger().warning(f'no answer for t = {self.k * self.settings.dt:.3f} s after '
+                                  f'{RESEND_AFTER:g} s; announcing it again')
+        self.publish_state()
+
     def _accept(self, topic: str, ns: int, slot_full: bool) -> bool:
         if not self.started:  # it answers no state of ours: t_0 is not even published yet
             self.rejections.reject(topic, 'received before the first step')
             return False
+        if self.rtf == 0.0 and ns == self._resent_ns and (ns < self.stamp_ns or slot_full):
+            return False  # the second answer to a step announced twice: expected, ignored
         if self.rtf == 0.0 and ns != self.stamp_ns:
             when = 'past' if ns < self.stamp_ns else 'future'
             self.rejections.reject(topic, f'stamp {ns} ns from the {when}, awaiting {self.stamp_ns} ns')
@@ -309,7 +330,7 @@ class Plant(Node):
         wall = (self._finished_wall or time.monotonic()) - self._started_wall if self.started else 0.0
         return {'steps': self.k, 'sim_time': self.k * self.settings.dt, 'wall_time': wall,
                 'rejected': dict(self.rejections.counts), 'saturated_steps': self.saturated_steps,
-                'watchdog_steps': self.watchdog_steps, 'failure': self.failure,
+                'watchdog_steps': self.watchdog_steps, 'resends': self.resends, 'failure': self.failure,
                 'q': self.q.tolist(), 'qd': self.qd.tolist()}
 
     def close(self) -> None:

@@ -26,6 +26,7 @@ class TrajectoryGenerator(Node):
         self.ellipse = cfg.ellipse(declare_parameters(self, NODE_NAME))
         self.rejections = Rejections(self)
         self.last_ns = -1
+        self.last_answer = (b'', b'')
         self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_QOS)
         self.create_subscription(Clock, topics.CLOCK, self.on_clock, DATA_QOS, raw=True)
@@ -37,15 +38,24 @@ class TrajectoryGenerator(Node):
         except Robot2RError as err:
             self.rejections.reject(topics.CLOCK, str(err))
             return
-        if ns <= self.last_ns:
+        if ns == self.last_ns:
+            self.resend()  # the plant re-announced a step whose answer went missing
+            return
+        if ns < self.last_ns:
             self.rejections.reject(topics.CLOCK, f'time {ns} ns not after {self.last_ns} ns')
             return
         if self.last_ns < 0:
             self.ready.stop()
         self.last_ns = ns
         p, v = target(seconds_from_ns(ns), self.ellipse)
-        self.pub_pose.publish(conv.encode_pose(ns, p))
-        self.pub_twist.publish(conv.encode_twist(ns, v))
+        self.last_answer = (conv.encode_pose(ns, p), conv.encode_twist(ns, v))
+        self.resend()
+
+    def resend(self) -> None:
+        """Publish the answer to the latest clock (again, when the plant asks twice)."""
+        pose, twist = self.last_answer
+        self.pub_pose.publish(pose)
+        self.pub_twist.publish(twist)
 
 
 def main(argv=None) -> int:

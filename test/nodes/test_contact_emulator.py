@@ -115,8 +115,15 @@ def test_bad_or_old_states_are_rejected_without_an_answer(rig, spin):
     kind, params, emu, states, wrenches, contact = rig
     states.publish(state_msg(5 * MS, (0.1, 0.2), (0.0, 0.0)))
     spin(lambda: len(wrenches) == 1)
-    for bad in (state_msg(5 * MS, (0.1, 0.2), (0.0, 0.0)),          # already answered
-                state_msg(4 * MS, (0.1, 0.2), (0.0, 0.0)),          # from the past
+    # A repeat of the answered stamp (the plant re-announcing it) gets the same answer again,
+    # not a new one from its other values, and is not counted.
+    states.publish(state_msg(5 * MS, (0.3, 0.9), (1.0, 0.0)))
+    spin(lambda: len(wrenches) == 2 and len(contact) == 2)
+    assert contact[1] == contact[0]
+    assert wrenches[1] == wrenches[0]
+    wrenches.pop()
+    contact.pop()
+    for bad in (state_msg(4 * MS, (0.1, 0.2), (0.0, 0.0)),          # from the past
                 state_msg(6 * MS, (math.nan, 0.2), (0.0, 0.0)),
                 state_msg(6 * MS, (0.1, 0.2), (0.0, 0.0, 1.0)),
                 state_msg(6 * MS, (0.1, 0.2), (0.0, 0.0), names=('a', 'b'))):
@@ -124,7 +131,7 @@ def test_bad_or_old_states_are_rejected_without_an_answer(rig, spin):
     states.publish(state_msg(6 * MS, (0.3, 0.2), (0.1, 0.0)))
     spin(lambda: len(wrenches) == 2 and len(contact) == 2)
     assert [ns_of(m) for m in wrenches] == [5 * MS, 6 * MS]
-    assert emu.rejections.counts == {topics.JOINT_STATES: 5}
+    assert emu.rejections.counts == {topics.JOINT_STATES: 4}
 
 
 def test_object_marker_is_latched_for_a_late_subscriber(rig, probe, spin):

@@ -205,16 +205,21 @@ def test_already_answered_stamps_are_rejected(rig, spin, spin_idle):
     q, qd, p, v = CASES[1]
     rig.send(8 * MS, q, qd, p, v)
     spin(lambda: len(rig.commands) == 1)
-    # The same stamp again (other values) and an older one: all six messages refused.
+    # The same stamp again (other values): the plant re-announcing a step, so the first
+    # answer is sent again, unchanged, and nothing is recomputed or counted. An older stamp:
+    # its three messages refused and counted.
     q2, qd2, p2, v2 = CASES[3]
     rig.send(8 * MS, q2, qd2, p2, v2)
+    spin(lambda: len(rig.commands) == 2)
+    assert rig.commands[1] == rig.commands[0]
     rig.send(2 * MS, q2, qd2, p2, v2)
-    spin(lambda: ctl.rejections.total == 6)
-    assert ctl.rejections.counts == {topics.JOINT_STATES: 2, topics.TARGET_POSE: 2,
-                                     topics.TARGET_TWIST: 2}
+    spin(lambda: ctl.rejections.total == 3)
+    assert ctl.rejections.counts == {topics.JOINT_STATES: 1, topics.TARGET_POSE: 1,
+                                     topics.TARGET_TWIST: 1}
     assert ctl.state is None and ctl.pose is None and ctl.twist is None
     spin_idle(5)
-    assert len(rig.commands) == 1 and ctl.commands == 1
+    assert len(rig.commands) == 2 and ctl.commands == 1
+    rig.commands.pop()
     # The next stamp is answered normally.
     rig.send(9 * MS, q2, qd2, p2, v2)
     spin(lambda: len(rig.commands) == 2)

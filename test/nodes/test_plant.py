@@ -405,3 +405,25 @@ def test_start_timeout_names_the_silent_node(make_node, spin):
     plant = make_node(Plant, start_timeout=0.2, **dict(PLANT, expect_nodes=['nobody']))
     spin(lambda: plant.failure is not None, what='the start timeout')
     assert 'nobody' in plant.failure and not plant.started and plant.finished
+
+
+def test_a_step_without_answer_is_announced_again_and_a_late_double_answer_is_ignored(
+        make_node, probe, spin):
+    """If no answer comes for RESEND_AFTER s (a sample lost at start-up), the plant publishes
+    the same clock and state again; the answer then steps it once, and the second copy of
+    that answer (to the repeat) is ignored without being counted as a bad message."""
+    from robot_2r.nodes.plant import RESEND_AFTER
+    plant = make_node(Plant, duration=0.0, **PLANT)
+    peer = Peer(probe)                       # deaf at first: it does not answer t_0
+    spin(lambda: len(peer.states) == 1)
+    spin(lambda: len(peer.states) == 2, max_spins=int(40 * RESEND_AFTER / 0.01),
+         what='the state announced again')
+    assert plant.resends == 1 and plant.k == 0
+    assert peer.states[1] == peer.states[0] and peer.clocks[1] == peer.clocks[0]
+    tau = policy(*state_of(peer.states[0])[:2], 0)
+    peer.cmd.publish(command(0, tau))
+    peer.cmd.publish(command(0, tau))       # the answer to the repeat, arriving after the step
+    spin(lambda: len(peer.states) == 3 and plant.k == 1)
+    spin(lambda: plant.rejections.total == 0 and len(peer.states) == 3, max_spins=50)
+    assert plant.k == 1 and plant.rejections.total == 0
+    assert_states_match([peer.states[0], peer.states[2]], reference(PLANT, 1), 1_000_000)

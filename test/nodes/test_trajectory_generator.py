@@ -77,10 +77,13 @@ def test_clock_from_the_past_or_repeated_is_dropped_and_counted(rig, spin):
     # The answer to the last clock is the sync point: one publisher, reliable, in order.
     spin(lambda: any(ns_of(p.header.stamp) == 6_000_000 for p in poses)
          and any(ns_of(t.header.stamp) == 6_000_000 for t in twists))
-    assert [ns_of(p.header.stamp) for p in poses] == [5_000_000, 6_000_000]
-    assert [ns_of(t.header.stamp) for t in twists] == [5_000_000, 6_000_000]
-    check_target(poses[1], twists[1], 6_000_000)
-    assert gen.rejections.counts == {topics.CLOCK: 3}
+    # A repeat of the latest clock is the plant re-announcing a step: answered again, the
+    # same answer, not counted; older clocks are dropped and counted.
+    assert [ns_of(p.header.stamp) for p in poses] == [5_000_000, 5_000_000, 6_000_000]
+    assert [ns_of(t.header.stamp) for t in twists] == [5_000_000, 5_000_000, 6_000_000]
+    assert poses[0] == poses[1] and twists[0] == twists[1]
+    check_target(poses[2], twists[2], 6_000_000)
+    assert gen.rejections.counts == {topics.CLOCK: 2}
     assert gen.last_ns == 6_000_000
 
 
