@@ -7,6 +7,7 @@ hand-off on every message cost ~100 us). The bag is closed, metadata and all, wh
 stops for any reason it can see (done, SIGINT, SIGTERM, an error)."""
 from __future__ import annotations
 
+import collections
 import json
 import struct
 import time
@@ -101,16 +102,16 @@ class BagRecorder(Node):
         is_clock = topic == topics.CLOCK
         check = self.expected > 0
 
-        last = [-1]
+        recent: collections.deque = collections.deque(maxlen=4)
 
         def on_message(data: bytes) -> None:
+            if data in recent:
+                # a step the plant re-announced, answered again: the same bytes, kept once
+                self.repeats += 1
+                return
+            recent.append(data)
             if has_stamp:
                 ns = stamp_from_cdr(data)
-                if ns <= last[0]:
-                    # a step the plant re-announced: the same bytes again, kept once
-                    self.repeats += 1
-                    return
-                last[0] = ns
                 if is_clock:
                     if self.last_clock_ns < 0:
                         self.ready.stop()
