@@ -52,6 +52,8 @@ HERE = Path(__file__).resolve().parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from robot_2r.testing import rss_kib as _rss_kib  # noqa: E402
+
 PING = '/bench_graph/ping'
 PONG = '/bench_graph/pong'
 SCENARIO = 'contact_wall'
@@ -291,15 +293,7 @@ def _stats(stamps_ns) -> dict:
 
 
 # --- memory sampling ---------------------------------------------------------------------------
-def _vmrss_kb(pid: int | str = 'self') -> int | None:
-    try:
-        with open(f'/proc/{pid}/status') as f:
-            for line in f:
-                if line.startswith('VmRSS:'):
-                    return int(line.split()[1])
-    except OSError:
-        return None
-    return None
+_vmrss_kb = _rss_kib  # one reader of /proc VmRSS for the benchmark and the soak
 
 
 def _child_pid(word: str) -> int | None:

@@ -72,3 +72,15 @@ def message_fields(msg):
     if isinstance(msg, (list, tuple)):
         return [message_fields(m) for m in msg]
     return msg
+
+
+def rss_kib(pid: int | str = 'self') -> int | None:
+    """Resident memory (VmRSS, KiB) of a process, from /proc; None if it is gone."""
+    try:
+        with open(f'/proc/{pid}/status') as f:
+            for line in f:
+                if line.startswith('VmRSS:'):
+                    return int(line.split()[1])
+    except OSError:
+        return None
+    return None

@@ -41,19 +41,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from robot_2r import topics  # noqa: E402
+from robot_2r.testing import rss_kib as _rss_kib  # noqa: E402
 
 PROGRESS = re.compile(r'^\s+t =\s+([0-9.]+) /')
 
 
-def rss_kib(pid: int) -> int | None:
-    try:
-        with open(f'/proc/{pid}/status') as f:
-            for line in f:
-                if line.startswith('VmRSS:'):
-                    return int(line.split()[1])
-    except OSError:
-        return None
-    return None
+rss_kib = _rss_kib  # one reader of /proc VmRSS for the benchmark and the soak
 
 
 def read_pids(run_file: Path, sim_pid: int) -> list[int]:
