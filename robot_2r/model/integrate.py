@@ -12,17 +12,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from robot_2r.model.arm import ArmParameters, _coriolis, _gravity, _mass_entries, _solve_2x2, forward_dynamics
+from robot_2r.model.arm import ArmParameters, _coriolis, _gravity, _mass_entries, _solve_2x2
 
 Vector = NDArray[np.float64]
-
-
-def plant_acceleration(q: Vector, qd: Vector, tau: Vector, params: ArmParameters,
-                       b: NDArray[np.float64] | None = None) -> Vector:
-    """qdd (rad/s^2) of the arm driven by ``tau`` (N m) with viscous friction ``-b qd``."""
-    if b is not None:
-        tau = tau - b @ qd
-    return forward_dynamics(q, qd, tau, params)
 
 
 def rk4_step(q: ArrayLike, qd: ArrayLike, tau: ArrayLike, dt: float, params: ArmParameters, *,

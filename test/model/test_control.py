@@ -7,7 +7,7 @@ import numpy as np
 from robot_2r.model import (ArmParameters, Ellipse, ImpedanceGains, forward_dynamics,
                             forward_kinematics, gravity_vector, impedance_control, jacobian,
                             rk4_step, target)
-from robot_2r.model.integrate import plant_acceleration
+from robot_2r.model.integrate import rk4_step
 
 TABLE_31 = ArmParameters()
 
@@ -130,9 +130,13 @@ def test_erratum_friction_compensation_cancels_plant_friction(rng, arm):
         with_friction = forward_dynamics(q, qd, tau_comp - b @ qd, p)
         frictionless = forward_dynamics(q, qd, tau_none, p)
         np.testing.assert_allclose(with_friction, frictionless, rtol=1e-9, atol=1e-9)
-        # The same through the plant's own friction model.
-        np.testing.assert_allclose(plant_acceleration(q, qd, tau_comp, p, b), frictionless,
-                                   rtol=1e-9, atol=1e-9)
+        # The same through the plant's own friction model (inside rk4_step): over a
+        # vanishing step the velocity change per second is the acceleration (Richardson
+        # extrapolation of two steps removes the O(h) term).
+        def rate(h):
+            return (rk4_step(q, qd, tau_comp, h, p, b=b)[1] - qd) / h
+        h = 1e-6
+        np.testing.assert_allclose(2.0 * rate(h / 2) - rate(h), frictionless, rtol=1e-6, atol=1e-6)
         # Compensation injects power: qd . tau_f = qd^T b qd >= 0.
         assert impedance_control(q, qd, pt, vt, p, comp).tau_f @ qd >= 0.0
         # Wrong sign: tau_f = -b qd leaves -2 b qd of friction uncancelled.
