@@ -54,15 +54,7 @@ class ArmParameters:
     I2: float = 0.0   # kg m^2, rotational inertia of link 2 about its centre
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            try:
-                value = float(value)
-            except (TypeError, ValueError) as err:
-                raise Robot2RError(f'{f.name}: expected a number, got {value!r}') from err
-            if not math.isfinite(value):
-                raise Robot2RError(f'{f.name}: must be finite, got {value!r}')
-            object.__setattr__(self, f.name, value)
+        finite_float_fields(self)
         for name in ('m1', 'm2', 'l1', 'l2'):
             if getattr(self, name) <= 0.0:
                 raise Robot2RError(f'{name}: must be positive, got {getattr(self, name)!r}')
@@ -74,6 +66,20 @@ class ArmParameters:
     def reach(self) -> tuple[float, float]:
         """Inner and outer radius (m) of the reachable annulus of point C."""
         return abs(self.l1 - self.l2), self.l1 + self.l2
+
+
+def finite_float_fields(instance) -> None:
+    """Turn every field of a frozen dataclass into a finite float, or raise Robot2RError
+    naming the field (shared by ArmParameters and the trajectory's Ellipse)."""
+    for f in fields(instance):
+        value = getattr(instance, f.name)
+        try:
+            value = float(value)
+        except (TypeError, ValueError) as err:
+            raise Robot2RError(f'{f.name}: expected a number, got {value!r}') from err
+        if not math.isfinite(value):
+            raise Robot2RError(f'{f.name}: must be finite, got {value!r}')
+        object.__setattr__(instance, f.name, value)
 
 
 def _q(q: ArrayLike) -> tuple[float, float]:

@@ -5,12 +5,12 @@ p~(t) = (Ax cos(f t) + Bx, Ay sin(f t) + By), in m, base frame; f in rad/s; t in
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from robot_2r.errors import Robot2RError
+from robot_2r.model.arm import finite_float_fields
 
 
 @dataclass(frozen=True)
@@ -24,15 +24,7 @@ class Ellipse:
     by: float = 0.5        # m, centre y
 
     def __post_init__(self) -> None:
-        for fld in fields(self):
-            value = getattr(self, fld.name)
-            try:
-                value = float(value)
-            except (TypeError, ValueError) as err:
-                raise Robot2RError(f'{fld.name}: expected a number, got {value!r}') from err
-            if not math.isfinite(value):
-                raise Robot2RError(f'{fld.name}: must be finite, got {value!r}')
-            object.__setattr__(self, fld.name, value)
+        finite_float_fields(self)
 
     def radius_range(self, samples: int = 3600) -> tuple[float, float]:
         """Smallest and largest distance (m) of the ellipse from the base origin."""
