@@ -244,32 +244,33 @@ class Plant(Node):
             return False
         return True
 
-    def on_command(self, data: bytes) -> None:
+    def _take(self, topic: str, read, data: bytes, slot_full: bool):
+        """Decode and check one input for the awaited step; None (counted) if refused."""
         if self.finished:
-            return
+            return None
         try:
-            ns, tau = conv.read_effort_raw(data)
+            ns, value = read(data)
         except Robot2RError as err:
-            self.rejections.reject(topics.EFFORT_COMMAND, str(err))
+            self.rejections.reject(topic, str(err))
+            return None
+        if not self._accept(topic, ns, slot_full):
+            return None
+        return np.array(value)
+
+    def on_command(self, data: bytes) -> None:
+        tau = self._take(topics.EFFORT_COMMAND, conv.read_effort_raw, data, self.command is not None)
+        if tau is None:
             return
-        if not self._accept(topics.EFFORT_COMMAND, ns, self.command is not None):
-            return
-        self.command = np.array(tau)
+        self.command = tau
         self._last_command_wall = time.monotonic()
         if self.rtf == 0.0:
             self.try_step()
 
     def on_wrench(self, data: bytes) -> None:
-        if self.finished:
+        force = self._take(topics.CONTACT_WRENCH, conv.read_force_raw, data, self.force is not None)
+        if force is None:
             return
-        try:
-            ns, force = conv.read_force_raw(data)
-        except Robot2RError as err:
-            self.rejections.reject(topics.CONTACT_WRENCH, str(err))
-            return
-        if not self._accept(topics.CONTACT_WRENCH, ns, self.force is not None):
-            return
-        self.force = np.array(force)
+        self.force = force
         if self.rtf == 0.0:
             self.try_step()
 
