@@ -277,3 +277,21 @@ def lean_garbage_collection():
     finally:
         gc.set_threshold(*thresholds)
         gc.unfreeze()
+
+
+class LastAnswer:
+    """The serialised messages a node last answered a step with, kept so that a repeat of
+    that step (the plant announcing it again) gets the very same bytes; nothing before the
+    first answer."""
+
+    def __init__(self):
+        self._messages: list = []
+
+    def send(self, *messages) -> None:
+        """Publish (publisher, bytes) pairs and keep them as the latest answer."""
+        self._messages = list(messages)
+        self.resend()
+
+    def resend(self) -> None:
+        for publisher, data in self._messages:
+            publisher.publish(data)

@@ -17,7 +17,7 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian
 from robot_2r.model.contact import Box, Disk, HalfPlane, contact_force
-from robot_2r.nodes._common import DATA_QOS, LATCHED_QOS, ReadyReporter, Rejections, declare_parameters, run
+from robot_2r.nodes._common import DATA_QOS, LATCHED_QOS, LastAnswer, ReadyReporter, Rejections, declare_parameters, run
 
 NODE_NAME = 'contact_emulator'
 WALL_SIZE = 2.0  # m, how much of a half-plane the marker shows
@@ -64,7 +64,7 @@ class ContactEmulator(Node):
         self.dt = p['dt']
         self.rejections = Rejections(self)
         self.last_ns = -1
-        self.last_answer = (b'', b'')
+        self.answer = LastAnswer()
         self.contact_steps = 0
         self.pub_wrench = self.create_publisher(WrenchStamped, topics.CONTACT_WRENCH, DATA_QOS)
         self.pub_state = self.create_publisher(Vector3Stamped, topics.CONTACT_STATE, DATA_QOS)
@@ -80,7 +80,7 @@ class ContactEmulator(Node):
             self.rejections.reject(topics.JOINT_STATES, str(err))
             return
         if ns == self.last_ns:
-            self.resend()  # the plant re-announced a step whose answer went missing
+            self.answer.resend()  # the plant re-announced a step whose answer went missing
             return
         if ns < self.last_ns:
             self.rejections.reject(topics.JOINT_STATES, f'stamp {ns} ns not after {self.last_ns} ns')
@@ -93,16 +93,9 @@ class ContactEmulator(Node):
                                self.contact_params, mobility=end_effector_mobility(q, self.arm),
                                dt=self.dt)
         self.contact_steps += result.in_contact
-        self.last_answer = (conv.encode_wrench(ns, result.force),
-                            conv.encode_contact_state(ns, result.penetration, result.distance,
-                                                      result.in_contact))
-        self.resend()
-
-    def resend(self) -> None:
-        """Publish the answer to the latest state (again, when the plant asks twice)."""
-        wrench, state = self.last_answer
-        self.pub_wrench.publish(wrench)
-        self.pub_state.publish(state)
+        self.answer.send((self.pub_wrench, conv.encode_wrench(ns, result.force)),
+                         (self.pub_state, conv.encode_contact_state(ns, result.penetration,
+                                                                    result.distance, result.in_contact)))
 
 
 def main(argv=None) -> int:

@@ -13,7 +13,7 @@ from robot_2r import conversions as conv
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.control import impedance_control
-from robot_2r.nodes._common import DATA_QOS, ReadyReporter, Rejections, declare_parameters, run
+from robot_2r.nodes._common import DATA_QOS, LastAnswer, ReadyReporter, Rejections, declare_parameters, run
 
 NODE_NAME = 'impedance_controller'
 
@@ -29,7 +29,7 @@ class ImpedanceController(Node):
         self.gains = cfg.gains(p)
         self.rejections = Rejections(self)
         self.answered_ns = -1
-        self.last_answer: list = []
+        self.answer = LastAnswer()
         self.state = None     # (ns, q, qd)
         self.pose = None      # (ns, p~)
         self.twist = None     # (ns, v~)
@@ -56,7 +56,7 @@ class ImpedanceController(Node):
             self.rejections.reject(topic, str(err))
             return None
         if ns == self.answered_ns and topic == topics.JOINT_STATES:
-            self.resend()  # the plant re-announced a step whose answer went missing
+            self.answer.resend()  # the plant re-announced a step whose answer went missing
             return None
         if ns <= self.answered_ns:
             if ns < self.answered_ns:
@@ -100,13 +100,7 @@ class ImpedanceController(Node):
             answer.append((self.pub_force, conv.encode_wrench(ns, terms.force)))
             answer.append((self.pub_terms, conv.TORQUE_TERMS.encode_effort(
                 ns, (*terms.tau_g, *terms.tau_f, *terms.tau_i))))
-        self.last_answer = answer
-        self.resend()
-
-    def resend(self) -> None:
-        """Publish the answer to the latest step (again, when the plant asks twice)."""
-        for pub, data in self.last_answer:
-            pub.publish(data)
+        self.answer.send(*answer)
 
 
 def main(argv=None) -> int:

@@ -12,7 +12,7 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns
 from robot_2r.model.trajectory import target
-from robot_2r.nodes._common import DATA_QOS, ReadyReporter, Rejections, declare_parameters, run
+from robot_2r.nodes._common import DATA_QOS, LastAnswer, ReadyReporter, Rejections, declare_parameters, run
 
 NODE_NAME = 'trajectory_generator'
 
@@ -26,7 +26,7 @@ class TrajectoryGenerator(Node):
         self.ellipse = cfg.ellipse(declare_parameters(self, NODE_NAME))
         self.rejections = Rejections(self)
         self.last_ns = -1
-        self.last_answer = (b'', b'')
+        self.answer = LastAnswer()
         self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_QOS)
         self.create_subscription(Clock, topics.CLOCK, self.on_clock, DATA_QOS, raw=True)
@@ -39,7 +39,7 @@ class TrajectoryGenerator(Node):
             self.rejections.reject(topics.CLOCK, str(err))
             return
         if ns == self.last_ns:
-            self.resend()  # the plant re-announced a step whose answer went missing
+            self.answer.resend()  # the plant re-announced a step whose answer went missing
             return
         if ns < self.last_ns:
             self.rejections.reject(topics.CLOCK, f'time {ns} ns not after {self.last_ns} ns')
@@ -48,14 +48,8 @@ class TrajectoryGenerator(Node):
             self.ready.stop()
         self.last_ns = ns
         p, v = target(seconds_from_ns(ns), self.ellipse)
-        self.last_answer = (conv.encode_pose(ns, p), conv.encode_twist(ns, v))
-        self.resend()
-
-    def resend(self) -> None:
-        """Publish the answer to the latest clock (again, when the plant asks twice)."""
-        pose, twist = self.last_answer
-        self.pub_pose.publish(pose)
-        self.pub_twist.publish(twist)
+        self.answer.send((self.pub_pose, conv.encode_pose(ns, p)),
+                         (self.pub_twist, conv.encode_twist(ns, v)))
 
 
 def main(argv=None) -> int:
