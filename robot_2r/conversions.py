@@ -190,6 +190,7 @@ def read_velocity(msg: TwistStamped) -> tuple[float, float]:
 # bytes + NUL, sequences as uint32 count + elements. test/test_conversions_cdr.py checks
 # every encoder and decoder against rclpy's own serialisation.
 
+import operator as _operator
 import struct as _struct
 
 _HEADER = b'\x00\x01\x00\x00'
@@ -253,6 +254,7 @@ class JointStateCodec:
             parts.append(count)
         self.counts = parts
         self.body = _struct.Struct(fmt)
+        self._layout_for_read_own()
 
     def encode(self, ns: int, position, velocity, effort) -> bytes:
         sec, nanosec = divmod(ns, NS_PER_S)
@@ -265,6 +267,31 @@ class JointStateCodec:
 
     def encode_effort(self, ns: int, effort) -> bytes:
         return self.encode(ns, (), (), effort)
+
+    def read_own(self, data: bytes) -> tuple[int, tuple[float, ...]] | None:
+        """(stamp ns, the doubles in order: position, velocity, effort) when ``data`` has
+        exactly the layout :meth:`encode` writes (same names, frame, padding, array
+        lengths); None otherwise, and the general decoder takes over. The suite's own
+        messages always match, so the lockstep path skips re-reading the names."""
+        if len(data) != self._size or data[12:self._body_at] != self._fixed:
+            return None
+        values = self.body.unpack_from(data, self._body_at)
+        if self._counts_of(values) != self._counts:
+            return None
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        return sec * NS_PER_S + nanosec, self._doubles_of(values)
+
+    def _layout_for_read_own(self) -> None:
+        self._fixed = self.prefix.tail
+        self._body_at = 12 + len(self._fixed)
+        self._size = self._body_at + self.body.size
+        at, i = [], 0
+        for count in self.counts:
+            at.append(i)
+            i += 1 + count
+        self._counts = tuple(self.counts)
+        self._counts_of = _operator.itemgetter(*at)
+        self._doubles_of = _operator.itemgetter(*(j for j in range(i) if j not in at))
 
 
 def _read_string(data: bytes, off: int) -> tuple[str, int]:
@@ -326,6 +353,9 @@ def _check_joint_names(names) -> None:
 
 def read_effort_raw(data: bytes) -> tuple[int, tuple[float, float]]:
     """(stamp ns, (tau1, tau2)) from a serialised /effort_command; Robot2RError if malformed."""
+    own = EFFORT.read_own(data)
+    if own is not None:
+        return own[0], _finite_pair(own[1], 'effort')
     ns, names, _p, _v, effort = decode_joint_state(data)
     _check_joint_names(names)
     return ns, _finite_pair(effort, 'effort')
@@ -333,6 +363,10 @@ def read_effort_raw(data: bytes) -> tuple[int, tuple[float, float]]:
 
 def read_joint_state_raw(data: bytes):
     """(stamp ns, (q1, q2), (qd1, qd2)) from a serialised /joint_states."""
+    own = JOINT_STATE.read_own(data)
+    if own is not None:
+        ns, (q1, q2, qd1, qd2, _e1, _e2) = own
+        return ns, _finite_pair((q1, q2), 'position'), _finite_pair((qd1, qd2), 'velocity')
     ns, names, position, velocity, _e = decode_joint_state(data)
     _check_joint_names(names)
     return ns, _finite_pair(position, 'position'), _finite_pair(velocity, 'velocity')
@@ -344,14 +378,21 @@ class StampedVectorCodec:
 
     def __init__(self, count: int, frame_id: str = BASE_FRAME):
         self.prefix = _Prefix(frame_id)
+        self.frame_id = frame_id
         self.count = count
         self.body = _doubles_struct(self.prefix.length, count)
+        self._body_at = 12 + len(self.prefix.tail)
+        self._size = self._body_at + self.body.size
 
     def encode(self, ns: int, *values: float) -> bytes:
         sec, nanosec = divmod(ns, NS_PER_S)
         return _HEADER + _STAMP.pack(sec, nanosec) + self.prefix.tail + self.body.pack(*values)
 
     def decode(self, data: bytes) -> tuple[int, str, tuple[float, ...]]:
+        if len(data) == self._size and data[12:self._body_at] == self.prefix.tail:
+            # the layout encode() writes (frame base): the suite's own messages
+            sec, nanosec = _STAMP.unpack_from(data, 4)
+            return sec * NS_PER_S + nanosec, self.frame_id, self.body.unpack_from(data, self._body_at)
         try:
             ns, frame, off = decode_header(data)
             off += _pad(off - 4, 8)

@@ -126,3 +126,35 @@ def test_targets_in_another_frame_are_refused():
     pose.header.frame_id = 'world'
     with pytest.raises(Robot2RError, match='frame'):
         conv.read_point_raw(bytes(serialize_message(pose)))
+
+
+def test_own_layout_shortcut_agrees_with_the_general_decoder():
+    """read_own (the lockstep shortcut) and decode_joint_state read the same numbers."""
+    for ns in STAMPS:
+        q, qd, tau = (tuple(rng.normal(size=2)) for _ in range(3))
+        data = conv.JOINT_STATE.encode(ns, q, qd, tau)
+        stamp, names, position, velocity, effort = conv.decode_joint_state(data)
+        assert conv.JOINT_STATE.read_own(data) == (stamp, (*position, *velocity, *effort))
+        assert names == ['joint1', 'joint2'] and (position, velocity, effort) == (q, qd, tau)
+        data = conv.EFFORT.encode_effort(ns, tau)
+        assert conv.EFFORT.read_own(data) == (ns, tau)
+        assert conv.POSE.decode(conv.encode_pose(ns, q)) == (ns, 'base', (*q, 0.0, 0.0, 0.0, 0.0, 1.0))
+
+
+def test_messages_off_the_own_layout_take_the_general_decoder():
+    """Same length but another joint name, stray padding bytes or another frame: the
+    shortcut declines and the general decoder reads (or refuses) the message."""
+    data = conv.JOINT_STATE.encode(7, (0.1, 0.2), (0.3, 0.4), (0.0, 0.0))
+    renamed = data.replace(b'joint2', b'joint3')
+    assert len(renamed) == len(data) and conv.JOINT_STATE.read_own(renamed) is None
+    with pytest.raises(Robot2RError, match='joint names'):
+        conv.read_joint_state_raw(renamed)
+    # the frame_id '' leaves 3 padding bytes before the names count: fill them
+    at = data.index(b'\x02\x00\x00\x00', 12) - 3
+    assert data[at:at + 3] == b'\x00\x00\x00'
+    padded = data[:at] + b'\xff\xff\xff' + data[at + 3:]
+    assert conv.JOINT_STATE.read_own(padded) is None
+    assert conv.read_joint_state_raw(padded) == (7, (0.1, 0.2), (0.3, 0.4))
+    other_frame = conv.StampedVectorCodec(7, 'bas3').encode(7, 0.3, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0)
+    with pytest.raises(Robot2RError, match='frame'):
+        conv.read_point_raw(other_frame)
