@@ -4,10 +4,17 @@
 1. floor: a two-node lockstep round trip (A publishes a sensor_msgs/JointState stamped k,
    B answers with a JointState stamped k, A publishes k+1 on receipt), the suite's executor
    (``make_executor``) and QoS (``DATA_QOS``); in one process (one executor, as the suite
-   in-process) and across two processes (B in a subprocess);
+   in-process) and across two processes (B in a subprocess); across two processes also the
+   CPU time (utime + stime from /proc/<pid>/stat) of A and of B per round trip;
 2. the full graph (every node, scenario contact_wall, recording on) at 1 kHz for --duration
    simulated seconds, in-process and in processes: per-step wall time (median, p99) and the
-   real-time factor;
+   real-time factor; in processes also the CPU time per simulated step of each node process
+   and their total as "cores busy" (total CPU per step / wall per step), see
+   :class:`CpuSampler`;
+2b. the same graph without recording (``sim.plan(record=False)``, as ``robot-2r-sim
+   --no-bag``: no bag_recorder node), both modes, and from the two the cost of recording per
+   step (median, p99 and mean with - without) and per recorded message (divided by the
+   run's step topics, 10 for contact_wall: core + diagnostics + contact);
 3. the monolithic closed loop (``robot_2r.model.closed_loop.simulate`` with contact), per
    step: the ceiling of a Python implementation;
 4. the model functions per call (timeit), and the analysis (load + metrics) time and peak
@@ -17,7 +24,7 @@
 
 then the ratios full-graph / floor and full-graph / monolithic, and the issue's targets.
 
-    .venv/bin/python benchmarks/bench_graph.py                       # about 2 minutes
+    .venv/bin/python benchmarks/bench_graph.py                       # about 2-3 minutes
     .venv/bin/python benchmarks/bench_graph.py --duration 10 --json out.json
     .venv/bin/python benchmarks/bench_graph.py --skip-processes --skip-analysis
 
@@ -133,11 +140,21 @@ def _floor_nodes():
             self.q = [0.1, -0.2]
             self.qd = [0.3, 0.4]
             self.effort = [1.0, 2.0]
+            # Optional CPU reader, called at the first measured send and after the last
+            # answer, so its marks span exactly the n timed round trips.
+            self.cpu_probe = None
+            self.cpu_marks: list[dict] = []
 
         def matched(self) -> bool:
             return self.pub.get_subscription_count() >= 1 and self.sub.get_publisher_count() >= 1
 
+        def mark_cpu(self) -> None:
+            if self.cpu_probe is not None:
+                self.cpu_marks.append(self.cpu_probe())
+
         def send(self) -> None:
+            if self.k == self.warmup:
+                self.mark_cpu()
             if self.k >= self.warmup:
                 self.times.append(time.perf_counter_ns())
             self.pub.publish(conv.joint_state(self.msg, self.k * self.dt_ns, self.q, self.qd,
@@ -157,6 +174,7 @@ def _floor_nodes():
             self.last_progress = time.monotonic()
             if self.k >= self.total:
                 self.times.append(time.perf_counter_ns())
+                self.mark_cpu()
                 self.done = True
                 self.finished.set_result(True)
                 return
@@ -236,6 +254,8 @@ def run_floor(n: int, *, processes: bool, driver: str = 'future') -> dict:
             child = subprocess.Popen([sys.executable, __file__, '--_echo', str(lock.domain_id)],
                                      env=ros_environment(lock.domain_id), stdin=subprocess.DEVNULL,
                                      start_new_session=True)
+            pids = {'A': os.getpid(), 'B': child.pid}
+            pinger.cpu_probe = lambda: {name: _proc_cpu_s(pid) for name, pid in pids.items()}
         else:
             echo = Echo(context)
             nodes.append(echo)
@@ -262,6 +282,8 @@ def run_floor(n: int, *, processes: bool, driver: str = 'future') -> dict:
         result = _stats(pinger.times)
         result.update(executor=f'{type(executor).__module__}.{type(executor).__name__}',
                       driver=driver, warmup=WARMUP, resent=pinger.resent, rejected=pinger.rejected)
+        if processes:
+            result['cpu_per_round_trip_us'] = _cpu_per_round_trip(pinger.cpu_marks, n)
         return result
     finally:
         if child is not None:
@@ -277,6 +299,85 @@ def run_floor(n: int, *, processes: bool, driver: str = 'future') -> dict:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
         lock.release()
+
+
+def _cpu_per_round_trip(marks: list[dict], n: int) -> dict:
+    """CPU us of A (this process, all its threads) and of B (the echo process) per timed
+    round trip, from the marks at the first and after the last; {} if either was unreadable.
+    Resolution: one clock tick (10 ms) over the n round trips."""
+    if len(marks) != 2 or None in marks[0].values() or None in marks[1].values():
+        return {}
+    out = {name: (marks[1][name] - marks[0][name]) / n * 1e6 for name in marks[0]}
+    out['total'] = sum(out.values())
+    return out
+
+
+# --- CPU time of processes --------------------------------------------------------------------
+_CLK_TCK = os.sysconf('SC_CLK_TCK')
+
+
+def _proc_cpu_s(pid: int) -> float | None:
+    """utime + stime (s) of a process, all its threads (/proc/<pid>/stat fields 14 and 15);
+    None once it is gone."""
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            fields = f.read().rsplit(')', 1)[1].split()  # the name, in (), may hold spaces
+        return (int(fields[11]) + int(fields[12])) / _CLK_TCK
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+class CpuSampler(threading.Thread):
+    """Samples the CPU time of every node process of a run every ``period`` s, the pids taken
+    from the run file robot-2r-sim writes once all nodes are started. Samples are
+    (perf_counter_ns, {node: CPU s}), kept only when every node was readable."""
+
+    def __init__(self, run_file: Path, period: float = 0.25):
+        super().__init__(daemon=True)
+        self.run_file, self.period = run_file, period
+        self.pids: dict[str, int] | None = None
+        self.samples: list[tuple[int, dict[str, float]]] = []
+        self._halt = threading.Event()
+
+    def run(self) -> None:
+        while not self._halt.is_set():
+            if self.pids is None:
+                try:
+                    self.pids = json.loads(self.run_file.read_text())['nodes']
+                except (OSError, ValueError, KeyError):
+                    pass  # not written yet
+            if self.pids is not None:
+                cpu = {name: _proc_cpu_s(pid) for name, pid in self.pids.items()}
+                if None not in cpu.values():
+                    self.samples.append((time.perf_counter_ns(), cpu))
+            self._halt.wait(self.period if self.pids is not None else 0.05)
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join(timeout=2.0)
+
+    def per_step(self, stamps_ns: list[int]) -> dict:
+        """CPU per step between the first sample taken after the plant's first step and the
+        last one taken before its last, over the steps the plant started between the two,
+        counted from its step stamps: perf_counter_ns is CLOCK_MONOTONIC on Linux, one clock
+        for every process, so the stamps and the samples line up. Start-up (imports,
+        discovery) and shutdown fall outside the window."""
+        import numpy as np
+        t = np.asarray(stamps_ns, dtype=np.int64)
+        inside = [(ts, c) for ts, c in self.samples if len(t) > 1 and t[0] <= ts <= t[-1]]
+        if len(inside) < 2:
+            return {'samples': len(inside)}
+        (ta, ca), (tb, cb) = inside[0], inside[-1]
+        steps = int(np.searchsorted(t, tb, 'right') - np.searchsorted(t, ta, 'right'))
+        if steps <= 0:
+            return {'samples': len(inside)}
+        per_node = {name: (cb[name] - ca[name]) / steps * 1e6 for name in ca}
+        total = sum(per_node.values())
+        wall_us = (tb - ta) / 1e3 / steps
+        return {'samples': len(inside), 'steps': steps, 'window_s': (tb - ta) / 1e9,
+                'wall_per_step_us': wall_us, 'cores_busy': total / wall_us,
+                'resolution_us': 1e6 / _CLK_TCK / steps,  # one clock tick over the window
+                'cpu_per_step_us': {**per_node, 'total': total}}
 
 
 # --- statistics ------------------------------------------------------------------------------
@@ -356,49 +457,93 @@ class RssSampler(threading.Thread):
 
 
 # --- full graph ------------------------------------------------------------------------------
-def run_graph(duration: float, *, processes: bool, workdir: Path) -> dict:
+def _graph_in_process(sim, config: dict, nodes: list[str], lock, sink: list[int]):
+    """All nodes in this process, the plant swapped for the TimedPlant for this run only."""
+    from robot_2r.nodes import NODE_CLASSES
+    original = NODE_CLASSES['plant']
+    NODE_CLASSES['plant'] = timed_plant_class(sink)
+    try:
+        return sim.run_in_process(config, nodes, domain_id=lock.domain_id, quiet=True)
+    finally:
+        NODE_CLASSES['plant'] = original
+
+
+def _graph_processes(sim, config: dict, nodes: list[str], lock, sink: list[int], workdir: Path,
+                     run_file: Path):
+    """One process per node, the plant started as ``--_timed-plant`` (sim.executable patched
+    for this run only); its step stamps are read back into ``sink``."""
+    stamps_file = workdir / 'plant_steps.npy'
+    stamps_file.unlink(missing_ok=True)
+    original = sim.executable
+
+    def executable(name: str) -> list[str]:
+        if name == 'plant':
+            return [sys.executable, __file__, '--_timed-plant', str(stamps_file)]
+        return original(name)
+
+    sim.executable = executable
+    try:
+        result = sim.run_processes(config, nodes, domain_id=lock.domain_id, quiet=True,
+                                   run_file=str(run_file))
+    finally:
+        sim.executable = original
+    if stamps_file.is_file():
+        import numpy as np
+        sink.extend(np.load(stamps_file).tolist())
+    return result
+
+
+def _step_topics(config: dict, record: bool) -> int:
+    """The topics the recorder takes once per step (the latched markers excluded)."""
+    from robot_2r import topics
+    if not record:
+        return 0
+    return len([t for t in config['bag_recorder']['topics'] if t not in topics.LATCHED_TOPICS])
+
+
+def _bag_messages(bag: Path) -> int | None:
+    """Messages in the closed bag, from its metadata.yaml (a cross-check of the step topics)."""
+    import yaml
+    try:
+        info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        return int(info['message_count'])
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+        return None
+
+
+def run_graph(duration: float, *, processes: bool, workdir: Path, record: bool = True) -> dict:
+    """The full graph; ``record=False`` runs it as ``robot-2r-sim --no-bag`` (no recorder)."""
     from robot_2r import config as cfg
     from robot_2r import sim
-    from robot_2r.nodes import NODE_CLASSES
 
     config = cfg.load(scenario=SCENARIO, overrides={'plant': {'duration': duration}})
-    mode = 'processes' if processes else 'in-process'
-    bag = workdir / f'graph-{mode}'
-    nodes, config = sim.plan(config, bag=str(bag), record=True, scenario=SCENARIO)
-    expected = config['bag_recorder']['expected_steps']
+    mode = ('processes' if processes else 'in-process') + ('' if record else ', no bag')
+    slug = mode.replace(', ', '-').replace(' ', '-')
+    bag = workdir / f'graph-{slug}'
+    nodes, config = sim.plan(config, bag=str(bag) if record else None, record=record, scenario=SCENARIO)
+    # plan() sets expected_steps only when recording; the same formula otherwise.
+    expected = (config['bag_recorder']['expected_steps'] if record else
+                round(config['plant']['duration'] * 1e9) // round(config[cfg.SHARED]['dt'] * 1e9))
     lock = sim.DomainLock()
     sink: list[int] = []
-    sampler = RssSampler(0.5, child='bag_recorder' if processes else None)
+    # RSS: of this process in-process; of the recorder in processes (none without one: the
+    # sampler would scan /proc for it all run long).
+    rss = RssSampler(0.5, child='bag_recorder' if processes else None) if (record or not processes) else None
+    run_file = workdir / f'run-{slug}.json'  # robot-2r-sim writes the node pids here
+    cpu = CpuSampler(run_file) if processes else None
+    samplers = [x for x in (rss, cpu) if x is not None]
     wall0 = time.perf_counter()
     try:
-        if processes:
-            stamps_file = workdir / 'plant_steps.npy'
-            original = sim.executable
-
-            def executable(name: str) -> list[str]:
-                if name == 'plant':
-                    return [sys.executable, __file__, '--_timed-plant', str(stamps_file)]
-                return original(name)
-
-            sim.executable = executable
-            sampler.start()
-            try:
-                result = sim.run_processes(config, nodes, domain_id=lock.domain_id, quiet=True)
-            finally:
-                sim.executable = original
-                sampler.stop()
-            if stamps_file.is_file():
-                import numpy as np
-                sink = np.load(stamps_file).tolist()
-        else:
-            original = NODE_CLASSES['plant']
-            NODE_CLASSES['plant'] = timed_plant_class(sink)
-            sampler.start()
-            try:
-                result = sim.run_in_process(config, nodes, domain_id=lock.domain_id, quiet=True)
-            finally:
-                NODE_CLASSES['plant'] = original
-                sampler.stop()
+        for x in samplers:
+            x.start()
+        try:
+            if processes:
+                result = _graph_processes(sim, config, nodes, lock, sink, workdir, run_file)
+            else:
+                result = _graph_in_process(sim, config, nodes, lock, sink)
+        finally:
+            for x in samplers:
+                x.stop()
     finally:
         lock.release()
     total_wall = time.perf_counter() - wall0
@@ -407,17 +552,44 @@ def run_graph(duration: float, *, processes: bool, workdir: Path) -> dict:
     failure = result.failure
     if failure is None and result.steps != expected:
         failure = f'ran {result.steps} steps, expected {expected}'
-    if failure is None and not complete:
+    if failure is None and record and not complete:
         failure = 'bag not closed'
     out.update(mode=mode, nodes=nodes, steps=result.steps, sim_time_s=result.sim_time,
                wall_time_s=result.wall_time, real_time_factor=result.real_time_factor,
-               total_wall_s=total_wall, failure=failure,
+               total_wall_s=total_wall, failure=failure, record=record,
+               recorded_step_topics=_step_topics(config, record),
+               bag_messages=_bag_messages(bag) if record else None,
                bag_mb=sum(f.stat().st_size for f in bag.iterdir()) / 1e6 if bag.is_dir() else None,
-               rss=(sampler.over_run(sink[0], sink[-1]) if len(sink) > 1 else {}),
-               rss_of='this process (all nodes)' if not processes else 'the bag_recorder process')
+               rss=(rss.over_run(sink[0], sink[-1]) if rss is not None and len(sink) > 1 else {}),
+               rss_of=('this process (all nodes)' if not processes else
+                       'the bag_recorder process' if record else None))
     if processes:
         out['mean_step_us_from_summary'] = result.wall_time / max(result.steps, 1) * 1e6
+        window = cpu.per_step(sink)
+        out['cpu_per_step_us'] = window.pop('cpu_per_step_us', {})
+        out['cpu_sampling'] = window
     shutil.rmtree(bag, ignore_errors=True)
+    return out
+
+
+def recording_cost(graph: dict) -> dict:
+    """Per step: with recording - without (median, p99, mean), per mode; and the median and
+    mean divided by the recorded step topics (one message each per step)."""
+    out = {}
+    for key in ('in_process', 'processes'):
+        on, off = graph.get(key) or {}, graph.get(f'{key}_no_bag') or {}
+        if 'median_us' not in on or 'median_us' not in off:
+            continue
+        cost = {s: on[s] - off[s] for s in ('median_us', 'p99_us', 'mean_us')}
+        topics_per_step = on.get('recorded_step_topics') or None
+        cost.update(step_topics=topics_per_step,
+                    median_us_per_message=_ratio(cost['median_us'], topics_per_step),
+                    mean_us_per_message=_ratio(cost['mean_us'], topics_per_step))
+        cpu_on = (on.get('cpu_per_step_us') or {}).get('total')
+        cpu_off = (off.get('cpu_per_step_us') or {}).get('total')
+        if cpu_on is not None and cpu_off is not None:
+            cost['cpu_total_us'] = cpu_on - cpu_off
+        out[key] = cost
     return out
 
 
@@ -685,20 +857,32 @@ def report(res: dict) -> None:
         if r:
             rows.append((label, r.get('median_us'), r.get('p99_us'), r.get('mean_us'),
                          1e3 / r['mean_us'] if r.get('mean_us') else None, f"n={r['n']}"))
-    for key, label in (('in_process', 'full graph, in-process'), ('processes', 'full graph, processes')):
+    for key, label in (('in_process', 'full graph, in-process'),
+                       ('in_process_no_bag', 'full graph, in-process, no bag'),
+                       ('processes', 'full graph, processes'),
+                       ('processes_no_bag', 'full graph, processes, no bag')):
         r = res['graph'].get(key)
         if r:
             note = f"{r['steps']} steps" + (f", FAILED: {r['failure']}" if r['failure'] else '')
             rows.append((label, r.get('median_us'), r.get('p99_us'), r.get('mean_us'),
                          r.get('real_time_factor'), note))
+    for key, mode in (('in_process', 'in-process'), ('processes', 'processes')):
+        c = res.get('recording_cost', {}).get(key)
+        if c:
+            rows.append((f'cost of recording per step, {mode}', c['median_us'], c['p99_us'],
+                         c['mean_us'], None, f"with - without bag; per recorded message "
+                         f"{_f(c['median_us_per_message'], '{:.1f}')} us median, "
+                         f"{_f(c['mean_us_per_message'], '{:.1f}')} mean ({c['step_topics']} step topics)"))
     mono = res['monolithic']
     rows.append(('monolithic closed loop (no ROS)', None, None, mono['mean_us_best'],
                  mono['real_time_factor'], f"best of {mono['repeats']}, mean only"))
-    print(f"\nper step (us; RTF at dt = 1 ms; full graph: {SCENARIO}, contact + recording on, "
-          f"{res['args']['duration']:g} s simulated)")
+    print(f"\nper step (us; RTF at dt = 1 ms; full graph: {SCENARIO}, contact, recording on unless "
+          f"'no bag', {res['args']['duration']:g} s simulated)")
     print(f"  {'':40s} {'median':>9s} {'p99':>9s} {'mean':>9s} {'RTF':>7s}")
     for label, med, p99, mean, rtf, note in rows:
         print(f"  {label:40s} {_f(med):>9s} {_f(p99):>9s} {_f(mean):>9s} {_f(rtf, '{:.2f}'):>7s}  {note}")
+
+    report_cpu(res)
 
     print('\nratios')
     for label, value in res['ratios'].items():
@@ -728,6 +912,31 @@ def report(res: dict) -> None:
     for label, (value, ok) in res['targets'].items():
         print(f"  {label:56s} {value:>16s}  {'ok' if ok else ('MISS' if ok is False else 'n/a')}")
     print(f"\ntotal benchmark time {res['total_s']:.0f} s")
+
+
+def report_cpu(res: dict) -> None:
+    """CPU time (utime + stime) per simulated step of each node process, and per floor round
+    trip of A and B."""
+    runs = [(k, res['graph'][k]) for k in ('processes', 'processes_no_bag')
+            if (res['graph'].get(k) or {}).get('cpu_per_step_us')]
+    if runs:
+        print('\nCPU per simulated step, processes (us; utime + stime from /proc/<pid>/stat, '
+              'between samples inside the stepping)')
+        names = list(dict.fromkeys(n for _, r in runs for n in r['cpu_per_step_us']))
+        print(f"  {'':28s}" + ''.join(f'{k:>18s}' for k, _ in runs))
+        for name in names:
+            print(f'  {name:28s}' + ''.join(f"{_f(r['cpu_per_step_us'].get(name)):>18s}" for _, r in runs))
+        print(f"  {'wall per step':28s}" + ''.join(f"{_f(r['cpu_sampling']['wall_per_step_us']):>18s}"
+                                                for _, r in runs))
+        print(f"  {'cores busy (total / wall)':28s}" + ''.join(
+            f"{_f(r['cpu_sampling']['cores_busy'], '{:.2f}'):>18s}" for _, r in runs))
+        print('  (' + '; '.join(f"{k}: {r['cpu_sampling']['steps']} steps over "
+                                 f"{r['cpu_sampling']['window_s']:.1f} s, +-{r['cpu_sampling']['resolution_us']:.1f} "
+                                 f"us per node" for k, r in runs) + ')')
+    c = (res['floor'].get('processes') or {}).get('cpu_per_round_trip_us')
+    if c:
+        print(f"\nCPU per floor round trip, 2 processes (us): A (ping, this process) {c['A']:.1f}, "
+              f"B (echo) {c['B']:.1f}, total {c['total']:.1f}")
 
 
 def targets(res: dict) -> dict:
@@ -800,9 +1009,16 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix='bench_graph_') as tmp:
         stage('full graph, in-process')
         res['graph']['in_process'] = run_graph(args.duration, processes=False, workdir=Path(tmp))
+        stage('full graph, in-process, no bag')
+        res['graph']['in_process_no_bag'] = run_graph(args.duration, processes=False,
+                                                      workdir=Path(tmp), record=False)
         if not args.skip_processes:
             stage('full graph, processes')
             res['graph']['processes'] = run_graph(args.duration, processes=True, workdir=Path(tmp))
+            stage('full graph, processes, no bag')
+            res['graph']['processes_no_bag'] = run_graph(args.duration, processes=True,
+                                                         workdir=Path(tmp), record=False)
+    res['recording_cost'] = recording_cost(res['graph'])
     if not args.skip_analysis:
         stage(f'analysis of a {args.analysis_duration:g} s bag (writing it first, not timed)')
         res['analysis'] = run_analysis(args.analysis_duration, args.keep)
