@@ -15,6 +15,9 @@
    --no-bag``: no bag_recorder node), both modes, and from the two the cost of recording per
    step (median, p99 and mean with - without) and per recorded message (divided by the
    run's step topics, 10 for contact_wall: core + diagnostics + contact);
+2c. the same graph with ``--no-diagnostics`` (recording on, only DESIGN's six topics each
+   step: no controller F and torque terms, no /contact/state, no /plant/external_effort),
+   both modes: what a batch user gets by leaving the per-step extras out;
 3. the monolithic closed loop (``robot_2r.model.closed_loop.simulate`` with contact), per
    step: the ceiling of a Python implementation;
 4. the model functions per call (timeit), and the analysis (load + metrics) time and peak
@@ -511,13 +514,20 @@ def _bag_messages(bag: Path) -> int | None:
         return None
 
 
-def run_graph(duration: float, *, processes: bool, workdir: Path, record: bool = True) -> dict:
-    """The full graph; ``record=False`` runs it as ``robot-2r-sim --no-bag`` (no recorder)."""
+def run_graph(duration: float, *, processes: bool, workdir: Path, record: bool = True,
+              diagnostics: bool = True) -> dict:
+    """The full graph; ``record=False`` runs it as ``robot-2r-sim --no-bag`` (no recorder),
+    ``diagnostics=False`` as ``--no-diagnostics`` (only DESIGN's topics each step)."""
     from robot_2r import config as cfg
     from robot_2r import sim
 
-    config = cfg.load(scenario=SCENARIO, overrides={'plant': {'duration': duration}})
-    mode = ('processes' if processes else 'in-process') + ('' if record else ', no bag')
+    overrides = {'plant': {'duration': duration}}
+    if not diagnostics:
+        for node in sim.DIAGNOSTIC_NODES:
+            overrides.setdefault(node, {})['publish_diagnostics'] = False
+    config = cfg.load(scenario=SCENARIO, overrides=overrides)
+    mode = (('processes' if processes else 'in-process') + ('' if record else ', no bag')
+            + ('' if diagnostics else ', lean'))
     slug = mode.replace(', ', '-').replace(' ', '-')
     bag = workdir / f'graph-{slug}'
     nodes, config = sim.plan(config, bag=str(bag) if record else None, record=record, scenario=SCENARIO)
@@ -556,7 +566,7 @@ def run_graph(duration: float, *, processes: bool, workdir: Path, record: bool =
         failure = 'bag not closed'
     out.update(mode=mode, nodes=nodes, steps=result.steps, sim_time_s=result.sim_time,
                wall_time_s=result.wall_time, real_time_factor=result.real_time_factor,
-               total_wall_s=total_wall, failure=failure, record=record,
+               total_wall_s=total_wall, failure=failure, record=record, diagnostics=diagnostics,
                recorded_step_topics=_step_topics(config, record),
                bag_messages=_bag_messages(bag) if record else None,
                bag_mb=sum(f.stat().st_size for f in bag.iterdir()) / 1e6 if bag.is_dir() else None,
@@ -858,8 +868,10 @@ def report(res: dict) -> None:
             rows.append((label, r.get('median_us'), r.get('p99_us'), r.get('mean_us'),
                          1e3 / r['mean_us'] if r.get('mean_us') else None, f"n={r['n']}"))
     for key, label in (('in_process', 'full graph, in-process'),
+                       ('in_process_lean', '  same, --no-diagnostics (6 topics)'),
                        ('in_process_no_bag', 'full graph, in-process, no bag'),
                        ('processes', 'full graph, processes'),
+                       ('processes_lean', '  same, --no-diagnostics (6 topics)'),
                        ('processes_no_bag', 'full graph, processes, no bag')):
         r = res['graph'].get(key)
         if r:
@@ -1009,12 +1021,18 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix='bench_graph_') as tmp:
         stage('full graph, in-process')
         res['graph']['in_process'] = run_graph(args.duration, processes=False, workdir=Path(tmp))
+        stage('full graph, in-process, --no-diagnostics')
+        res['graph']['in_process_lean'] = run_graph(args.duration, processes=False,
+                                                    workdir=Path(tmp), diagnostics=False)
         stage('full graph, in-process, no bag')
         res['graph']['in_process_no_bag'] = run_graph(args.duration, processes=False,
                                                       workdir=Path(tmp), record=False)
         if not args.skip_processes:
             stage('full graph, processes')
             res['graph']['processes'] = run_graph(args.duration, processes=True, workdir=Path(tmp))
+            stage('full graph, processes, --no-diagnostics')
+            res['graph']['processes_lean'] = run_graph(args.duration, processes=True,
+                                                       workdir=Path(tmp), diagnostics=False)
             stage('full graph, processes, no bag')
             res['graph']['processes_no_bag'] = run_graph(args.duration, processes=True,
                                                          workdir=Path(tmp), record=False)

@@ -21,6 +21,7 @@ plant:
     friction: [0.0, 0.0, 0.0, 0.0]  # b (N m s/rad), 2x2 row-major; joints suffer -b qd
     torque_limit: [1000.0, 1000.0]  # N m per joint; commands are saturated to it
     use_contact: false              # wait for /contact/wrench each step
+    publish_diagnostics: true       # with contact: J^T F on /plant/external_effort each step
     real_time_factor: 0.0           # 0: lockstep (default); > 0: free-running at that pace
     watchdog_timeout: 0.05          # s of wall time without a fresh command; free-running only
     watchdog_damping: 2.0           # N m s/rad; the watchdog holds gravity and brakes: tau = N(q) - c qd
@@ -42,7 +43,7 @@ impedance_controller:
     stiffness: [600.0, 0.0, 0.0, 600.0]   # K (N/m), 2x2 row-major
     damping: [100.0, 0.0, 0.0, 100.0]     # D (N s/m), 2x2 row-major
     friction_estimate: [0.0, 0.0, 0.0, 0.0]  # b_hat (N m s/rad), 2x2 row-major
-    publish_diagnostics: true
+    publish_diagnostics: true              # F and the three torque terms each step
 
 contact_emulator:
   ros__parameters:
@@ -57,6 +58,7 @@ contact_emulator:
     friction: 0.3                 # Coulomb mu
     slip_velocity: 0.001          # m/s, friction regularisation
     damping_depth: 0.001          # m, depth over which damping is ramped in
+    publish_diagnostics: true     # penetration, distance, flag on /contact/state each step
 
 bag_recorder:
   ros__parameters:

@@ -73,6 +73,8 @@ SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
         ParamSpec('torque_limit', 'double_array', [1000.0, 1000.0],
                   'N m, actuator limit per joint; commands beyond it are saturated', length=2),
         ParamSpec('use_contact', 'bool', False, 'wait for /contact/wrench every step and apply it'),
+        ParamSpec('publish_diagnostics', 'bool', True,
+                  'with contact: publish J^T F applied over each step on /plant/external_effort'),
         _d('real_time_factor', 0.0, '0: lockstep; > 0: free-running paced by the wall clock at this factor', 0.0, 1000.0),
         _d('watchdog_timeout', 0.05, 's of wall time without a fresh command before the watchdog trips (free-running)', 0.0, 60.0, positive=True),
         _d('watchdog_damping', 2.0, 'N m s/rad, joint damping of the watchdog safe mode (gravity held, joints braked)', 0.0, INF),
@@ -112,6 +114,8 @@ SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
         _d('friction', 0.3, 'Coulomb friction coefficient mu', 0.0, 10.0),
         _d('slip_velocity', 1e-3, 'm/s, regularisation of Coulomb friction', 0.0, INF, positive=True),
         _d('damping_depth', 1e-3, 'm, depth over which the damping term is ramped in', 0.0, INF, positive=True),
+        ParamSpec('publish_diagnostics', 'bool', True,
+                  'publish penetration, signed distance and the contact flag on /contact/state each step'),
     ),
     'bag_recorder': (
         ParamSpec('bag_path', 'string', '', "folder of the bag to write; '' picks bags/run-<wall time>"),

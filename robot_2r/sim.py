@@ -82,6 +82,8 @@ RUN_FILE_ENV = 'ROBOT_2R_RUN_FILE'
 # In free-running mode the plant's watchdog covers for these nodes going silent.
 WATCHDOG_COVERS = ('trajectory_generator', 'impedance_controller')
 OPTIONAL_NODES = ('trajectory_generator', 'impedance_controller', 'contact_emulator')
+# Each of these nodes has a publish_diagnostics parameter for its per-step extras (--no-diagnostics).
+DIAGNOSTIC_NODES = ('plant', 'impedance_controller', 'contact_emulator')
 
 
 class StopRequest(threading.Event):
@@ -138,6 +140,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument('--duration', type=float, help='simulated seconds (default: the config, 10 s)')
     parser.add_argument('--bag', help='bag folder to write (default: bags/<scenario>-<time>)')
     parser.add_argument('--no-bag', action='store_true', help='run without recording')
+    parser.add_argument('--no-diagnostics', action='store_true',
+                        help='lean graph for batch runs: only the contract topics each step (no '
+                        f'{", ".join(topics.STEP_TOPICS_EXTRAS)}); robot-2r-analyze recomputes the contact '
+                        'state from q')
     parser.add_argument('--mode', choices=('in-process', 'processes'), default='in-process')
     parser.add_argument('--real-time', type=float, metavar='FACTOR', default=None,
                         help='free-running, paced by the wall clock at FACTOR x real time')
@@ -163,6 +169,9 @@ def resolve(args: argparse.Namespace) -> cfg.Config:
         if not (math.isfinite(args.real_time) and args.real_time > 0):
             raise Robot2RError(f'--real-time: must be a positive factor, got {args.real_time!r}')
         overrides['plant']['real_time_factor'] = args.real_time
+    if getattr(args, 'no_diagnostics', False):
+        for node in DIAGNOSTIC_NODES:
+            overrides.setdefault(node, {})['publish_diagnostics'] = False
     config = cfg.load(scenario=args.scenario, params_files=args.params_file, overrides=overrides)
     if config['plant']['duration'] <= 0:
         raise Robot2RError('plant.duration: robot-2r-sim needs a positive duration')
@@ -188,7 +197,12 @@ def plan(config: cfg.Config, *, bag: str | None, record: bool, scenario: str,
         if config['impedance_controller']['publish_diagnostics']:
             recorded += topics.STEP_TOPICS_DIAGNOSTICS
         if use_contact:
-            recorded += topics.STEP_TOPICS_CONTACT + topics.LATCHED_TOPICS
+            recorded.append(topics.CONTACT_WRENCH)
+            if config['contact_emulator']['publish_diagnostics']:
+                recorded.append(topics.CONTACT_STATE)
+            if config['plant']['publish_diagnostics']:
+                recorded.append(topics.EXTERNAL_EFFORT)
+            recorded += topics.LATCHED_TOPICS
         steps = round(config['plant']['duration'] * 1e9) // round(config[cfg.SHARED]['dt'] * 1e9)
         rec = config['bag_recorder']
         rec['topics'] = recorded

@@ -50,14 +50,16 @@ def wait_matched(executor, *endpoints, max_spins: int = 2000) -> bool:
     return spin_until(executor, matched, max_spins=max_spins)
 
 
-def read_bag_messages(path) -> dict[str, list]:
-    """Every message of a bag, deserialised: {topic: [(bag timestamp ns, message), ...]}."""
+def read_bag_messages(path, *, topics=None) -> dict[str, list]:
+    """Every message of a bag (of ``topics`` only, if given), deserialised:
+    {topic: [(bag timestamp ns, message), ...]}."""
     from pathlib import Path
 
     from rosbags.highlevel import AnyReader
     out: dict[str, list] = {}
     with AnyReader([Path(path)]) as reader:
-        for conn, ns, raw in reader.messages():
+        connections = [c for c in reader.connections if topics is None or c.topic in topics]
+        for conn, ns, raw in reader.messages(connections=connections):
             out.setdefault(conn.topic, []).append((ns, reader.deserialize(raw, conn.msgtype)))
     return out
 

@@ -162,3 +162,20 @@ def test_bad_configuration_stops_before_any_node_starts(tmp_path, capfd):
     err = capfd.readouterr().err.strip().splitlines()
     assert err == ['robot-2r-sim: error: /**.m1: must be positive, got -1.0']
     assert not (tmp_path / 'never').exists()
+
+
+def test_no_diagnostics_records_the_contract_topics_and_the_same_run(tmp_path, wall_bag):
+    """--no-diagnostics: each step only DESIGN's topics (and the latched object); every
+    message equals the full run's, and the analysis rebuilds /contact/state from q exactly."""
+    from robot_2r.analysis.bag import load_run
+    lean = run_sim(tmp_path, 'lean', '--scenario', 'contact_wall', '--duration', '1.5', '--no-diagnostics')
+    lean_msgs = payloads(read_bag(lean))
+    assert set(lean_msgs) == set(topics.STEP_TOPICS_CORE) | {topics.CONTACT_WRENCH, topics.CONTACT_MARKERS}
+    full_msgs = payloads(read_bag(wall_bag, topics=sorted(lean_msgs)))
+    for topic, msgs in lean_msgs.items():
+        assert len(msgs) == (1 if topic == topics.CONTACT_MARKERS else 1500)
+        assert msgs == full_msgs[topic][:len(msgs)], topic
+    run, ref = load_run(lean), load_run(wall_bag)
+    assert run.recomputed == ('contact_state',) and ref.recomputed == ()
+    assert np.array_equal(run.contact_state, ref.contact_state[:1500])
+    assert run.contact_state[:, 2].sum() > 100  # the comparison covers a contact phase

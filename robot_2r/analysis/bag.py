@@ -35,6 +35,8 @@ from robot_2r import config as _config
 from robot_2r import topics
 from robot_2r.analysis import cdr
 from robot_2r.errors import Robot2RError
+from robot_2r.model.arm import forward_kinematics
+from robot_2r.model.contact import signed_distance
 
 NS = 1_000_000_000
 _STEP_TOPICS = topics.STEP_TOPICS_CORE + topics.STEP_TOPICS_DIAGNOSTICS + topics.STEP_TOPICS_CONTACT
@@ -75,6 +77,7 @@ class Run:
     config_source: str                        # 'bag' or 'defaults'
     topics: dict[str, TopicInfo] = field(default_factory=dict)
     clock_ns: np.ndarray | None = None        # (m,) int64 /clock values
+    recomputed: tuple[str, ...] = ()          # fields derived from q, not read from the bag
 
     # -- derived views -------------------------------------------------------------------
     @property
@@ -382,7 +385,7 @@ def load_run(path: str | Path) -> Run:
     nan2 = np.full((len(grid), 2), np.nan)
     t = (grid // NS).astype(np.float64) + (grid % NS) * 1e-9
     st = arrays['state']
-    return Run(path=path, stamp_ns=grid, t=t, q=st[:, 0:2], qd=st[:, 2:4],
+    run = Run(path=path, stamp_ns=grid, t=t, q=st[:, 0:2], qd=st[:, 2:4],
                effort_applied=st[:, 4:6],
                p_target=arrays.get('p_target', nan2), v_target=arrays.get('v_target', nan2.copy()),
                tau_command=arrays.get('tau_command', nan2.copy()),
@@ -392,6 +395,22 @@ def load_run(path: str | Path) -> Run:
                external_effort=arrays.get('external_effort'),
                config=config, config_source=source,
                topics=dict(sorted(info.items())), clock_ns=clock_ns)
+    if run.contact_state is None and run.contact_force is not None:
+        # a lean run (robot-2r-sim --no-diagnostics) did not record /contact/state
+        run.contact_state = contact_state_from_q(run.q, run.arm, run.shape)
+        run.recomputed += ('contact_state',)
+    return run
+
+
+def contact_state_from_q(q: np.ndarray, arm, shape) -> np.ndarray:
+    """(n, 3) penetration (m), signed distance (m), in-contact flag of point C at each q,
+    as the contact emulator publishes them on /contact/state (contact_force: in contact
+    when the distance is <= 0)."""
+    out = np.empty((len(q), 3))
+    for k, qk in enumerate(q):
+        d, _normal = signed_distance(forward_kinematics(qk, arm), shape)
+        out[k] = (-d if d <= 0.0 else 0.0, d, 1.0 if d <= 0.0 else 0.0)
+    return out
 
 
 def seconds(ns: int) -> float:
@@ -400,4 +419,4 @@ def seconds(ns: int) -> float:
     return sec + nsec * 1e-9
 
 
-__all__ = ['Run', 'TopicInfo', 'load_run', 'default_config', 'seconds']
+__all__ = ['Run', 'TopicInfo', 'load_run', 'default_config', 'seconds', 'contact_state_from_q']

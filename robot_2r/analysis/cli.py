@@ -101,7 +101,8 @@ def _rows(m: dict[str, Any]) -> list[tuple[str, str]]:
         rows += [
             ('contact force peak', _num(ct['peak_force_N'], 'N')),
             ('contact force mean (in contact)', _num(ct['mean_force_in_contact_N'], 'N')),
-            ('max penetration', _mm(ct['max_penetration_m'])),
+            ('max penetration' + (' (from q)' if 'contact_state' in m.get('recomputed', ()) else ''),
+             _mm(ct['max_penetration_m'])),
             ('time in contact', f'{ct["time_in_contact_s"]:.3f} s in {ct["episodes"]} episodes'),
             ('first contact', _s(ct['first_contact_s'])),
         ]

@@ -1,7 +1,8 @@
 """contact_emulator: the external object of Fig. 3.3b. Answers each /joint_states t_k with
 the penalty force of the object on point C, /contact/wrench stamped t_k (a zero wrench out
 of contact), and /contact/state (x = penetration m, y = signed distance m, z = 1 in
-contact). The object is published once, latched, as a MarkerArray on /contact/markers."""
+contact) unless publish_diagnostics is false. The object is published once, latched, as a
+MarkerArray on /contact/markers."""
 from __future__ import annotations
 
 import math
@@ -67,11 +68,13 @@ class ContactEmulator(Node):
         self.answer = LastAnswer()
         self.contact_steps = 0
         self.pub_wrench = self.create_publisher(WrenchStamped, topics.CONTACT_WRENCH, DATA_QOS)
-        self.pub_state = self.create_publisher(Vector3Stamped, topics.CONTACT_STATE, DATA_QOS)
+        self.pub_state = (self.create_publisher(Vector3Stamped, topics.CONTACT_STATE, DATA_QOS)
+                          if p['publish_diagnostics'] else None)
         self.pub_markers = self.create_publisher(MarkerArray, topics.CONTACT_MARKERS, LATCHED_QOS)
         self.pub_markers.publish(MarkerArray(markers=[object_marker(self.shape)]))
         self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
-        self.ready = ReadyReporter(self, [self.pub_wrench, self.pub_state], [topics.JOINT_STATES])
+        self.ready = ReadyReporter(self, [pub for pub in (self.pub_wrench, self.pub_state) if pub],
+                                   [topics.JOINT_STATES])
 
     def on_state(self, data: bytes) -> None:
         try:
@@ -93,9 +96,11 @@ class ContactEmulator(Node):
                                self.contact_params, mobility=end_effector_mobility(q, self.arm),
                                dt=self.dt)
         self.contact_steps += result.in_contact
-        self.answer.send((self.pub_wrench, conv.encode_wrench(ns, result.force)),
-                         (self.pub_state, conv.encode_contact_state(ns, result.penetration,
-                                                                    result.distance, result.in_contact)))
+        answer = [(self.pub_wrench, conv.encode_wrench(ns, result.force))]
+        if self.pub_state is not None:
+            answer.append((self.pub_state, conv.encode_contact_state(
+                ns, result.penetration, result.distance, result.in_contact)))
+        self.answer.send(*answer)
 
 
 def main(argv=None) -> int:

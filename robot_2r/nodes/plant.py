@@ -1,5 +1,6 @@
 """plant: the arm's dynamics. Publishes /clock and /joint_states, applies /effort_command
-(and /contact/wrench) held over each step (DESIGN.md section 2).
+(and /contact/wrench) held over each step (DESIGN.md section 2); with contact, also J^T F
+on /plant/external_effort unless publish_diagnostics is false.
 
 Lockstep (real_time_factor 0): publish /clock = t_k and the state stamped t_k, wait for the
 command (and the wrench, with use_contact) stamped t_k, integrate to t_k+1, repeat. A message
@@ -86,7 +87,7 @@ class Plant(Node):
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, DATA_QOS)
         self.pub_state = self.create_publisher(JointState, topics.JOINT_STATES, DATA_QOS)
         self.pub_ext = (self.create_publisher(JointState, topics.EXTERNAL_EFFORT, DATA_QOS)
-                        if self.use_contact else None)
+                        if self.use_contact and self.params['publish_diagnostics'] else None)
         # Hot-path topics travel as raw CDR (see conversions): decoded and checked here.
         self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_command, DATA_QOS, raw=True)
         if self.use_contact:
@@ -112,6 +113,9 @@ class Plant(Node):
                 readers[topic] = readers.get(topic, 0) + 1
         return readers
 
+    def _own_publishers(self) -> list:
+        return [self.pub_clock, self.pub_state] + ([self.pub_ext] if self.pub_ext else [])
+
     def graph_ready(self) -> bool:
         if any(n not in self.reports for n in self.expect_nodes):
             return False
@@ -119,8 +123,7 @@ class Plant(Node):
         readers[topics.EFFORT_COMMAND] = readers.get(topics.EFFORT_COMMAND, 0) + 1
         if self.use_contact:
             readers[topics.CONTACT_WRENCH] = readers.get(topics.CONTACT_WRENCH, 0) + 1
-        own = [self.pub_clock, self.pub_state] + ([self.pub_ext] if self.pub_ext else [])
-        if any(pub.get_subscription_count() < readers.get(pub.topic_name, 0) for pub in own):
+        if any(pub.get_subscription_count() < readers.get(pub.topic_name, 0) for pub in self._own_publishers()):
             return False
         for name in self.expect_nodes:
             for topic, matched in self.reports[name]['matched'].items():
@@ -133,9 +136,12 @@ class Plant(Node):
         has matched, on each topic it reads, a writer of the plant's or of such a node, and
         so have the plant's own subscriptions (a reader that matches a writer after its
         first sample never gets that sample)."""
-        reporting = ['plant'] + [n for n in self.expect_nodes if 'heard' in self.reports[n]]
-        written = {t for n in reporting for t in topics.PUBLISHES.get(n, ())}
-        for name in reporting[1:]:
+        reporting = [n for n in self.expect_nodes if 'heard' in self.reports[n]]
+        # what is really published: a topic a node leaves out (publish_diagnostics false,
+        # no contact) has no writer to wait for
+        written = {pub.topic_name for pub in self._own_publishers()}
+        written.update(t for n in reporting for t in self.reports[n]['matched'])
+        for name in reporting:
             heard = self.reports[name]['heard']
             if any(heard.get(t, 0) < 1 for t in self.reports[name]['subscribes'] if t in written):
                 return False

@@ -150,3 +150,22 @@ def test_object_marker_is_latched_for_a_late_subscriber(rig, probe, spin):
     if kind == 'box':
         assert (marker.pose.position.x, marker.pose.position.y) == (0.55, 0.2)
         assert (marker.scale.x, marker.scale.y) == pytest.approx((0.2, 0.16))
+
+
+def test_without_diagnostics_only_the_wrench_answers(make_node, probe, matched, spin):
+    """publish_diagnostics false: no /contact/state writer at all, the same wrench."""
+    params = SHAPES['half_plane'] | CONTACT
+    emu = make_node(ContactEmulator, publish_diagnostics=False, **params)
+    test = probe('contact_peer')
+    states = test.pub(topics.JOINT_STATES, JointState)
+    wrenches = test.listen(topics.CONTACT_WRENCH, WrenchStamped)
+    matched(states, test.subs[topics.CONTACT_WRENCH], emu.pub_wrench)
+    assert emu.pub_state is None
+    assert test.count_publishers(topics.CONTACT_STATE) == 0
+    arm = cfg.arm_parameters(cfg.defaults()[cfg.SHARED])
+    q_in = q_reaching(inside_point('half_plane'), arm)
+    states.publish(state_msg(3 * MS, q_in, (0.6, -0.4)))
+    spin(lambda: len(wrenches) == 1)
+    f = wrenches[0].wrench.force
+    result = expected(params, q_in, (0.6, -0.4))
+    assert result.in_contact and (f.x, f.y) == (result.force[0], result.force[1])

@@ -427,3 +427,21 @@ def test_a_step_without_answer_is_announced_again_and_a_late_double_answer_is_ig
     spin(lambda: plant.rejections.total == 0 and len(peer.states) == 3, max_spins=50)
     assert plant.k == 1 and plant.rejections.total == 0
     assert_states_match([peer.states[0], peer.states[2]], reference(PLANT, 1), 1_000_000)
+
+
+def test_without_diagnostics_no_external_effort_writer_and_a_peer_reading_it_does_not_block(
+        make_node, probe, spin):
+    """publish_diagnostics false: /plant/external_effort has no writer; a peer subscribed to
+    it (as a recorder of every topic would be) does not hold up the start, and the plant
+    steps on command + wrench as before."""
+    params = dict(PLANT, dt=0.001, use_contact=True)
+    plant = make_node(Plant, duration=0.0, publish_diagnostics=False, **params)
+    peer = Peer(probe, contact=True)
+    spin(lambda: len(peer.states) == 1, what='the first state')
+    assert plant.pub_ext is None and peer.node.count_publishers(topics.EXTERNAL_EFFORT) == 0
+    ref = reference(params, 1, forces=[np.array([3.0, -7.0])])
+    peer.cmd.publish(command(0, policy(*ref[0][:2], 0)))
+    peer.wrench.publish(wrench(0, np.array([3.0, -7.0])))
+    spin(lambda: len(peer.states) == 2, what='the second state')
+    assert_states_match(peer.states, ref, 1_000_000)
+    assert peer.external == [] and plant.rejections.counts == {}
