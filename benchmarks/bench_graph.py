@@ -30,6 +30,10 @@ then the ratios full-graph / floor and full-graph / monolithic, and the issue's 
     .venv/bin/python benchmarks/bench_graph.py                       # about 2-3 minutes
     .venv/bin/python benchmarks/bench_graph.py --duration 10 --json out.json
     .venv/bin/python benchmarks/bench_graph.py --skip-processes --skip-analysis
+    .venv/bin/python benchmarks/bench_graph.py --repeat 1       # one run of each graph variant
+
+The full-graph variants run --repeat times (3), interleaved, and the run of median real-time
+factor is reported: this VM's timing varies by +-15 % from one run to the next.
 
 How a step is timed: the plant runs as a subclass (:class:`TimedPlant`, defined here; the
 plant module is not touched) that takes ``time.perf_counter_ns()`` at each
@@ -514,6 +518,29 @@ def _bag_messages(bag: Path) -> int | None:
         return None
 
 
+def run_graph_variants(variants, *, duration: float, repeat: int, workdir: Path, stage) -> dict:
+    """Each (key, label, run_graph options) ``repeat`` times, the variants interleaved so that
+    a slow spell of this noisy VM hits them alike; per variant, the run of median real-time
+    factor, with every run's real-time factor and median step under 'repeats'."""
+    runs: dict[str, list[dict]] = {key: [] for key, _, _ in variants}
+    for i in range(max(repeat, 1)):
+        for key, label, options in variants:
+            stage(f'{label} ({i + 1}/{max(repeat, 1)})')
+            folder = workdir / f'{key}-{i}'
+            folder.mkdir()
+            runs[key].append(run_graph(duration, workdir=folder, **options))
+    out = {}
+    for key, results in runs.items():
+        ranked = sorted((r for r in results if not r.get('failure')),
+                        key=lambda r: r.get('real_time_factor') or 0.0) or results
+        chosen = dict(ranked[len(ranked) // 2])
+        chosen['repeats'] = {'real_time_factor': [r.get('real_time_factor') for r in results],
+                             'median_us': [r.get('median_us') for r in results],
+                             'failures': [r.get('failure') for r in results if r.get('failure')]}
+        out[key] = chosen
+    return out
+
+
 def run_graph(duration: float, *, processes: bool, workdir: Path, record: bool = True,
               diagnostics: bool = True) -> dict:
     """The full graph; ``record=False`` runs it as ``robot-2r-sim --no-bag`` (no recorder),
@@ -876,6 +903,12 @@ def report(res: dict) -> None:
         r = res['graph'].get(key)
         if r:
             note = f"{r['steps']} steps" + (f", FAILED: {r['failure']}" if r['failure'] else '')
+            rtfs = [x for x in r.get('repeats', {}).get('real_time_factor', []) if x]
+            if len(rtfs) > 1:
+                note += ', RTF of the runs ' + ' '.join(f'{x:.2f}' for x in rtfs)
+            failed = r.get('repeats', {}).get('failures')
+            if failed and not r['failure']:
+                note += f', {len(failed)} run(s) FAILED: {failed[0]}'
             rows.append((label, r.get('median_us'), r.get('p99_us'), r.get('mean_us'),
                          r.get('real_time_factor'), note))
     for key, mode in (('in_process', 'in-process'), ('processes', 'processes')):
@@ -988,6 +1021,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--skip-processes', action='store_true',
                         help='skip the two-process floor and the full graph in processes')
     parser.add_argument('--skip-analysis', action='store_true', help='skip the 60 s bag analysis')
+    parser.add_argument('--repeat', type=int, default=3,
+                        help='runs of each full-graph variant, interleaved; the run of median '
+                        'real-time factor is reported (default 3)')
     parser.add_argument('--analysis-duration', type=float, default=60.0,
                         help='simulated seconds of the analysed bag (default 60)')
     parser.add_argument('--keep', metavar='DIR',
@@ -1018,24 +1054,18 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_processes:
         stage('floor, two processes')
         res['floor']['processes'] = run_floor(n, processes=True)
+    variants = [('in_process', 'full graph, in-process', dict(processes=False)),
+                ('in_process_lean', 'full graph, in-process, --no-diagnostics',
+                 dict(processes=False, diagnostics=False)),
+                ('in_process_no_bag', 'full graph, in-process, no bag', dict(processes=False, record=False))]
+    if not args.skip_processes:
+        variants += [('processes', 'full graph, processes', dict(processes=True)),
+                     ('processes_lean', 'full graph, processes, --no-diagnostics',
+                      dict(processes=True, diagnostics=False)),
+                     ('processes_no_bag', 'full graph, processes, no bag', dict(processes=True, record=False))]
     with tempfile.TemporaryDirectory(prefix='bench_graph_') as tmp:
-        stage('full graph, in-process')
-        res['graph']['in_process'] = run_graph(args.duration, processes=False, workdir=Path(tmp))
-        stage('full graph, in-process, --no-diagnostics')
-        res['graph']['in_process_lean'] = run_graph(args.duration, processes=False,
-                                                    workdir=Path(tmp), diagnostics=False)
-        stage('full graph, in-process, no bag')
-        res['graph']['in_process_no_bag'] = run_graph(args.duration, processes=False,
-                                                      workdir=Path(tmp), record=False)
-        if not args.skip_processes:
-            stage('full graph, processes')
-            res['graph']['processes'] = run_graph(args.duration, processes=True, workdir=Path(tmp))
-            stage('full graph, processes, --no-diagnostics')
-            res['graph']['processes_lean'] = run_graph(args.duration, processes=True,
-                                                       workdir=Path(tmp), diagnostics=False)
-            stage('full graph, processes, no bag')
-            res['graph']['processes_no_bag'] = run_graph(args.duration, processes=True,
-                                                         workdir=Path(tmp), record=False)
+        res['graph'] = run_graph_variants(variants, duration=args.duration, repeat=args.repeat,
+                                          workdir=Path(tmp), stage=stage)
     res['recording_cost'] = recording_cost(res['graph'])
     if not args.skip_analysis:
         stage(f'analysis of a {args.analysis_duration:g} s bag (writing it first, not timed)')
