@@ -162,7 +162,9 @@ def default_config() -> dict[str, dict[str, Any]]:
         return _config.defaults()
 
 
-def _custom_data(reader: Any, path: Path) -> dict[str, str]:
+def custom_data(reader: Any, path: Path) -> dict[str, str]:
+    """The bag's metadata custom_data (from an open reader, else from metadata.yaml); {}
+    when there is none."""
     for sub in getattr(reader, 'readers', ()):
         meta = getattr(getattr(sub, 'storage', None), 'metadata', None)
         custom = getattr(meta, 'custom', None)
@@ -178,7 +180,9 @@ def _custom_data(reader: Any, path: Path) -> dict[str, str]:
     return {}
 
 
-def _config_from(custom: dict[str, str]) -> tuple[dict[str, dict[str, Any]], str]:
+def config_from_custom(custom: dict[str, str]) -> tuple[dict[str, dict[str, Any]], str]:
+    """The run configuration a bag's custom_data holds, layered on the defaults, and where
+    it came from: 'bag', or 'defaults' when the bag holds none (or an unreadable one)."""
     base = default_config()
     text = custom.get(topics.BAG_CONFIG_KEY)
     if not text:
@@ -199,7 +203,8 @@ def _config_from(custom: dict[str, str]) -> tuple[dict[str, dict[str, Any]], str
 
 # -- reading ------------------------------------------------------------------------------
 
-def _bag_folder(path: Path) -> Path:
+def bag_folder(path: Path) -> Path:
+    """The bag folder (or lone .mcap file) ``path`` names; Robot2RError if it is neither."""
     if not path.exists():
         raise Robot2RError(f'{path}: no such file or directory')
     if path.is_file():
@@ -213,7 +218,7 @@ def _bag_folder(path: Path) -> Path:
     return path
 
 
-def _lenient_deserializer(store: Any):
+def lenient_deserializer(store: Any):
     """The typestore's CDR deserialiser, tolerating a buffer longer than the message."""
     from rosbags.serde import SerdeError
 
@@ -244,7 +249,7 @@ def _read_raw(path: Path) -> tuple[dict[str, str], dict[str, list[bytes]], dict[
         default_store = None
     try:
         with AnyReader([path], default_typestore=default_store) as reader:
-            custom = _custom_data(reader, path)
+            custom = custom_data(reader, path)
             msgtypes: dict[str, str] = {}
             counts: dict[str, int] = {}
             for conn in reader.connections:
@@ -262,16 +267,17 @@ def _read_raw(path: Path) -> tuple[dict[str, str], dict[str, list[bytes]], dict[
                     add_ts[conn.id](timestamp)
             for topic, lst in raws.items():
                 counts[topic] = len(lst)
-            return custom, raws, stamps, counts, msgtypes, _lenient_deserializer(reader.typestore)
+            return custom, raws, stamps, counts, msgtypes, lenient_deserializer(reader.typestore)
     except (AnyReaderError, ReaderError) as err:
-        raise Robot2RError(f'{path}: cannot read bag: {_first_line(err)}') from err
+        raise Robot2RError(f'{path}: cannot read bag: {first_error_line(err)}') from err
     except (OSError, ValueError, KeyError, IndexError, TypeError, EOFError, AssertionError,
             struct.error) as err:
         # A damaged file surfaces from deep inside the reader as any of these.
-        raise Robot2RError(f'{path}: cannot read bag: {type(err).__name__}: {_first_line(err)}') from err
+        raise Robot2RError(f'{path}: cannot read bag: {type(err).__name__}: {first_error_line(err)}') from err
 
 
-def _first_line(err: BaseException) -> str:
+def first_error_line(err: BaseException) -> str:
+    """An exception's first line, for one-line error messages."""
     lines = str(err).strip().splitlines()
     return lines[0].rstrip(':') if lines else type(err).__name__
 
@@ -317,11 +323,11 @@ def load_run(path: str | Path) -> Run:
     or holds no ``/joint_states``.
     """
     path = Path(path)
-    folder = _bag_folder(path)
+    folder = bag_folder(path)
     custom, raws, bag_ts, counts, msgtypes, deserialize = _read_raw(folder)
     if not raws.get(topics.JOINT_STATES):
         raise Robot2RError(f'{path}: no {topics.JOINT_STATES} messages: not a robot_2r run')
-    config, source = _config_from(custom)
+    config, source = config_from_custom(custom)
 
     decoded: dict[str, cdr.Decoded] = {}
     for topic, lst in raws.items():
@@ -419,4 +425,5 @@ def seconds(ns: int) -> float:
     return sec + nsec * 1e-9
 
 
-__all__ = ['Run', 'TopicInfo', 'load_run', 'default_config', 'seconds', 'contact_state_from_q']
+__all__ = ['Run', 'TopicInfo', 'load_run', 'default_config', 'seconds', 'contact_state_from_q',
+           'bag_folder', 'custom_data', 'config_from_custom', 'first_error_line', 'lenient_deserializer']

@@ -18,12 +18,12 @@ def rms_tracking_error(bag: Path) -> float | None:
     from robot_2r import config as cfg
     from robot_2r import conversions as conv
     from robot_2r import topics
-    from robot_2r.analysis.bag import _config_from, _custom_data
+    from robot_2r.analysis.bag import config_from_custom, custom_data
     from robot_2r.model.arm import forward_kinematics
     path = Path(bag)
     try:
         with AnyReader([path]) as reader:
-            config, _source = _config_from(_custom_data(reader, path))
+            config, _source = config_from_custom(custom_data(reader, path))
             arm = cfg.arm_parameters(config[cfg.SHARED])
             wanted = [c for c in reader.connections if c.topic in (topics.JOINT_STATES, topics.TARGET_POSE)]
             pending_q: dict[int, tuple] = {}

@@ -74,7 +74,7 @@ from rosgraph_msgs.msg import Clock
 
 from robot_2r import config as cfg
 from robot_2r import topics
-from robot_2r.analysis.bag import _bag_folder, _config_from, _custom_data, _first_line
+from robot_2r.analysis.bag import bag_folder, config_from_custom, custom_data, first_error_line
 from robot_2r.errors import Robot2RError
 from robot_2r.nodes._common import DATA_QOS, LATCHED_QOS, make_executor
 from robot_2r.nodes.bag_recorder import _msg_class, stamp_from_cdr, typestore
@@ -119,7 +119,7 @@ class RecordedBag:
 
     def config(self) -> tuple[dict[str, dict[str, Any]], str]:
         """The run's resolved configuration and where it came from ('bag' or 'defaults')."""
-        return _config_from(self.custom)
+        return config_from_custom(self.custom)
 
     def messages(self, wanted: Sequence[str] | None = None) -> Iterator[tuple[str, int, bytes]]:
         """(topic, bag timestamp ns, raw CDR) in the bag's order, read as they are needed."""
@@ -135,7 +135,7 @@ class RecordedBag:
             raise
         except Exception as err:  # noqa: BLE001 - a damaged file surfaces as anything
             raise Robot2RError(f'{self.path}: cannot read bag: {type(err).__name__}: '
-                               f'{_first_line(err)}') from err
+                               f'{first_error_line(err)}') from err
 
 
 def open_bag(path: str | Path) -> RecordedBag:
@@ -145,7 +145,7 @@ def open_bag(path: str | Path) -> RecordedBag:
     """
     from rosbags.highlevel import AnyReader
     path = Path(path)
-    folder = _bag_folder(path)
+    folder = bag_folder(path)
     try:
         with AnyReader([folder], default_typestore=typestore()) as reader:
             msgtypes: dict[str, str] = {}
@@ -153,10 +153,10 @@ def open_bag(path: str | Path) -> RecordedBag:
             for conn in reader.connections:
                 msgtypes.setdefault(conn.topic, conn.msgtype)
                 counts[conn.topic] = counts.get(conn.topic, 0) + conn.msgcount
-            custom = _custom_data(reader, folder)
+            custom = custom_data(reader, folder)
             start, end = reader.start_time, reader.end_time
     except Exception as err:  # noqa: BLE001 - AnyReaderError, ReaderError, OSError, ...
-        raise Robot2RError(f'{path}: cannot read bag: {_first_line(err)}') from err
+        raise Robot2RError(f'{path}: cannot read bag: {first_error_line(err)}') from err
     if not counts or not sum(counts.values()):
         raise Robot2RError(f'{path}: the bag holds no messages')
     return RecordedBag(path=path, folder=folder, msgtypes=msgtypes, counts=counts,
@@ -897,7 +897,7 @@ def _main_replay(bag: RecordedBag, args, rate: float, stop_event) -> int:
         rclpy.init(context=context, domain_id=domain_id,
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     except Exception as err:  # noqa: BLE001 - a bad domain id, an rmw that will not load
-        return _error(f'cannot start ROS: {_first_line(err)}')
+        return _error(f'cannot start ROS: {first_error_line(err)}')
     executor = make_executor(context)
     replayer = None
     try:

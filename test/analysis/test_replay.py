@@ -26,7 +26,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
 
 from robot_2r import topics  # noqa: E402
 from robot_2r.analysis import replay  # noqa: E402
-from robot_2r.analysis.bag import _lenient_deserializer  # noqa: E402
+from robot_2r.analysis.bag import lenient_deserializer  # noqa: E402
 from robot_2r.nodes._common import DATA_QOS, LATCHED_QOS, make_executor  # noqa: E402
 from robot_2r.nodes.bag_recorder import _msg_class, stamp_from_cdr, typestore  # noqa: E402
 from robot_2r.analysis.replay import spin_for  # noqa: E402
@@ -101,7 +101,7 @@ class Recorder(Node):
 
 
 def decoded(raws: list[bytes], msgtype: str) -> list:
-    deserialize = _lenient_deserializer(typestore())
+    deserialize = lenient_deserializer(typestore())
     return [message_fields(deserialize(r, msgtype)) for r in raws]
 
 
