@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -68,18 +69,26 @@ class ArmParameters:
         return abs(self.l1 - self.l2), self.l1 + self.l2
 
 
+def finite_number(name: str, value: Any) -> float:
+    """``value`` as a finite float, or a Robot2RError naming ``name``. Booleans and strings
+    are refused rather than read as numbers (True is no mass, '2.0' no length)."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise Robot2RError(f'{name}: expected a number, got {value!r}')
+    try:
+        result = float(value)
+    except (TypeError, ValueError) as err:
+        raise Robot2RError(f'{name}: expected a number, got {value!r}') from err
+    if not math.isfinite(result):
+        raise Robot2RError(f'{name}: must be finite, got {value!r}')
+    return result
+
+
 def finite_float_fields(instance) -> None:
     """Turn every field of a frozen dataclass into a finite float, or raise Robot2RError
-    naming the field (shared by ArmParameters and the trajectory's Ellipse)."""
+    naming the field (shared by ArmParameters, the trajectory's Ellipse and the contact
+    parameters)."""
     for f in fields(instance):
-        value = getattr(instance, f.name)
-        try:
-            value = float(value)
-        except (TypeError, ValueError) as err:
-            raise Robot2RError(f'{f.name}: expected a number, got {value!r}') from err
-        if not math.isfinite(value):
-            raise Robot2RError(f'{f.name}: must be finite, got {value!r}')
-        object.__setattr__(instance, f.name, value)
+        object.__setattr__(instance, f.name, finite_number(f.name, getattr(instance, f.name)))
 
 
 def _q(q: ArrayLike) -> tuple[float, float]:

@@ -54,21 +54,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robot_2r.errors import Robot2RError
+from robot_2r.model.arm import finite_float_fields, finite_number as _number
 
 Vector = NDArray[np.float64]
-
-
-def _number(name: str, value: Any) -> float:
-    """``value`` as a finite float, or a Robot2RError naming ``name``."""
-    if isinstance(value, (bool, np.bool_, str, bytes)):
-        raise Robot2RError(f'{name}: expected a number, got {value!r}')
-    try:
-        result = float(value)
-    except (TypeError, ValueError) as err:
-        raise Robot2RError(f'{name}: expected a number, got {value!r}') from err
-    if not math.isfinite(result):
-        raise Robot2RError(f'{name}: must be finite, got {value!r}')
-    return result
 
 
 def _pair(name: str, value: Any) -> tuple[float, float]:
@@ -215,8 +203,7 @@ class ContactParameters:
     damping_depth: float = 1e-3   # m, h: penetration over which the damping is ramped in
 
     def __post_init__(self) -> None:
-        for fld in fields(self):
-            object.__setattr__(self, fld.name, _number(fld.name, getattr(self, fld.name)))
+        finite_float_fields(self)
         for name in ('stiffness', 'damping', 'friction'):
             if getattr(self, name) < 0.0:
                 raise Robot2RError(f'{name}: must be non-negative, got {getattr(self, name)!r}')

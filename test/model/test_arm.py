@@ -569,8 +569,10 @@ def test_arm_parameters_coerce_to_float_and_are_frozen():
 
 
 @pytest.mark.parametrize('field', ['m1', 'm2', 'l1', 'l2'])
-@pytest.mark.parametrize('value', [0.0, -1.0, -1e-300, float('nan'), float('inf'), 'heavy', None])
+@pytest.mark.parametrize('value', [0.0, -1.0, -1e-300, float('nan'), float('inf'), 'heavy', None,
+                                   True, np.True_, '2.0', b'2.0'])
 def test_arm_parameters_reject_non_positive_or_non_finite(field, value):
+    # a bool or a numeric string is refused, not read as 1.0 or 2.0
     with pytest.raises(Robot2RError, match=rf'^{field}: '):
         ArmParameters(**{field: value})
 

@@ -82,7 +82,7 @@ def test_radius_range_matches_dense_sampling(rng):
 
 
 @pytest.mark.parametrize('field', ['ax', 'ay', 'f', 'bx', 'by'])
-@pytest.mark.parametrize('value', [float('nan'), float('inf'), 'wide', None])
+@pytest.mark.parametrize('value', [float('nan'), float('inf'), 'wide', None, False, '0.3'])
 def test_ellipse_rejects_non_finite(field, value):
     with pytest.raises(Robot2RError, match=rf'^{field}: '):
         Ellipse(**{field: value})
