@@ -22,6 +22,7 @@ layered on the defaults (``config/robot_2r.yaml``); ``Run.config_source`` says w
 """
 from __future__ import annotations
 
+import array
 import json
 import struct
 from dataclasses import dataclass, field
@@ -39,6 +40,7 @@ from robot_2r.model.arm import forward_kinematics
 from robot_2r.model.contact import signed_distance
 
 NS = 1_000_000_000
+_DECODE_ERRORS = (cdr.DecodeError,)
 _STEP_TOPICS = topics.STEP_TOPICS_CORE + topics.STEP_TOPICS_DIAGNOSTICS + topics.STEP_TOPICS_CONTACT
 
 
@@ -234,9 +236,10 @@ def lenient_deserializer(store: Any):
     return deserialize
 
 
-def _read_raw(path: Path) -> tuple[dict[str, str], dict[str, list[bytes]], dict[str, list[int]],
-                                   dict[str, int], dict[str, str], Any]:
-    """One pass over the bag: raw bytes and bag timestamps per wanted topic."""
+def _read_decoded(path: Path) -> tuple[dict[str, str], dict[str, cdr.Decoded], dict[str, np.ndarray],
+                                       dict[str, int], dict[str, str]]:
+    """One pass over the bag: each wanted topic decoded into arrays as it is read (a chunk
+    of raw messages at a time, see cdr.TopicDecoder), and its bag timestamps."""
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.rosbag2 import ReaderError
     try:
@@ -257,17 +260,26 @@ def _read_raw(path: Path) -> tuple[dict[str, str], dict[str, list[bytes]], dict[
                 counts[conn.topic] = counts.get(conn.topic, 0) + conn.msgcount
             wanted = [c for c in reader.connections
                       if c.topic in topics.TYPES and c.msgtype in cdr.SUPPORTED_TYPES]
-            raws: dict[str, list[bytes]] = {c.topic: [] for c in wanted}
-            stamps: dict[str, list[int]] = {c.topic: [] for c in wanted}
-            add_raw = {c.id: raws[c.topic].append for c in wanted}
+            deserialize = lenient_deserializer(reader.typestore)
+            decoders = {c.topic: cdr.TopicDecoder(c.msgtype, deserialize) for c in wanted}
+            stamps = {c.topic: array.array('q') for c in wanted}
+            add_raw = {c.id: decoders[c.topic].add for c in wanted}
             add_ts = {c.id: stamps[c.topic].append for c in wanted}
-            if wanted:
+            current = ''
+            try:
                 for conn, timestamp, raw in reader.messages(connections=wanted):
+                    current = conn.topic
                     add_raw[conn.id](raw)
                     add_ts[conn.id](timestamp)
-            for topic, lst in raws.items():
-                counts[topic] = len(lst)
-            return custom, raws, stamps, counts, msgtypes, lenient_deserializer(reader.typestore)
+                decoded = {}
+                for current, decoder in decoders.items():
+                    counts[current] = decoder.count
+                    if decoder.count:  # a topic that never got a message: nothing to place
+                        decoded[current] = decoder.result()
+            except _DECODE_ERRORS as err:
+                raise Robot2RError(f'{path}: {current}: cannot decode {msgtypes[current]}: {err}') from err
+            return custom, decoded, {t: np.frombuffer(a, dtype=np.int64) for t, a in stamps.items()}, \
+                counts, msgtypes
     except (AnyReaderError, ReaderError) as err:
         raise Robot2RError(f'{path}: cannot read bag: {first_error_line(err)}') from err
     except (OSError, ValueError, KeyError, IndexError, TypeError, EOFError, AssertionError,
@@ -324,19 +336,10 @@ def load_run(path: str | Path) -> Run:
     """
     path = Path(path)
     folder = bag_folder(path)
-    custom, raws, bag_ts, counts, msgtypes, deserialize = _read_raw(folder)
-    if not raws.get(topics.JOINT_STATES):
+    custom, decoded, bag_ts, counts, msgtypes = _read_decoded(folder)
+    if topics.JOINT_STATES not in decoded:
         raise Robot2RError(f'{path}: no {topics.JOINT_STATES} messages: not a robot_2r run')
     config, source = config_from_custom(custom)
-
-    decoded: dict[str, cdr.Decoded] = {}
-    for topic, lst in raws.items():
-        if not lst:  # a topic that never got a message (say, no controller ran): nothing to place
-            continue
-        try:
-            decoded[topic] = cdr.decode_topic(lst, msgtypes[topic], deserialize)
-        except Exception as err:  # noqa: BLE001 - any decoding failure is a bad bag
-            raise Robot2RError(f'{path}: {topic}: cannot decode {msgtypes[topic]}: {err}') from err
 
     js = decoded[topics.JOINT_STATES]
     grid = np.unique(js.stamp_ns)

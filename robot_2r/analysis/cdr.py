@@ -271,3 +271,82 @@ def decode_topic(raws: Sequence[bytes], msgtype: str,
     if fast is not None:
         return fast
     return _slow(raws, msgtype, deserialize)
+
+
+CHUNK = 10_000  # messages of one topic decoded at a time while a bag is read
+
+
+class DecodeError(Exception):
+    """A topic's messages could not be decoded (kept apart from the bag reader's errors)."""
+
+
+class TopicDecoder:
+    """Decodes one topic while the bag is read, CHUNK messages at a time, so that reading a
+    bag holds its arrays and one chunk of raw messages per topic, not every message:
+    ``add`` each raw message in bag order, then ``result`` (the same as
+    :func:`decode_topic` of all of them at once)."""
+
+    def __init__(self, msgtype: str, deserialize: Callable[[bytes, str], Any], *,
+                 chunk: int | None = None):
+        self.msgtype, self.deserialize = msgtype, deserialize
+        self.chunk = CHUNK if chunk is None else chunk
+        self.count = 0
+        self._pending: list[bytes] = []
+        self._parts: list[Decoded] = []
+
+    def add(self, raw: bytes) -> None:
+        self._pending.append(raw)
+        self.count += 1
+        if len(self._pending) >= self.chunk:
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._pending:
+            try:
+                self._parts.append(decode_topic(self._pending, self.msgtype, self.deserialize))
+            except Exception as err:  # noqa: BLE001 - any failure to decode is a bad message
+                raise DecodeError(str(err)) from err
+            self._pending = []
+
+    def result(self) -> Decoded:
+        self._flush()
+        if not self._parts:
+            return decode_topic([], self.msgtype, self.deserialize)
+        return concatenate(self._parts)
+
+
+def _renamed(part: Decoded, key: str, names: list[str] | None) -> np.ndarray | None:
+    """A part's block in the first part's joint order where its names differ (as
+    :func:`_slow` treats a message with other names: by name, NaN where it has none)."""
+    values = part.blocks.get(key)
+    own = part.strings.get('name')
+    if values is None or names is None or own is None or own == names:
+        return values
+    out = np.full((part.n, len(names)), np.nan)
+    if values.shape[1] == len(own):
+        for j, name in enumerate(names):
+            if name in own:
+                out[:, j] = values[:, own.index(name)]
+    return out
+
+
+def concatenate(parts: Sequence[Decoded]) -> Decoded:
+    """Consecutive decoded chunks of one topic as one; rows laid out by the first chunk's
+    joint names, as :func:`decode_topic` lays them out by the first message's, and NaN
+    where a chunk's block is narrower or missing."""
+    if len(parts) == 1:
+        return parts[0]
+    first = parts[0]
+    names = first.strings.get('name')
+    keys = list(dict.fromkeys(k for part in parts for k in part.blocks))
+    blocks = {}
+    for key in keys:
+        columns = [_renamed(p, key, names) for p in parts]
+        width = max(c.shape[1] for c in columns if c is not None)
+        blocks[key] = np.concatenate(
+            [np.full((p.n, width), np.nan) if c is None else
+             c if c.shape[1] == width else
+             np.concatenate([c, np.full((p.n, width - c.shape[1]), np.nan)], axis=1)
+             for p, c in zip(parts, columns)], axis=0)
+    return Decoded(stamp_ns=np.concatenate([p.stamp_ns for p in parts]), blocks=blocks,
+                   strings=first.strings, fast=all(p.fast for p in parts))

@@ -187,3 +187,47 @@ def test_a_bag_without_joint_states_is_rejected(tmp_path):
         writer.set_custom_data(topics.BAG_CONFIG_KEY, json.dumps({}))
     with pytest.raises(Robot2RError, match='no /joint_states'):
         load_run(tmp_path / 'bag')
+
+
+def _joint_state_raw(k: int, names, position) -> bytes:
+    T = STORE.types
+    msg = T['sensor_msgs/msg/JointState'](
+        header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](sec=0, nanosec=k), frame_id=''),
+        name=list(names), position=np.array(position, dtype=float), velocity=np.zeros(0),
+        effort=np.zeros(0))
+    return bytes(STORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+
+
+@pytest.mark.parametrize('chunk', [1, 3, 4, 100])
+def test_decoding_in_chunks_equals_decoding_at_once(chunk):
+    """cdr.TopicDecoder (the bag read a chunk at a time) gives what decode_topic of every
+    message gives, also when the joint names change order or go missing between chunks."""
+    names, swapped = ('joint1', 'joint2'), ('joint2', 'joint1')
+    rows = [(names, (0.0, 1.0)), (names, (2.0, 3.0)), (names, (4.0, 5.0)),
+            (swapped, (7.0, 6.0)), (swapped, (9.0, 8.0)), (('joint1',), (10.0,)),
+            (names, (11.0, 12.0)), (names, (13.0, 14.0))]
+    raws = [_joint_state_raw(k, n, p) for k, (n, p) in enumerate(rows)]
+    whole = cdr.decode_topic(raws, 'sensor_msgs/msg/JointState', STORE.deserialize_cdr)
+    decoder = cdr.TopicDecoder('sensor_msgs/msg/JointState', STORE.deserialize_cdr, chunk=chunk)
+    for raw in raws:
+        decoder.add(raw)
+    parts = decoder.result()
+    assert decoder.count == len(raws) and parts.strings == whole.strings
+    np.testing.assert_array_equal(parts.stamp_ns, whole.stamp_ns)
+    assert set(parts.blocks) == set(whole.blocks)
+    for key in whole.blocks:
+        np.testing.assert_array_equal(parts.blocks[key], whole.blocks[key], err_msg=key)
+    np.testing.assert_array_equal(parts.blocks['position'][:6],
+                                  [[0, 1], [2, 3], [4, 5], [6, 7], [8, 9], [10, np.nan]])
+
+
+def test_a_real_bag_reads_the_same_in_small_chunks(wall_bag, monkeypatch):
+    """The 10 s contact run read 777 messages of a topic at a time (13 chunks, the last one
+    short) equals the same bag read in one chunk, array by array."""
+    whole_chunk = load_run(wall_bag)
+    monkeypatch.setattr(cdr, 'CHUNK', 777)
+    chunked = load_run(wall_bag)
+    for name in ('stamp_ns', 'q', 'qd', 'effort_applied', 'p_target', 'v_target', 'tau_command',
+                 'force', 'terms', 'contact_force', 'contact_state', 'external_effort', 'clock_ns'):
+        np.testing.assert_array_equal(getattr(chunked, name), getattr(whole_chunk, name), err_msg=name)
+    assert chunked.topics == whole_chunk.topics
