@@ -181,3 +181,23 @@ def test_no_diagnostics_records_the_contract_topics_and_the_same_run(tmp_path, w
     assert run.recomputed == ('contact_state',) and ref.recomputed == ()
     assert np.array_equal(run.contact_state, ref.contact_state[:1500])
     assert run.contact_state[:, 2].sum() > 100  # the comparison covers a contact phase
+
+
+def test_processes_get_a_fastdds_profile_with_a_short_heartbeat_unless_the_user_has_one(tmp_path):
+    """The nodes of --mode processes acknowledge within ~0.1 s (so each stops in well under
+    a second instead of waiting out flush_publishers' 2 s); a user's own profile, or another
+    middleware, is left alone."""
+    import xml.etree.ElementTree as ET
+    env = {'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
+    path = sim.fastdds_profile(env, tmp_path)
+    assert env['FASTDDS_DEFAULT_PROFILES_FILE'] == str(path)
+    root = ET.fromstring(path.read_text())
+    ns = {'d': 'http://www.eprosima.com'}
+    writer = root.find('d:profiles/d:data_writer', ns)
+    assert writer.get('is_default_profile') == 'true'
+    period = writer.find('d:times/d:heartbeat_period', ns)
+    assert (period.find('d:sec', ns).text, period.find('d:nanosec', ns).text) == ('0', '100000000')
+    for own in ({'FASTDDS_DEFAULT_PROFILES_FILE': '/mine.xml'}, {'FASTRTPS_DEFAULT_PROFILES_FILE': '/mine.xml'},
+                {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}):
+        env = dict(own)
+        assert sim.fastdds_profile(env, tmp_path / 'other') is None and env == own
