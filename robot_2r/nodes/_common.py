@@ -286,6 +286,21 @@ class LastAnswer:
 
     def __init__(self):
         self._messages: list = []
+        self.ns = -1  # stamp of the step being (or last) answered; -1 before the first
+
+    def admit(self, ns: int, reject: Callable[[str], None], *, noun: str = 'stamp') -> bool:
+        """Whether the announcement of step ``ns`` is one to answer; if so it becomes the
+        step being answered. A repeat of that step gets its answer again (the plant
+        re-announced a step whose answer went missing); an older one is refused, ``reject``
+        getting the reason."""
+        if ns == self.ns:
+            self.resend()
+            return False
+        if ns < self.ns:
+            reject(f'{noun} {ns} ns not after {self.ns} ns')
+            return False
+        self.ns = ns
+        return True
 
     def send(self, *messages) -> None:
         """Publish (publisher, bytes) pairs and keep them as the latest answer."""

@@ -6,6 +6,7 @@ MarkerArray on /contact/markers."""
 from __future__ import annotations
 
 import math
+from functools import partial
 
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.node import Node
@@ -64,7 +65,6 @@ class ContactEmulator(Node):
         self.contact_params = cfg.contact_parameters(p)
         self.dt = p['dt']
         self.rejections = Rejections(self)
-        self.last_ns = -1
         self.answer = LastAnswer()
         self.contact_steps = 0
         self.pub_wrench = self.create_publisher(WrenchStamped, topics.CONTACT_WRENCH, DATA_QOS)
@@ -82,15 +82,9 @@ class ContactEmulator(Node):
         except Robot2RError as err:
             self.rejections.reject(topics.JOINT_STATES, str(err))
             return
-        if ns == self.last_ns:
-            self.answer.resend()  # the plant re-announced a step whose answer went missing
+        if not self.answer.admit(ns, partial(self.rejections.reject, topics.JOINT_STATES)):
             return
-        if ns < self.last_ns:
-            self.rejections.reject(topics.JOINT_STATES, f'stamp {ns} ns not after {self.last_ns} ns')
-            return
-        if self.last_ns < 0:
-            self.ready.stop()
-        self.last_ns = ns
+        self.ready.stop()  # from the first step on; a no-op after it
         jac = jacobian(q, self.arm)
         result = contact_force(forward_kinematics(q, self.arm), jac @ qd, self.shape,
                                self.contact_params, mobility=end_effector_mobility(q, self.arm),

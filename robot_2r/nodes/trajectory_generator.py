@@ -2,6 +2,8 @@
 eq. 3.12 on /target_pose and /target_twist (frame base, stamped t_k)."""
 from __future__ import annotations
 
+from functools import partial
+
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -25,12 +27,16 @@ class TrajectoryGenerator(Node):
                          automatically_declare_parameters_from_overrides=False)
         self.ellipse = cfg.ellipse(declare_parameters(self, NODE_NAME))
         self.rejections = Rejections(self)
-        self.last_ns = -1
         self.answer = LastAnswer()
         self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_QOS)
         self.create_subscription(Clock, topics.CLOCK, self.on_clock, DATA_QOS, raw=True)
         self.ready = ReadyReporter(self, [self.pub_pose, self.pub_twist], [topics.CLOCK])
+
+    @property
+    def last_ns(self) -> int:
+        """Stamp (ns) of the last /clock answered; -1 before the first."""
+        return self.answer.ns
 
     def on_clock(self, data: bytes) -> None:
         try:
@@ -38,15 +44,9 @@ class TrajectoryGenerator(Node):
         except Robot2RError as err:
             self.rejections.reject(topics.CLOCK, str(err))
             return
-        if ns == self.last_ns:
-            self.answer.resend()  # the plant re-announced a step whose answer went missing
+        if not self.answer.admit(ns, partial(self.rejections.reject, topics.CLOCK), noun='time'):
             return
-        if ns < self.last_ns:
-            self.rejections.reject(topics.CLOCK, f'time {ns} ns not after {self.last_ns} ns')
-            return
-        if self.last_ns < 0:
-            self.ready.stop()
-        self.last_ns = ns
+        self.ready.stop()  # from the first step on; a no-op after it
         p, v = target(seconds_from_ns(ns), self.ellipse)
         self.answer.send((self.pub_pose, conv.encode_pose(ns, p)),
                          (self.pub_twist, conv.encode_twist(ns, v)))
