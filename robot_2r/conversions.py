@@ -196,6 +196,7 @@ import struct as _struct
 _HEADER = b'\x00\x01\x00\x00'
 _STAMP = _struct.Struct('<iI')
 _U32 = _struct.Struct('<I')
+_AFTER_STAMP = len(_HEADER) + _STAMP.size  # where a header's frame_id starts
 
 
 def _pad(n: int, align: int) -> int:
@@ -252,9 +253,18 @@ class JointStateCodec:
                 fmt += f'{pad8}x{count}d'
                 off += pad8 + 8 * count
             parts.append(count)
-        self.counts = parts
+        self.counts = tuple(parts)
         self.body = _struct.Struct(fmt)
-        self._layout_for_read_own()
+        # read_own: where the body starts, the whole size, and which unpacked values are
+        # the three array counts and which the doubles
+        self._body_at = _AFTER_STAMP + len(self.prefix.tail)
+        self._size = self._body_at + self.body.size
+        at, i = [], 0
+        for count in self.counts:
+            at.append(i)
+            i += 1 + count
+        self._counts_of = _operator.itemgetter(*at)
+        self._doubles_of = _operator.itemgetter(*(j for j in range(i) if j not in at))
 
     def encode(self, ns: int, position, velocity, effort) -> bytes:
         sec, nanosec = divmod(ns, NS_PER_S)
@@ -273,25 +283,13 @@ class JointStateCodec:
         exactly the layout :meth:`encode` writes (same names, frame, padding, array
         lengths); None otherwise, and the general decoder takes over. The suite's own
         messages always match, so the lockstep path skips re-reading the names."""
-        if len(data) != self._size or data[12:self._body_at] != self._fixed:
+        if len(data) != self._size or data[_AFTER_STAMP:self._body_at] != self.prefix.tail:
             return None
         values = self.body.unpack_from(data, self._body_at)
-        if self._counts_of(values) != self._counts:
+        if self._counts_of(values) != self.counts:
             return None
         sec, nanosec = _STAMP.unpack_from(data, 4)
         return sec * NS_PER_S + nanosec, self._doubles_of(values)
-
-    def _layout_for_read_own(self) -> None:
-        self._fixed = self.prefix.tail
-        self._body_at = 12 + len(self._fixed)
-        self._size = self._body_at + self.body.size
-        at, i = [], 0
-        for count in self.counts:
-            at.append(i)
-            i += 1 + count
-        self._counts = tuple(self.counts)
-        self._counts_of = _operator.itemgetter(*at)
-        self._doubles_of = _operator.itemgetter(*(j for j in range(i) if j not in at))
 
 
 def _read_string(data: bytes, off: int) -> tuple[str, int]:
@@ -321,7 +319,7 @@ def decode_header(data: bytes) -> tuple[int, str, int]:
     if len(data) < 16 or data[1] != 1:
         raise Robot2RError('not little-endian CDR')
     sec, nanosec = _STAMP.unpack_from(data, 4)
-    frame, off = _read_string(data, 12)
+    frame, off = _read_string(data, _AFTER_STAMP)
     return sec * NS_PER_S + nanosec, frame, off
 
 
@@ -381,7 +379,7 @@ class StampedVectorCodec:
         self.frame_id = frame_id
         self.count = count
         self.body = _doubles_struct(self.prefix.length, count)
-        self._body_at = 12 + len(self.prefix.tail)
+        self._body_at = _AFTER_STAMP + len(self.prefix.tail)
         self._size = self._body_at + self.body.size
 
     def encode(self, ns: int, *values: float) -> bytes:
@@ -389,7 +387,7 @@ class StampedVectorCodec:
         return _HEADER + _STAMP.pack(sec, nanosec) + self.prefix.tail + self.body.pack(*values)
 
     def decode(self, data: bytes) -> tuple[int, str, tuple[float, ...]]:
-        if len(data) == self._size and data[12:self._body_at] == self.prefix.tail:
+        if len(data) == self._size and data[_AFTER_STAMP:self._body_at] == self.prefix.tail:
             # the layout encode() writes (frame base): the suite's own messages
             sec, nanosec = _STAMP.unpack_from(data, 4)
             return sec * NS_PER_S + nanosec, self.frame_id, self.body.unpack_from(data, self._body_at)
@@ -421,7 +419,7 @@ def encode_clock(ns: int) -> bytes:
 
 
 def decode_clock(data: bytes) -> int:
-    if len(data) < 12:
+    if len(data) < _AFTER_STAMP:
         raise Robot2RError('truncated Clock')
     sec, nanosec = _STAMP.unpack_from(data, 4)
     return sec * NS_PER_S + nanosec

@@ -40,7 +40,6 @@ from robot_2r.model.arm import forward_kinematics
 from robot_2r.model.contact import signed_distance
 
 NS = 1_000_000_000
-_DECODE_ERRORS = (cdr.DecodeError,)
 _STEP_TOPICS = topics.STEP_TOPICS_CORE + topics.STEP_TOPICS_DIAGNOSTICS + topics.STEP_TOPICS_CONTACT
 
 
@@ -276,7 +275,7 @@ def _read_decoded(path: Path) -> tuple[dict[str, str], dict[str, cdr.Decoded], d
                     counts[current] = decoder.count
                     if decoder.count:  # a topic that never got a message: nothing to place
                         decoded[current] = decoder.result()
-            except _DECODE_ERRORS as err:
+            except cdr.DecodeError as err:
                 raise Robot2RError(f'{path}: {current}: cannot decode {msgtypes[current]}: {err}') from err
             return custom, decoded, {t: np.frombuffer(a, dtype=np.int64) for t, a in stamps.items()}, \
                 counts, msgtypes
