@@ -40,3 +40,17 @@ def assert_gif(path: Path, frames: int | None = None) -> tuple[int, int, int]:
     if frames is not None:
         assert n == frames, (n, frames)
     return w, h, n
+
+
+def assert_report_pictures(out: Path, free: str, contact: str, *, gif_frames: int) -> None:
+    """What robot-2r-analyze --gif draws for a free run and a contact run into ``out``:
+    Fig. 3.3c, each run's tracking error, torques and animation, and a contact plot for
+    the contact run only."""
+    out = Path(out)
+    assert_png(out / 'fig3_3c.png')
+    for name in (free, contact):
+        assert_png(out / f'{name}_tracking_error.png')
+        assert_png(out / f'{name}_torques.png')
+        assert_gif(out / f'{name}_arm.gif', frames=gif_frames)
+    assert_png(out / f'{contact}_contact.png')
+    assert not (out / f'{free}_contact.png').exists()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import synthetic
-from pngcheck import assert_gif, assert_png
+from pngcheck import assert_report_pictures
 from robot_2r.analysis.cli import main
 
 
@@ -54,13 +54,7 @@ def test_out_folder_with_figures_and_json(known_bags, tmp_path, capsys):
     # Pairing: the bag without contact topics is the free run.
     (pair,) = report['fig3_3c']
     assert pair['free'].endswith('free') and pair['contact'].endswith('wall')
-    assert_png(out / 'fig3_3c.png')
-    for name in ('free', 'wall'):
-        assert_png(out / f'{name}_tracking_error.png')
-        assert_png(out / f'{name}_torques.png')
-        assert_gif(out / f'{name}_arm.gif', frames=13)
-    assert_png(out / 'wall_contact.png')
-    assert not (out / 'free_contact.png').exists()
+    assert_report_pictures(out, 'free', 'wall', gif_frames=13)
     assert set(runs['contact']['figures']) == {'tracking_error', 'torques', 'contact', 'animation'}
     assert 'wrote' in capsys.readouterr().out
 

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from pngcheck import assert_gif, assert_png
+from pngcheck import assert_report_pictures
 from robot_2r.analysis import metrics
 from robot_2r.analysis.bag import load_run
 from robot_2r.analysis.cli import main as analyze
@@ -45,12 +45,7 @@ def test_every_picture_from_real_bags(real_bags, tmp_path):
                     '--gif', '--gif-seconds', '1']) == 0
     report = json.loads((out / 'metrics.json').read_text())
     assert [r['kind'] for r in report['runs']] == ['free', 'contact']
-    assert_png(out / 'fig3_3c.png')
-    for name in ('free', 'contact_wall'):
-        assert_png(out / f'{name}_tracking_error.png')
-        assert_png(out / f'{name}_torques.png')
-        assert_gif(out / f'{name}_arm.gif', frames=26)
-    assert_png(out / 'contact_wall_contact.png')
+    assert_report_pictures(out, 'free', 'contact_wall', gif_frames=26)
     wall = report['runs'][1]['contact']
     assert wall['peak_force_N'] > 10.0 and wall['max_penetration_m'] > 1e-4
     assert wall['first_contact_s'] < 1.0
