@@ -567,7 +567,9 @@ def run_graph(duration: float, *, processes: bool, workdir: Path, record: bool =
     # sampler would scan /proc for it all run long).
     rss = RssSampler(0.5, child='bag_recorder' if processes else None) if (record or not processes) else None
     run_file = workdir / f'run-{slug}.json'  # robot-2r-sim writes the node pids here
-    cpu = CpuSampler(run_file) if processes else None
+    # At least ~30 samples over the stepping window even for a short run: with one sample
+    # every 0.25 s, a 0.3 s smoke run could end with fewer than two inside it.
+    cpu = CpuSampler(run_file, period=min(0.25, max(0.01, duration / 30))) if processes else None
     samplers = [x for x in (rss, cpu) if x is not None]
     wall0 = time.perf_counter()
     try:
