@@ -183,6 +183,22 @@ def test_no_diagnostics_records_the_contract_topics_and_the_same_run(tmp_path, w
     assert run.contact_state[:, 2].sum() > 100  # the comparison covers a contact phase
 
 
+def test_no_diagnostics_free_running_without_the_controller(tmp_path, capfd):
+    """--no-diagnostics with --real-time and --without impedance_controller: the flag only
+    drops the extras; the run still paces, the watchdog still holds the arm, and each step
+    records the contract topics of the nodes that run (no command topic has a message)."""
+    lean = run_sim(tmp_path, 'lean', '--scenario', 'contact_wall', '--duration', '0.3', '--real-time', '2',
+                   '--without', 'impedance_controller', '--no-diagnostics', '--json')
+    summary = json.loads(capfd.readouterr().out.strip().splitlines()[-1])
+    msgs = read_bag(lean)
+    assert {t: len(m) for t, m in msgs.items()} == {
+        topics.CLOCK: 300, topics.JOINT_STATES: 300, topics.TARGET_POSE: 300, topics.TARGET_TWIST: 300,
+        topics.CONTACT_WRENCH: 300, topics.CONTACT_MARKERS: 1}
+    assert summary['steps'] == summary['watchdog_steps'] == 300
+    assert summary['real_time_factor'] <= 2.0 * 1.02   # paced: never ahead of the wall clock
+    assert np.abs(summary['q']).max() < 1e-12           # held where it started
+
+
 def test_processes_get_a_fastdds_profile_with_a_short_heartbeat_unless_the_user_has_one(tmp_path):
     """The nodes of --mode processes acknowledge within ~0.1 s (so each stops in well under
     a second instead of waiting out flush_publishers' 2 s); a user's own profile, or another
