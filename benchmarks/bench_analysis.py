@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         load = timings[0][1]
         print(f'  {"total".ljust(width)}  {total:7.3f} s')
         print(f'load rate: {messages / load / 1e3:.0f} k messages/s; '
-              f'load + metrics of the 60 s contact bag: {load + timings[1][1]:.2f} s')
+              f'load + metrics of the {args.duration:g} s contact bag: {load + timings[1][1]:.2f} s')
         print(f'peak memory: max RSS {rss:.0f} MB ({rss_before:.0f} MB before loading)'
               + ('' if peak is None else f'; Python heap peak {peak / 1e6:.0f} MB (tracemalloc) '
                  'to load + analyse the contact bag'))

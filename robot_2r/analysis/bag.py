@@ -260,7 +260,8 @@ def _read_decoded(path: Path) -> tuple[dict[str, str], dict[str, cdr.Decoded], d
             wanted = [c for c in reader.connections
                       if c.topic in topics.TYPES and c.msgtype in cdr.SUPPORTED_TYPES]
             deserialize = lenient_deserializer(reader.typestore)
-            decoders = {c.topic: cdr.TopicDecoder(c.msgtype, deserialize) for c in wanted}
+            decoders = {c.topic: cdr.TopicDecoder(c.msgtype, deserialize, expected=counts[c.topic])
+                        for c in wanted}
             stamps = {c.topic: array.array('q') for c in wanted}
             add_raw = {c.id: decoders[c.topic].add for c in wanted}
             add_ts = {c.id: stamps[c.topic].append for c in wanted}
@@ -346,9 +347,9 @@ def load_run(path: str | Path) -> Run:
     arrays: dict[str, np.ndarray] = {}
 
     def place(topic: str, key: str, values: np.ndarray) -> None:
-        d = decoded[topic]
+        d = decoded.pop(topic)   # let go of a topic's decoded arrays once they are on the grid
         arrays[key], stats = _on_grid(grid, d.stamp_ns, values)
-        ts = np.asarray(bag_ts[topic], dtype=np.int64)
+        ts = np.asarray(bag_ts.pop(topic), dtype=np.int64)
         info[topic] = TopicInfo(msgtypes[topic], counts[topic],
                                 'vectorised' if d.fast else 'typestore',
                                 stamp_mismatch=int((ts != d.stamp_ns).sum()), **stats)
@@ -357,6 +358,7 @@ def load_run(path: str | Path) -> Run:
     state = np.concatenate([_columns(js, b, joints, topics.JOINT_STATES, path)
                             for b in ('position', 'velocity', 'effort')], axis=1)
     place(topics.JOINT_STATES, 'state', state)
+    del js, state
     if topics.TARGET_POSE in decoded:
         place(topics.TARGET_POSE, 'p_target', decoded[topics.TARGET_POSE].blocks['position'][:, :2])
     if topics.TARGET_TWIST in decoded:

@@ -160,7 +160,9 @@ def _stack(raws: Sequence[bytes], size: int) -> np.ndarray | None:
 
 
 def _f64_columns(mat: np.ndarray, offset: int, count: int) -> np.ndarray:
-    return np.ascontiguousarray(mat[:, offset:offset + 8 * count]).view('<f8').reshape(
+    # Always a copy: np.ascontiguousarray returns an empty (count 0) slice as a view, which
+    # kept the whole chunk of raw bytes alive behind every empty JointState block.
+    return mat[:, offset:offset + 8 * count].copy().view('<f8').reshape(
         mat.shape[0], count).astype(np.float64, copy=False)
 
 
@@ -284,15 +286,25 @@ class TopicDecoder:
     """Decodes one topic while the bag is read, CHUNK messages at a time, so that reading a
     bag holds its arrays and one chunk of raw messages per topic, not every message:
     ``add`` each raw message in bag order, then ``result`` (the same as
-    :func:`decode_topic` of all of them at once)."""
+    :func:`decode_topic` of all of them at once).
+
+    Given ``expected`` (the topic's message count from the bag's metadata), the arrays are
+    allocated once at that size and each chunk is written into its rows, so the chunks never
+    pile up to be joined at the end (which doubled the memory of a topic and, through the
+    allocator, kept the bag's high-water mark far above its arrays). A chunk that does not
+    fit (other joint names or widths, more messages than announced) falls back to the
+    chunk list and :func:`concatenate`, with the same result."""
 
     def __init__(self, msgtype: str, deserialize: Callable[[bytes, str], Any], *,
-                 chunk: int | None = None):
+                 chunk: int | None = None, expected: int | None = None):
         self.msgtype, self.deserialize = msgtype, deserialize
         self.chunk = CHUNK if chunk is None else chunk
+        self.expected = expected
         self.count = 0
         self._pending: list[bytes] = []
         self._parts: list[Decoded] = []
+        self._filled: Decoded | None = None   # preallocated to ``expected`` rows
+        self._rows = 0                        # of them written
 
     def add(self, raw: bytes) -> None:
         self._pending.append(raw)
@@ -301,18 +313,63 @@ class TopicDecoder:
             self._flush()
 
     def _flush(self) -> None:
-        if self._pending:
-            try:
-                self._parts.append(decode_topic(self._pending, self.msgtype, self.deserialize))
-            except Exception as err:  # noqa: BLE001 - any failure to decode is a bad message
-                raise DecodeError(str(err)) from err
-            self._pending = []
+        if not self._pending:
+            return
+        try:
+            part = decode_topic(self._pending, self.msgtype, self.deserialize)
+        except Exception as err:  # noqa: BLE001 - any failure to decode is a bad message
+            raise DecodeError(str(err)) from err
+        self._pending = []
+        if self._filled is not None and self._fits(part):
+            self._write(part)
+            return
+        if self._filled is None and not self._parts and self.expected and part.n <= self.expected:
+            self._filled = Decoded(
+                stamp_ns=np.empty(self.expected, dtype=np.int64),
+                blocks={k: np.empty((self.expected,) + v.shape[1:]) for k, v in part.blocks.items()},
+                strings=part.strings, fast=part.fast)
+            self._write(part)
+            return
+        if self._filled is not None:   # from here on, the chunk list
+            self._parts.append(self._filled_rows())
+            self._filled = None
+        self._parts.append(part)
+
+    def _fits(self, part: Decoded) -> bool:
+        filled = self._filled
+        return (self._rows + part.n <= len(filled.stamp_ns)
+                and part.strings.get('name') == filled.strings.get('name')
+                and part.blocks.keys() == filled.blocks.keys()
+                and all(v.shape[1:] == filled.blocks[k].shape[1:] for k, v in part.blocks.items()))
+
+    def _write(self, part: Decoded) -> None:
+        rows = slice(self._rows, self._rows + part.n)
+        self._filled.stamp_ns[rows] = part.stamp_ns
+        for key, values in part.blocks.items():
+            self._filled.blocks[key][rows] = values
+        self._filled.fast = self._filled.fast and part.fast
+        self._rows += part.n
+
+    def _filled_rows(self) -> Decoded:
+        filled, n = self._filled, self._rows
+        if n == len(filled.stamp_ns):
+            return filled
+        return Decoded(stamp_ns=filled.stamp_ns[:n].copy(),
+                       blocks={k: v[:n].copy() for k, v in filled.blocks.items()},
+                       strings=filled.strings, fast=filled.fast)
 
     def result(self) -> Decoded:
+        """All messages added, decoded; the decoder lets go of what it holds (call it once),
+        so a bag's topics are finished one after the other without one's chunks staying
+        alive beside its joined arrays."""
         self._flush()
-        if not self._parts:
+        if self._filled is not None:
+            self._parts.append(self._filled_rows())
+            self._filled = None
+        parts, self._parts = self._parts, []
+        if not parts:
             return decode_topic([], self.msgtype, self.deserialize)
-        return concatenate(self._parts)
+        return concatenate(parts)
 
 
 def _renamed(part: Decoded, key: str, names: list[str] | None) -> np.ndarray | None:

@@ -198,17 +198,20 @@ def _joint_state_raw(k: int, names, position) -> bytes:
     return bytes(STORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
 
 
+@pytest.mark.parametrize('expected', [None, 8, 20, 2], ids=['no-count', 'exact', 'overstated', 'understated'])
 @pytest.mark.parametrize('chunk', [1, 3, 4, 100])
-def test_decoding_in_chunks_equals_decoding_at_once(chunk):
+def test_decoding_in_chunks_equals_decoding_at_once(chunk, expected):
     """cdr.TopicDecoder (the bag read a chunk at a time) gives what decode_topic of every
-    message gives, also when the joint names change order or go missing between chunks."""
+    message gives, also when the joint names change order or go missing between chunks, and
+    whatever message count the metadata announced (``expected``: the rows are preallocated)."""
     names, swapped = ('joint1', 'joint2'), ('joint2', 'joint1')
     rows = [(names, (0.0, 1.0)), (names, (2.0, 3.0)), (names, (4.0, 5.0)),
             (swapped, (7.0, 6.0)), (swapped, (9.0, 8.0)), (('joint1',), (10.0,)),
             (names, (11.0, 12.0)), (names, (13.0, 14.0))]
     raws = [_joint_state_raw(k, n, p) for k, (n, p) in enumerate(rows)]
     whole = cdr.decode_topic(raws, 'sensor_msgs/msg/JointState', STORE.deserialize_cdr)
-    decoder = cdr.TopicDecoder('sensor_msgs/msg/JointState', STORE.deserialize_cdr, chunk=chunk)
+    decoder = cdr.TopicDecoder('sensor_msgs/msg/JointState', STORE.deserialize_cdr, chunk=chunk,
+                               expected=expected)
     for raw in raws:
         decoder.add(raw)
     parts = decoder.result()
@@ -219,6 +222,23 @@ def test_decoding_in_chunks_equals_decoding_at_once(chunk):
         np.testing.assert_array_equal(parts.blocks[key], whole.blocks[key], err_msg=key)
     np.testing.assert_array_equal(parts.blocks['position'][:6],
                                   [[0, 1], [2, 3], [4, 5], [6, 7], [8, 9], [10, np.nan]])
+
+
+@pytest.mark.parametrize('expected', [6, 9])
+def test_chunks_of_one_layout_are_written_into_arrays_allocated_once(expected):
+    """With the count announced and one layout throughout, every chunk lands in the rows
+    allocated up front (no chunk list to join); fewer messages than announced are cut to
+    what came."""
+    raws = [_joint_state_raw(k, ('joint1', 'joint2'), (k, -k)) for k in range(6)]
+    decoder = cdr.TopicDecoder('sensor_msgs/msg/JointState', STORE.deserialize_cdr, chunk=4,
+                               expected=expected)
+    for raw in raws:
+        decoder.add(raw)
+    assert decoder._parts == [] and decoder._rows == 4   # the first chunk, in place
+    out = decoder.result()
+    np.testing.assert_array_equal(out.stamp_ns, np.arange(6))
+    np.testing.assert_array_equal(out.blocks['position'], [[k, -k] for k in range(6)])
+    assert out.blocks['velocity'].shape == (6, 0) and out.fast
 
 
 def test_a_real_bag_reads_the_same_in_small_chunks(wall_bag, monkeypatch):
