@@ -268,7 +268,7 @@ def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quie
     from rclpy.task import Future
 
     from robot_2r.nodes import NODE_CLASSES
-    from robot_2r.nodes._common import lean_garbage_collection, make_executor, share_time_source
+    from robot_2r.nodes._common import lean_garbage_collection, make_executor
 
     os.environ.update({k: v for k, v in ros_environment(domain_id).items()
                        if k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION')})
@@ -281,7 +281,6 @@ def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quie
             params = cfg.node_parameters(config, name)
             overrides = [Parameter(k, value=v) for k, v in params.items() if v != []]
             instances[name] = NODE_CLASSES[name](context=context, parameter_overrides=overrides)
-        share_time_source(list(instances.values()))
         executor = make_executor(context)
         for node in instances.values():
             executor.add_node(node)

@@ -27,8 +27,8 @@ Controller check (``--check-controller``, alias ``--lockstep-controller``;
 :func:`check_controller`): a fresh ``impedance_controller`` node, with the parameters stored
 in the bag (``custom_data`` key ``topics.BAG_CONFIG_KEY``, layered on the defaults as
 ``robot_2r.analysis.bag`` reads them), on a ROS domain of its own, is fed the recorded
-``/clock``, ``/joint_states``, ``/target_pose`` and ``/target_twist`` in lockstep: the four
-messages of step k, then a bounded spin until the controller has answered stamp k on
+``/joint_states``, ``/target_pose`` and ``/target_twist`` in lockstep (no ``/clock``: the
+controller's clock follows the stamp of the state it handles): the three messages of step k, then a bounded spin until the controller has answered stamp k on
 ``/effort_command`` (and its diagnostics), then step k+1. Every answer is compared with the
 recorded message of the same stamp, field by field, floats bit for bit (identical CDR bytes
 count as equal without decoding). Exact equality is the expectation: same inputs, same
@@ -601,13 +601,13 @@ def compare_messages(recorded: bytes, replayed: bytes, msg_class) -> list[tuple[
 @dataclass
 class _Steps:
     stamps: list[int]                              # /joint_states stamps, sorted
-    inputs: dict[int, dict[str, bytes]]            # stamp -> topic -> raw (incl. /clock)
+    inputs: dict[int, dict[str, bytes]]            # stamp -> topic -> raw
     recorded: dict[str, dict[int, bytes]]          # output topic -> stamp -> raw (first one)
     duplicates: dict[str, int]
 
 
 def _read_steps(bag: RecordedBag) -> _Steps:
-    wanted = (topics.CLOCK,) + _INPUTS + _OUTPUTS
+    wanted = _INPUTS + _OUTPUTS
     inputs: dict[int, dict[str, bytes]] = {}
     recorded: dict[str, dict[int, bytes]] = {t: {} for t in _OUTPUTS if t in bag.msgtypes}
     duplicates: dict[str, int] = {}
@@ -632,7 +632,7 @@ class _Checker(Node):
     def __init__(self, context, outputs: Sequence[str]):
         super().__init__('controller_replay_check', context=context)
         self.pubs = {t: self.create_publisher(_msg_class(topics.TYPES[t]), t, DATA_QOS)
-                     for t in (topics.CLOCK,) + _INPUTS}
+                     for t in _INPUTS}
         self.answers: dict[str, dict[int, bytes]] = {t: {} for t in outputs}
         self.extra_answers: dict[str, int] = {t: 0 for t in outputs}
         self.subs = [self.create_subscription(_msg_class(topics.TYPES[t]), t,
@@ -721,7 +721,7 @@ def _run_check(bag, steps: _Steps, source, overrides, outputs, context, executor
                 failure = f'stopped at step {k} of {len(steps.stamps)}'
                 break
             msgs = steps.inputs[ns]
-            for topic in (topics.CLOCK,) + _INPUTS:
+            for topic in _INPUTS:
                 if topic in msgs:
                     checker.pubs[topic].publish(msgs[topic])
             fed += 1

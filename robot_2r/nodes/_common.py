@@ -24,6 +24,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.task import Future
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.time import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
@@ -129,8 +130,7 @@ class ReadyReporter:
         # The reader side too: how many writers each of its subscriptions has matched. A
         # volatile reader that matches a writer only after the writer's first sample never
         # gets that sample (seen as a stall at t = 0 in --mode processes now and then).
-        # The least over a topic's subscriptions: a node with use_sim_time also holds the
-        # time source's own /clock subscription, which may match before the node's data one.
+        # The least over a topic's subscriptions (a node may hold more than one on a topic).
         heard: dict[str, int] = {}
         for sub in self._node.subscriptions:
             if sub.topic_name in self._subscribes:
@@ -241,23 +241,31 @@ def flush_publishers(node: Node, limit: float = 2.0) -> None:
             pass
 
 
-def share_time_source(nodes: list[Node]) -> None:
-    """Let one /clock subscription drive the ROS clock of every node in this process.
+class StepClock:
+    """The node's ROS clock (``use_sim_time: true``) set to t_k of each step it handles,
+    instead of by the /clock subscription rclpy's time source makes for it.
 
-    Each node with use_sim_time keeps its own /clock subscription; composed in one process
-    that is one extra delivery and Python callback per node per step for the same number.
-    The first node's time source keeps its subscription and the others' clocks are attached
-    to it; every node still runs with use_sim_time true and follows /clock.
+    Every node of the suite already reads the step's time from its own input (/clock for
+    the trajectory generator and the recorder, the /joint_states stamp for the controller
+    and the contact emulator; the plant makes it), and in lockstep the two are the same
+    t_k. The time source's own typed /clock subscription was one more delivery, decoding and
+    Python callback a step in every node process, for a number the node already has:
+    dropping it took --mode processes from about 0.92x to 1.1x real time here (A/B, 3 runs
+    each). The clock still reads simulation time and use_sim_time is still true; with
+    use_sim_time false nothing is changed and set() does nothing.
     """
-    shared = getattr(nodes[0], '_time_source', None)
-    if shared is None or not shared.ros_time_is_active:
-        return
-    for node in nodes[1:]:
-        own = getattr(node, '_time_source', None)
-        if own is None or not own.ros_time_is_active:
-            continue
-        own.detach_node()
-        shared.attach_clock(node.get_clock())
+
+    def __init__(self, node: Node):
+        source = getattr(node, '_time_source', None)  # rclpy: Node._time_source, a TimeSource
+        self._clock = None
+        if source is not None and source.ros_time_is_active:
+            source.detach_node()  # destroys its /clock subscription; the clock stays on ROS time
+            self._clock = node.get_clock()
+
+    def set(self, ns: int) -> None:
+        """Simulation time t_k (ns) from now on."""
+        if self._clock is not None:
+            self._clock.set_ros_time_override(Time(nanoseconds=ns))
 
 
 @contextlib.contextmanager

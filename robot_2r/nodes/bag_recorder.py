@@ -19,7 +19,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
-from robot_2r.nodes._common import DATA_QOS, LATCHED_QOS, ReadyReporter, declare_parameters, run
+from robot_2r.nodes._common import DATA_QOS, LATCHED_QOS, ReadyReporter, StepClock, declare_parameters, run
 
 NODE_NAME = 'bag_recorder'
 _STAMP = struct.Struct('<iI')
@@ -68,6 +68,9 @@ class BagRecorder(Node):
         unknown = [t for t in self.topics if t not in topics.TYPES]
         if unknown:
             raise Robot2RError(f'bag_recorder.topics: unknown topic {unknown[0]!r}')
+        # Its clock follows the /clock it records (set in on_message); recording without
+        # /clock, rclpy's time source keeps its own subscription.
+        self.step_clock = StepClock(self) if topics.CLOCK in self.topics else None
         self.expected = p['expected_steps']
         self.step_topics = [t for t in self.topics if t not in topics.LATCHED_TOPICS]
         path = Path(p['bag_path'] or f'bags/run-{time.strftime("%Y%m%d-%H%M%S")}')
@@ -116,6 +119,7 @@ class BagRecorder(Node):
                     if self.last_clock_ns < 0:
                         self.ready.stop()
                     self.last_clock_ns = ns
+                    self.step_clock.set(ns)
             else:
                 ns = stamp_of_marker_array(data)
             write(connection, ns, data)

@@ -19,7 +19,8 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian
 from robot_2r.model.contact import Box, Disk, HalfPlane, contact_force
-from robot_2r.nodes._common import DATA_QOS, LATCHED_QOS, LastAnswer, ReadyReporter, Rejections, declare_parameters, run
+from robot_2r.nodes._common import (DATA_QOS, LATCHED_QOS, LastAnswer, ReadyReporter, Rejections, StepClock,
+                                    declare_parameters, run)
 
 NODE_NAME = 'contact_emulator'
 WALL_SIZE = 2.0  # m, how much of a half-plane the marker shows
@@ -64,6 +65,7 @@ class ContactEmulator(Node):
         self.shape = cfg.contact_shape(p)
         self.contact_params = cfg.contact_parameters(p)
         self.dt = p['dt']
+        self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
         self.answer = LastAnswer()
         self.contact_steps = 0
@@ -85,6 +87,7 @@ class ContactEmulator(Node):
         if not self.answer.admit(ns, partial(self.rejections.reject, topics.JOINT_STATES)):
             return
         self.ready.stop()  # from the first step on; a no-op after it
+        self.step_clock.set(ns)
         jac = jacobian(q, self.arm)
         result = contact_force(forward_kinematics(q, self.arm), jac @ qd, self.shape,
                                self.contact_params, mobility=end_effector_mobility(q, self.arm),

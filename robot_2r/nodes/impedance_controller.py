@@ -13,7 +13,8 @@ from robot_2r import conversions as conv
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.control import impedance_control
-from robot_2r.nodes._common import DATA_QOS, LastAnswer, ReadyReporter, Rejections, declare_parameters, run
+from robot_2r.nodes._common import (DATA_QOS, LastAnswer, ReadyReporter, Rejections, StepClock,
+                                    declare_parameters, run)
 
 NODE_NAME = 'impedance_controller'
 
@@ -27,6 +28,7 @@ class ImpedanceController(Node):
         p = declare_parameters(self, NODE_NAME)
         self.arm = cfg.arm_parameters(p)
         self.gains = cfg.gains(p)
+        self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
         self.answered_ns = -1
         self.answer = LastAnswer()
@@ -68,6 +70,7 @@ class ImpedanceController(Node):
         state = self._read(topics.JOINT_STATES, conv.read_joint_state_raw, data)
         if state is not None:
             self.state = state
+            self.step_clock.set(state[0])
             self.try_answer()
 
     def on_pose(self, data: bytes) -> None:

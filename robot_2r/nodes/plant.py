@@ -29,7 +29,8 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.closed_loop import PlantSettings, plant_step, safe_torque
 from robot_2r.model.simtime import step_ns
-from robot_2r.nodes._common import DATA_QOS, READY_QOS, READY_TOPIC, Rejections, declare_parameters, run
+from robot_2r.nodes._common import (DATA_QOS, READY_QOS, READY_TOPIC, Rejections, StepClock, declare_parameters,
+                                    run)
 
 NODE_NAME = 'plant'
 PROGRESS_PERIOD = 2.0  # s of wall time between progress files (robot-2r-sim shows them)
@@ -48,6 +49,7 @@ class Plant(Node):
                          automatically_declare_parameters_from_overrides=False)
         p = declare_parameters(self, NODE_NAME)
         self.params = p
+        self.step_clock = StepClock(self)
         self.settings = PlantSettings(
             arm=cfg.arm_parameters(p), dt_ns=step_ns(p['dt']), substeps=p['substeps'],
             friction=np.array(p['friction'], dtype=float).reshape(2, 2),
@@ -217,6 +219,7 @@ class Plant(Node):
 
     def publish_state(self, *, clock: bool = True) -> None:
         ns = self.stamp_ns
+        self.step_clock.set(ns)
         if clock:
             self.pub_clock.publish(conv.encode_clock(ns))
         self.pub_state.publish(conv.JOINT_STATE.encode(ns, self.q, self.qd, self.applied))

@@ -14,7 +14,8 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns
 from robot_2r.model.trajectory import target
-from robot_2r.nodes._common import DATA_QOS, LastAnswer, ReadyReporter, Rejections, declare_parameters, run
+from robot_2r.nodes._common import (DATA_QOS, LastAnswer, ReadyReporter, Rejections, StepClock,
+                                    declare_parameters, run)
 
 NODE_NAME = 'trajectory_generator'
 
@@ -26,6 +27,7 @@ class TrajectoryGenerator(Node):
         super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides,
                          automatically_declare_parameters_from_overrides=False)
         self.ellipse = cfg.ellipse(declare_parameters(self, NODE_NAME))
+        self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
         self.answer = LastAnswer()
         self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_QOS)
@@ -47,6 +49,7 @@ class TrajectoryGenerator(Node):
         if not self.answer.admit(ns, partial(self.rejections.reject, topics.CLOCK), noun='time'):
             return
         self.ready.stop()  # from the first step on; a no-op after it
+        self.step_clock.set(ns)
         p, v = target(seconds_from_ns(ns), self.ellipse)
         self.answer.send((self.pub_pose, conv.encode_pose(ns, p)),
                          (self.pub_twist, conv.encode_twist(ns, v)))
