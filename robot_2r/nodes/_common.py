@@ -250,9 +250,9 @@ class StepClock:
     and the contact emulator; the plant makes it), and in lockstep the two are the same
     t_k. The time source's own typed /clock subscription was one more delivery, decoding and
     Python callback a step in every node process, for a number the node already has:
-    dropping it took --mode processes from about 0.92x to 1.1x real time here (A/B, 3 runs
-    each). The clock still reads simulation time and use_sim_time is still true; with
-    use_sim_time false nothing is changed and set() does nothing.
+    dropping it took --mode processes from 0.96x to 1.12x real time here (make bench, same
+    day, median of three). The clock still reads simulation time and use_sim_time is still
+    true; with use_sim_time false nothing is changed and set() does nothing.
     """
 
     def __init__(self, node: Node):
