@@ -69,6 +69,7 @@ from pathlib import Path
 from robot_2r import config as cfg
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
+from robot_2r.fastdds import fastdds_profile
 
 NODE_ORDER = ('bag_recorder', 'trajectory_generator', 'impedance_controller', 'contact_emulator', 'plant')
 DOMAIN_RANGE = range(100, 0, -1)
@@ -374,38 +375,6 @@ def executable(name: str) -> list[str]:
     if found:
         return [found]
     return [sys.executable, '-m', f'robot_2r.nodes.{name}']
-
-
-# Fast DDS acknowledges reliable samples only when the writer's periodic heartbeat asks,
-# every 3 s by default, so a node that waits on its way out until its readers hold all it
-# published (nodes._common.flush_publishers) waited out its whole 2 s limit at every stop,
-# and a loaded machine pushed a node past STOP_GRACE. Every 100 ms, the acknowledgements
-# come within ~0.1 s (measured: each node stopped in 0.45 s instead of 2.4 s), at the cost
-# of a heartbeat and an ACKNACK per writer and reader pair ten times a second.
-FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
-<dds xmlns="http://www.eprosima.com">
-  <profiles>
-    <data_writer profile_name="robot_2r_writer" is_default_profile="true">
-      <times>
-        <heartbeat_period><sec>0</sec><nanosec>100000000</nanosec></heartbeat_period>
-      </times>
-    </data_writer>
-  </profiles>
-</dds>
-"""
-_PROFILE_VARIABLES = ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE')
-
-
-def fastdds_profile(env: dict[str, str], workdir: Path) -> Path | None:
-    """Point the nodes' Fast DDS at FASTDDS_PROFILE (written into ``workdir``), unless the
-    run uses another middleware or the user has a profile file of their own."""
-    if env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp' \
-            or any(env.get(v) for v in _PROFILE_VARIABLES):
-        return None
-    path = workdir / 'fastdds_profile.xml'
-    path.write_text(FASTDDS_PROFILE)
-    env['FASTDDS_DEFAULT_PROFILES_FILE'] = str(path)
-    return path
 
 
 def _die_with_parent(parent: int):

@@ -197,23 +197,3 @@ def test_no_diagnostics_free_running_without_the_controller(tmp_path, capfd):
     assert summary['steps'] == summary['watchdog_steps'] == 300
     assert summary['real_time_factor'] <= 2.0 * 1.02   # paced: never ahead of the wall clock
     assert np.abs(summary['q']).max() < 1e-12           # held where it started
-
-
-def test_processes_get_a_fastdds_profile_with_a_short_heartbeat_unless_the_user_has_one(tmp_path):
-    """The nodes of --mode processes acknowledge within ~0.1 s (so each stops in well under
-    a second instead of waiting out flush_publishers' 2 s); a user's own profile, or another
-    middleware, is left alone."""
-    import xml.etree.ElementTree as ET
-    env = {'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
-    path = sim.fastdds_profile(env, tmp_path)
-    assert env['FASTDDS_DEFAULT_PROFILES_FILE'] == str(path)
-    root = ET.fromstring(path.read_text())
-    ns = {'d': 'http://www.eprosima.com'}
-    writer = root.find('d:profiles/d:data_writer', ns)
-    assert writer.get('is_default_profile') == 'true'
-    period = writer.find('d:times/d:heartbeat_period', ns)
-    assert (period.find('d:sec', ns).text, period.find('d:nanosec', ns).text) == ('0', '100000000')
-    for own in ({'FASTDDS_DEFAULT_PROFILES_FILE': '/mine.xml'}, {'FASTRTPS_DEFAULT_PROFILES_FILE': '/mine.xml'},
-                {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}):
-        env = dict(own)
-        assert sim.fastdds_profile(env, tmp_path / 'other') is None and env == own

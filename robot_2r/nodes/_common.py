@@ -30,6 +30,7 @@ from std_msgs.msg import String
 
 from robot_2r import config as cfg
 from robot_2r.errors import Robot2RError
+from robot_2r.fastdds import use_short_heartbeat
 
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
@@ -164,6 +165,7 @@ def run(node_factory: Callable[..., Node], argv: list[str] | None = None) -> int
     Exit codes: 0 done, 1 failed at run time, 2 bad configuration.
     """
     argv = sys.argv if argv is None else argv
+    use_short_heartbeat()  # robot-2r-sim has set it up already for the nodes it starts
     context = rclpy.Context()
     rclpy.init(args=argv, context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     stop = {'signal': None}
