@@ -320,19 +320,15 @@ class TopicDecoder:
         except Exception as err:  # noqa: BLE001 - any failure to decode is a bad message
             raise DecodeError(str(err)) from err
         self._pending = []
-        if self._filled is not None and self._fits(part):
-            self._write(part)
-            return
-        if self._filled is None and not self._parts and self.expected and part.n <= self.expected:
+        if self._filled is None and not self._parts and self.expected:   # the first chunk
             self._filled = Decoded(
                 stamp_ns=np.empty(self.expected, dtype=np.int64),
                 blocks={k: np.empty((self.expected,) + v.shape[1:]) for k, v in part.blocks.items()},
                 strings=part.strings, fast=part.fast)
+        if self._filled is not None and self._fits(part):
             self._write(part)
             return
-        if self._filled is not None:   # from here on, the chunk list
-            self._parts.append(self._filled_rows())
-            self._filled = None
+        self._retire_filled()   # from here on, the chunk list
         self._parts.append(part)
 
     def _fits(self, part: Decoded) -> bool:
@@ -350,22 +346,25 @@ class TopicDecoder:
         self._filled.fast = self._filled.fast and part.fast
         self._rows += part.n
 
-    def _filled_rows(self) -> Decoded:
+    def _retire_filled(self) -> None:
+        """The preallocated rows written so far (cut to them) become a part of the chunk list
+        (none when the first chunk already did not fit)."""
         filled, n = self._filled, self._rows
-        if n == len(filled.stamp_ns):
-            return filled
-        return Decoded(stamp_ns=filled.stamp_ns[:n].copy(),
-                       blocks={k: v[:n].copy() for k, v in filled.blocks.items()},
-                       strings=filled.strings, fast=filled.fast)
+        self._filled = None
+        if filled is None or n == 0:
+            return
+        if n < len(filled.stamp_ns):
+            filled = Decoded(stamp_ns=filled.stamp_ns[:n].copy(),
+                             blocks={k: v[:n].copy() for k, v in filled.blocks.items()},
+                             strings=filled.strings, fast=filled.fast)
+        self._parts.append(filled)
 
     def result(self) -> Decoded:
         """All messages added, decoded; the decoder lets go of what it holds (call it once),
         so a bag's topics are finished one after the other without one's chunks staying
         alive beside its joined arrays."""
         self._flush()
-        if self._filled is not None:
-            self._parts.append(self._filled_rows())
-            self._filled = None
+        self._retire_filled()
         parts, self._parts = self._parts, []
         if not parts:
             return decode_topic([], self.msgtype, self.deserialize)

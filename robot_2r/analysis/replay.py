@@ -28,8 +28,9 @@ Controller check (``--check-controller``, alias ``--lockstep-controller``;
 in the bag (``custom_data`` key ``topics.BAG_CONFIG_KEY``, layered on the defaults as
 ``robot_2r.analysis.bag`` reads them), on a ROS domain of its own, is fed the recorded
 ``/joint_states``, ``/target_pose`` and ``/target_twist`` in lockstep (no ``/clock``: the
-controller's clock follows the stamp of the state it handles): the three messages of step k, then a bounded spin until the controller has answered stamp k on
-``/effort_command`` (and its diagnostics), then step k+1. Every answer is compared with the
+controller's clock follows the stamp of the state it handles): the three messages of step
+k, then a bounded spin until the controller has answered stamp k on ``/effort_command``
+(and its diagnostics), then step k+1. Every answer is compared with the
 recorded message of the same stamp, field by field, floats bit for bit (identical CDR bytes
 count as equal without decoding). Exact equality is the expectation: same inputs, same
 parameters, same code, same machine.
