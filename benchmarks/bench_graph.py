@@ -112,7 +112,7 @@ def _floor_nodes():
     from sensor_msgs.msg import JointState
 
     from robot_2r import conversions as conv
-    from robot_2r.nodes._common import DATA_QOS
+    from robot_2r.topics import DATA_QOS
 
     class Echo(Node):
         """B: answers each JointState stamped k with a JointState stamped k."""
@@ -206,7 +206,7 @@ def _echo_main(argv: list[str]) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from robot_2r.nodes._common import make_executor
+    from robot_2r.testing import make_executor
     domain_id = int(argv[0])
     context = _init_context(domain_id, handle_signals=False)
     signal.signal(signal.SIGINT, lambda *_: context.try_shutdown())
@@ -243,7 +243,7 @@ def run_floor(n: int, *, processes: bool, driver: str = 'future') -> dict:
     'spin_once': a Python loop around spin_once."""
     import rclpy
 
-    from robot_2r.nodes._common import make_executor
+    from robot_2r.testing import make_executor
     from robot_2r.sim import DomainLock, ros_environment
 
     lock = DomainLock()

@@ -52,7 +52,6 @@ commands arrive the plant's watchdog holds the arm.
 from __future__ import annotations
 
 import argparse
-import fcntl
 import json
 import math
 import os
@@ -69,11 +68,10 @@ from pathlib import Path
 from robot_2r import config as cfg
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
+from robot_2r.domain import DomainLock, ros_environment  # noqa: F401 - part of this module's API until it splits
 from robot_2r.fastdds import fastdds_profile
 
 NODE_ORDER = ('bag_recorder', 'trajectory_generator', 'impedance_controller', 'contact_emulator', 'plant')
-DOMAIN_RANGE = range(100, 0, -1)
-_LOCK_DIR = Path(tempfile.gettempdir())
 PROGRESS_PERIOD = 2.0  # s of wall time between progress lines
 RECORDER_GRACE = 10.0  # s of wall time the recorder may take to catch up after the last step
 STOP_GRACE = 5.0       # s of wall time a node may take to stop on SIGINT before it gets SIGKILL
@@ -216,43 +214,6 @@ def plan(config: cfg.Config, *, bag: str | None, record: bool, scenario: str,
     return nodes, config
 
 
-class DomainLock:
-    """Holds a ROS domain for the run: the user's ROS_DOMAIN_ID, or the first free one."""
-
-    def __init__(self, *, use_env: bool = True):
-        self._file = None
-        env = os.environ.get('ROS_DOMAIN_ID') if use_env else None
-        if env:
-            if not (env.strip().isdigit() and 0 <= int(env) <= 232):
-                raise Robot2RError(f'ROS_DOMAIN_ID: must be a whole number 0..232, got {env!r}')
-            self.domain_id = int(env)
-            return
-        for domain in DOMAIN_RANGE:
-            f = open(_LOCK_DIR / f'robot_2r-domain-{domain}.lock', 'w')
-            try:
-                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                f.close()
-                continue
-            self._file = f
-            self.domain_id = domain
-            return
-        raise Robot2RError('no free ROS domain for an isolated run; set ROS_DOMAIN_ID')
-
-    def release(self) -> None:
-        if self._file is not None:
-            self._file.close()
-            self._file = None
-
-
-def ros_environment(domain_id: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-    return env
-
-
 def _progress(quiet: bool, sim_t: float, duration: float, wall: float) -> None:
     if not quiet:
         rtf = sim_t / wall if wall > 0 else 0.0
@@ -269,7 +230,8 @@ def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quie
     from rclpy.task import Future
 
     from robot_2r.nodes import NODE_CLASSES
-    from robot_2r.nodes._common import lean_garbage_collection, make_executor
+    from robot_2r.nodes._common import lean_garbage_collection
+    from robot_2r.nodes.base import make_executor
 
     os.environ.update({k: v for k, v in ros_environment(domain_id).items()
                        if k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION')})

@@ -1,7 +1,12 @@
-"""The suite's topics: names and message types of the public contract (DESIGN.md section 2).
+"""The suite's topic contract: names, message types, units, frames and QoS (docs/design.md).
 
-Pure data, no ROS import, so that nodes, the recorder, the analysis and the tests name the
-same topics. Every stamp is simulation time.
+Pure data, so that nodes, the recorder, the analysis and the tests name the same topics;
+the QoS profiles (``DATA_QOS``, ``LATCHED_QOS``, ``READY_QOS``) are rclpy objects built on
+first use, so importing this module imports no ROS. Every stamp is simulation time.
+
+Data topics are reliable, keep-all and volatile: lockstep needs every message delivered
+exactly once. The latched topics (the contact object, readiness reports) are reliable,
+transient-local, depth 1, so a late reader still gets the latest sample.
 """
 from __future__ import annotations
 
@@ -40,7 +45,7 @@ TYPES = {
 STEP_TOPICS_CORE = (CLOCK, JOINT_STATES, TARGET_POSE, TARGET_TWIST, EFFORT_COMMAND)
 STEP_TOPICS_DIAGNOSTICS = (CONTROLLER_FORCE, CONTROLLER_TERMS)
 STEP_TOPICS_CONTACT = (CONTACT_WRENCH, CONTACT_STATE, EXTERNAL_EFFORT)
-# The per-step extras beyond DESIGN's contract, each behind its node's publish_diagnostics.
+# The per-step extras beyond the core contract, each behind its node's publish_diagnostics.
 STEP_TOPICS_EXTRAS = STEP_TOPICS_DIAGNOSTICS + (CONTACT_STATE, EXTERNAL_EFFORT)
 LATCHED_TOPICS = (CONTACT_MARKERS,)
 
@@ -55,3 +60,22 @@ PUBLISHES = {
     'impedance_controller': (EFFORT_COMMAND, CONTROLLER_FORCE, CONTROLLER_TERMS),
     'contact_emulator': (CONTACT_WRENCH, CONTACT_STATE, CONTACT_MARKERS),
 }
+
+# Readiness reports of the suite's own nodes (std_msgs/String, JSON), latched.
+READY_TOPIC = '/robot_2r/ready'
+
+_QOS = ('DATA_QOS', 'LATCHED_QOS', 'READY_QOS')
+
+
+def __getattr__(name: str):
+    """The QoS profiles, built (and cached) on first use so this module needs no rclpy."""
+    if name not in _QOS:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    data = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+    latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    globals().update(DATA_QOS=data, LATCHED_QOS=latched, READY_QOS=latched)
+    return globals()[name]

@@ -18,7 +18,7 @@ def ros_context():
 
 @pytest.fixture
 def executor(ros_context):
-    from robot_2r.nodes._common import make_executor
+    from robot_2r.testing import make_executor
     ex = make_executor(ros_context)
     yield ex
     ex.shutdown(timeout_sec=1.0)

@@ -455,7 +455,7 @@ class Peer:
     def __init__(self, domain_id: int, name: str):
         import rclpy
 
-        from robot_2r.nodes._common import make_executor
+        from robot_2r.testing import make_executor
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node(name, context=self.context)
@@ -494,7 +494,7 @@ class ClockWatcher(Peer):
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import String
 
-        from robot_2r.nodes._common import READY_QOS, READY_TOPIC
+        from robot_2r.topics import READY_QOS, READY_TOPIC
         super().__init__(domain_id, 'clock_watcher')
         self.last_ns = -1
         self.node.create_subscription(Clock, topics.CLOCK, self._on_clock, qos_profile_sensor_data)
@@ -519,7 +519,7 @@ class Stray(Peer):
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String
 
-        from robot_2r.nodes._common import DATA_QOS, READY_QOS, READY_TOPIC
+        from robot_2r.topics import DATA_QOS, READY_QOS, READY_TOPIC
         super().__init__(domain_id, 'stray')
         self._JointState = JointState
         self.pub = self.node.create_publisher(JointState, topics.EFFORT_COMMAND, DATA_QOS)

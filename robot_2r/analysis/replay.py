@@ -17,7 +17,7 @@ timestamps (one Clock before the first message of each new timestamp) when the b
 ``/contact/markers`` latched (transient local). With ``--loop`` the bag starts over (and
 ``/clock`` jumps back, as with ``ros2 bag play --loop``). The replay runs on ROS_DOMAIN_ID
 (default 0) with discovery kept on this machine unless ROS_AUTOMATIC_DISCOVERY_RANGE says
-otherwise, exactly as ``robot_2r.sim.ros_environment`` sets it up.
+otherwise, exactly as ``robot_2r.domain.ros_environment`` sets it up.
 
 ``--wait-for-subscribers N`` holds the first message until every replayed topic (except a
 ``/clock`` that was not asked for with ``--topics``) has N matched subscriptions; narrow the
@@ -77,7 +77,8 @@ from robot_2r import config as cfg
 from robot_2r import topics
 from robot_2r.analysis.bag import bag_folder, config_from_custom, custom_data, first_error_line
 from robot_2r.errors import Robot2RError
-from robot_2r.nodes._common import DATA_QOS, LATCHED_QOS, make_executor
+from robot_2r.testing import make_executor
+from robot_2r.topics import DATA_QOS, LATCHED_QOS
 from robot_2r.nodes.bag_recorder import _msg_class, stamp_from_cdr, typestore
 
 try:
@@ -681,7 +682,7 @@ def check_controller(bag: RecordedBag | str | Path, *, context=None, executor=No
     if context is None:
         # A domain of its own (robot_2r.testing.isolated_context without rclpy's signal
         # handlers, so that a Ctrl-C reaches the caller's handler and ends the check cleanly).
-        from robot_2r.sim import DomainLock
+        from robot_2r.domain import DomainLock
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         lock = DomainLock(use_env=False)
         own = rclpy.Context()
@@ -884,7 +885,7 @@ def _main_check(bag: RecordedBag, args, stop_event) -> int:
 
 
 def _main_replay(bag: RecordedBag, args, rate: float, stop_event) -> int:
-    from robot_2r.sim import ros_environment
+    from robot_2r.domain import ros_environment
     env = ros_environment(0)
     for key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION'):
         os.environ[key] = env[key]

@@ -25,22 +25,14 @@ from rclpy.task import Future
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from robot_2r import config as cfg
 from robot_2r.errors import Robot2RError
 from robot_2r.fastdds import use_short_heartbeat
+from robot_2r.nodes.base import make_executor
 
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-READY_TOPIC = '/robot_2r/ready'
-READY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from robot_2r.topics import DATA_QOS, LATCHED_QOS, READY_QOS, READY_TOPIC  # noqa: F401 - re-exported for the nodes
 
 _ROS_TYPES = {
     'double': ParameterType.PARAMETER_DOUBLE,
@@ -146,17 +138,6 @@ class ReadyReporter:
             self._timer.cancel()
             self._node.destroy_timer(self._timer)
             self._timer = None
-
-
-def make_executor(context=None):
-    """The events executor where this rclpy has it (about 5x faster here), else the
-    single-threaded one."""
-    try:
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    except ImportError:
-        from rclpy.executors import SingleThreadedExecutor
-        return SingleThreadedExecutor(context=context)
 
 
 def run(node_factory: Callable[..., Node], argv: list[str] | None = None) -> int:

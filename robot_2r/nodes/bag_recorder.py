@@ -19,7 +19,8 @@ from rosbags.typesys import Stores, get_typestore
 
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
-from robot_2r.nodes._common import DATA_QOS, LATCHED_QOS, ReadyReporter, StepClock, declare_parameters, run
+from robot_2r.nodes._common import ReadyReporter, StepClock, declare_parameters, run
+from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
 NODE_NAME = 'bag_recorder'
 _STAMP = struct.Struct('<iI')

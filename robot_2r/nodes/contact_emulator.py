@@ -19,8 +19,8 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian
 from robot_2r.model.contact import Box, Disk, HalfPlane, contact_force
-from robot_2r.nodes._common import (DATA_QOS, LATCHED_QOS, LastAnswer, ReadyReporter, Rejections, StepClock,
-                                    declare_parameters, run)
+from robot_2r.nodes._common import LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters, run
+from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
 NODE_NAME = 'contact_emulator'
 WALL_SIZE = 2.0  # m, how much of a half-plane the marker shows

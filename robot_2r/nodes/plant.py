@@ -29,8 +29,8 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.closed_loop import PlantSettings, plant_step, safe_torque
 from robot_2r.model.simtime import step_ns
-from robot_2r.nodes._common import (DATA_QOS, READY_QOS, READY_TOPIC, Rejections, StepClock, declare_parameters,
-                                    run)
+from robot_2r.nodes._common import Rejections, StepClock, declare_parameters, run
+from robot_2r.topics import DATA_QOS, READY_QOS, READY_TOPIC
 
 NODE_NAME = 'plant'
 PROGRESS_PERIOD = 2.0  # s of wall time between progress files (robot-2r-sim shows them)

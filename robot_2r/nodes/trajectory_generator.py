@@ -14,8 +14,8 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns
 from robot_2r.model.trajectory import target
-from robot_2r.nodes._common import (DATA_QOS, LastAnswer, ReadyReporter, Rejections, StepClock,
-                                    declare_parameters, run)
+from robot_2r.nodes._common import LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters, run
+from robot_2r.topics import DATA_QOS
 
 NODE_NAME = 'trajectory_generator'
 

@@ -27,7 +27,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
 from robot_2r import topics  # noqa: E402
 from robot_2r.analysis import replay  # noqa: E402
 from robot_2r.analysis.bag import lenient_deserializer  # noqa: E402
-from robot_2r.nodes._common import DATA_QOS, LATCHED_QOS, make_executor  # noqa: E402
+from robot_2r.testing import make_executor  # noqa: E402
+from robot_2r.topics import DATA_QOS, LATCHED_QOS  # noqa: E402
 from robot_2r.nodes.bag_recorder import _msg_class, stamp_from_cdr, typestore  # noqa: E402
 from robot_2r.analysis.replay import spin_for  # noqa: E402
 from robot_2r.sim import DomainLock  # noqa: E402

@@ -21,7 +21,7 @@ def _probe_class():
     from rclpy.node import Node
     from std_msgs.msg import String
 
-    from robot_2r.nodes._common import DATA_QOS, READY_QOS, READY_TOPIC
+    from robot_2r.topics import DATA_QOS, READY_QOS, READY_TOPIC
 
     class Probe(Node):
         """A plain test node: publishers, recording subscriptions, a fake readiness report."""

@@ -18,7 +18,7 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from robot_2r import topics  # noqa: E402
 from robot_2r.errors import Robot2RError  # noqa: E402
-from robot_2r.nodes._common import LATCHED_QOS  # noqa: E402
+from robot_2r.topics import LATCHED_QOS  # noqa: E402
 from robot_2r.nodes.bag_recorder import BagRecorder, stamp_from_cdr, typestore  # noqa: E402
 
 NS = 1_000_000_000

@@ -14,13 +14,18 @@ import contextlib
 import os
 from typing import Callable, Iterator
 
+from robot_2r.nodes.base import make_executor
+
+__all__ = ['isolated_context', 'make_executor', 'message_fields', 'read_bag_messages', 'rss_kib',
+           'spin_until', 'wait_matched']
+
 
 @contextlib.contextmanager
 def isolated_context() -> Iterator:
     """An initialised rclpy Context on a free ROS domain, shut down on exit."""
     import rclpy
 
-    from robot_2r.sim import DomainLock
+    from robot_2r.domain import DomainLock
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     lock = DomainLock(use_env=False)
     context = rclpy.Context()
