@@ -36,5 +36,6 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [f'{name} = {target}' for name, target in {**NODES, **TOOLS}.items()],
+        'pytest11': ['robot_2r = robot_2r.testing.plugin'],
     },
 )

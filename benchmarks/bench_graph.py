@@ -11,7 +11,7 @@
    real-time factor; in processes also the CPU time per simulated step of each node process
    and their total as "cores busy" (total CPU per step / wall per step), see
    :class:`CpuSampler`;
-2b. the same graph without recording (``sim.plan(record=False)``, as ``robot-2r-sim
+2b. the same graph without recording (``robot_2r.simulate(record=False)``, as ``robot-2r-sim
    --no-bag``: no bag_recorder node), both modes, and from the two the cost of recording per
    step (median, p99 and mean with - without) and per recorded message (divided by the
    run's step topics, 10 for contact_wall: core + diagnostics + contact);
@@ -39,9 +39,9 @@ How a step is timed: the plant runs as a subclass (:class:`TimedPlant`, defined 
 plant module is not touched) that takes ``time.perf_counter_ns()`` at each
 ``publish_state`` (the start of step k) and at ``finish`` (the end of the last step); a
 step is the difference of consecutive stamps, i.e. the wall time of one full lockstep
-cycle of the graph. In processes mode ``robot_2r.sim.executable`` is patched, for this
-run only, to start the plant as ``bench_graph.py --_timed-plant OUT`` (the same node
-through the same ``_common.run``), which writes its stamps to OUT. No extra subscriber is
+cycle of the graph. In-process ``robot_2r.simulate(node_classes=...)`` runs it; in processes
+``robot_2r.simulate(executables=...)`` starts the plant as ``bench_graph.py --_timed-plant OUT`` (the same node
+through the same ``robot_2r.nodes.base.run``), which writes its stamps to OUT. No extra subscriber is
 added to the graph. The floor is timed the same way, at each publish of node A.
 """
 from __future__ import annotations
@@ -244,7 +244,7 @@ def run_floor(n: int, *, processes: bool, driver: str = 'future') -> dict:
     import rclpy
 
     from robot_2r.testing import make_executor
-    from robot_2r.sim import DomainLock, ros_environment
+    from robot_2r.domain import DomainLock, ros_environment
 
     lock = DomainLock()
     child = None
@@ -464,104 +464,31 @@ class RssSampler(threading.Thread):
 
 
 # --- full graph ------------------------------------------------------------------------------
-def _graph_in_process(sim, config: dict, nodes: list[str], lock, sink: list[int]):
-    """All nodes in this process, the plant swapped for the TimedPlant for this run only."""
-    from robot_2r.nodes import NODE_CLASSES
-    original = NODE_CLASSES['plant']
-    NODE_CLASSES['plant'] = timed_plant_class(sink)
-    try:
-        return sim.run_in_process(config, nodes, domain_id=lock.domain_id, quiet=True)
-    finally:
-        NODE_CLASSES['plant'] = original
-
-
-def _graph_processes(sim, config: dict, nodes: list[str], lock, sink: list[int], workdir: Path,
-                     run_file: Path):
-    """One process per node, the plant started as ``--_timed-plant`` (sim.executable patched
-    for this run only); its step stamps are read back into ``sink``."""
+def _graph_variant(processes: bool, sink: list[int], workdir: Path) -> tuple[dict, Path | None]:
+    """The arguments of robot_2r.simulate that swap the plant for the TimedPlant: its class
+    in-process, its command (``--_timed-plant OUT``) in processes, whose stamps are read
+    back from OUT into ``sink`` after the run."""
+    if not processes:
+        return {'node_classes': {'plant': timed_plant_class(sink)}}, None
     stamps_file = workdir / 'plant_steps.npy'
     stamps_file.unlink(missing_ok=True)
-    original = sim.executable
-
-    def executable(name: str) -> list[str]:
-        if name == 'plant':
-            return [sys.executable, __file__, '--_timed-plant', str(stamps_file)]
-        return original(name)
-
-    sim.executable = executable
-    try:
-        result = sim.run_processes(config, nodes, domain_id=lock.domain_id, quiet=True,
-                                   run_file=str(run_file))
-    finally:
-        sim.executable = original
-    if stamps_file.is_file():
-        import numpy as np
-        sink.extend(np.load(stamps_file).tolist())
-    return result
-
-
-def _step_topics(config: dict, record: bool) -> int:
-    """The topics the recorder takes once per step (the latched markers excluded)."""
-    from robot_2r import topics
-    if not record:
-        return 0
-    return len([t for t in config['bag_recorder']['topics'] if t not in topics.LATCHED_TOPICS])
-
-
-def _bag_messages(bag: Path) -> int | None:
-    """Messages in the closed bag, from its metadata.yaml (a cross-check of the step topics)."""
-    import yaml
-    try:
-        info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-        return int(info['message_count'])
-    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
-        return None
-
-
-def run_graph_variants(variants, *, duration: float, repeat: int, workdir: Path, stage) -> dict:
-    """Each (key, label, run_graph options) ``repeat`` times, the variants interleaved so that
-    a slow spell of this noisy VM hits them alike; per variant, the run of median real-time
-    factor, with every run's real-time factor and median step under 'repeats'."""
-    runs: dict[str, list[dict]] = {key: [] for key, _, _ in variants}
-    for i in range(max(repeat, 1)):
-        for key, label, options in variants:
-            stage(f'{label} ({i + 1}/{max(repeat, 1)})')
-            folder = workdir / f'{key}-{i}'
-            folder.mkdir()
-            runs[key].append(run_graph(duration, workdir=folder, **options))
-    out = {}
-    for key, results in runs.items():
-        ranked = sorted((r for r in results if not r.get('failure')),
-                        key=lambda r: r.get('real_time_factor') or 0.0) or results
-        chosen = dict(ranked[len(ranked) // 2])
-        chosen['repeats'] = {'real_time_factor': [r.get('real_time_factor') for r in results],
-                             'median_us': [r.get('median_us') for r in results],
-                             'failures': [r.get('failure') for r in results if r.get('failure')]}
-        out[key] = chosen
-    return out
+    return {'executables': {'plant': [sys.executable, __file__, '--_timed-plant', str(stamps_file)]}}, stamps_file
 
 
 def run_graph(duration: float, *, processes: bool, workdir: Path, record: bool = True,
               diagnostics: bool = True) -> dict:
     """The full graph; ``record=False`` runs it as ``robot-2r-sim --no-bag`` (no recorder),
     ``diagnostics=False`` as ``--no-diagnostics`` (only DESIGN's topics each step)."""
-    from robot_2r import config as cfg
-    from robot_2r import sim
+    import robot_2r
+    from robot_2r.run.plan import plan, resolve, step_count
 
-    overrides = {'plant': {'duration': duration}}
-    if not diagnostics:
-        for node in sim.DIAGNOSTIC_NODES:
-            overrides.setdefault(node, {})['publish_diagnostics'] = False
-    config = cfg.load(scenario=SCENARIO, overrides=overrides)
     mode = (('processes' if processes else 'in-process') + ('' if record else ', no bag')
             + ('' if diagnostics else ', lean'))
     slug = mode.replace(', ', '-').replace(' ', '-')
     bag = workdir / f'graph-{slug}'
-    nodes, config = sim.plan(config, bag=str(bag) if record else None, record=record, scenario=SCENARIO)
-    # plan() sets expected_steps only when recording; the same formula otherwise.
-    expected = (config['bag_recorder']['expected_steps'] if record else
-                round(config['plant']['duration'] * 1e9) // round(config[cfg.SHARED]['dt'] * 1e9))
-    lock = sim.DomainLock()
+    config = resolve(SCENARIO, duration=duration, diagnostics=diagnostics)
+    expected = step_count(config)
+    nodes, config = plan(config, bag=None, record=record, scenario=SCENARIO)  # what simulate() runs
     sink: list[int] = []
     # RSS: of this process in-process; of the recorder in processes (none without one: the
     # sampler would scan /proc for it all run long).
@@ -571,20 +498,20 @@ def run_graph(duration: float, *, processes: bool, workdir: Path, record: bool =
     # every 0.25 s, a 0.3 s smoke run could end with fewer than two inside it.
     cpu = CpuSampler(run_file, period=min(0.25, max(0.01, duration / 30))) if processes else None
     samplers = [x for x in (rss, cpu) if x is not None]
+    variant, stamps_file = _graph_variant(processes, sink, workdir)
     wall0 = time.perf_counter()
+    for x in samplers:
+        x.start()
     try:
-        for x in samplers:
-            x.start()
-        try:
-            if processes:
-                result = _graph_processes(sim, config, nodes, lock, sink, workdir, run_file)
-            else:
-                result = _graph_in_process(sim, config, nodes, lock, sink)
-        finally:
-            for x in samplers:
-                x.stop()
+        result = robot_2r.simulate(SCENARIO, mode='processes' if processes else 'in-process',
+                                   duration=duration, bag=bag, record=record, diagnostics=diagnostics,
+                                   run_file=str(run_file), **variant)
     finally:
-        lock.release()
+        for x in samplers:
+            x.stop()
+    if stamps_file is not None and stamps_file.is_file():
+        import numpy as np
+        sink.extend(np.load(stamps_file).tolist())
     total_wall = time.perf_counter() - wall0
     out = _stats(sink)
     complete = (bag / 'metadata.yaml').is_file()

@@ -1,5 +1,18 @@
-"""robot_2r: a planar 2R collaborative arm simulated as a ROS 2 node suite."""
-from robot_2r.errors import Robot2RError
+"""robot_2r: a planar 2R collaborative arm simulated as a ROS 2 node suite.
 
-__all__ = ['Robot2RError']
+The public API:
+
+* :func:`simulate` runs the suite once (what ``robot-2r-sim`` does) and returns a
+  :class:`RunResult`.
+* :func:`load` resolves and validates a configuration (scenario, parameter files,
+  overrides) against the schema of :mod:`robot_2r.config`.
+* :class:`Robot2RError` is the one error type: a bad configuration, argument or input.
+* :mod:`robot_2r.model` is the pure numpy model; :mod:`robot_2r.testing` has test
+  helpers and the pytest fixtures; :mod:`robot_2r.topics` is the topic contract.
+"""
+from robot_2r.config import load
+from robot_2r.errors import Robot2RError
+from robot_2r.run import RunResult, simulate
+
+__all__ = ['Robot2RError', 'RunResult', 'load', 'simulate']
 __version__ = '0.1.0'

@@ -1,4 +1,5 @@
-"""Shared fixtures: every ROS test gets its own Context on a ROS domain of its own."""
+"""Shared fixtures. ``ros_context``, ``executor`` and ``suite`` (each ROS test on a Context
+and ROS domain of its own) come from robot_2r's pytest plugin, robot_2r.testing.plugin."""
 from __future__ import annotations
 
 import os
@@ -7,21 +8,6 @@ import pytest
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-
-
-@pytest.fixture
-def ros_context():
-    from robot_2r.testing import isolated_context
-    with isolated_context() as context:
-        yield context
-
-
-@pytest.fixture
-def executor(ros_context):
-    from robot_2r.testing import make_executor
-    ex = make_executor(ros_context)
-    yield ex
-    ex.shutdown(timeout_sec=1.0)
 
 
 def _run(tmp_path_factory, name: str, *args: str):

@@ -26,6 +26,7 @@ import yaml
 
 from robot_2r import config as cfg
 from robot_2r import sim, topics
+from robot_2r.domain import DomainLock
 from robot_2r.testing import message_fields, read_bag_messages
 
 SIM = str(Path(sys.executable).parent / 'robot-2r-sim')
@@ -380,7 +381,7 @@ def test_watchdog_holds_the_arm_when_the_controller_dies(tmp_path):
     The kill comes at t >= 0.3 s seen on the run's /clock (the watcher is part of the run's
     start-up handshake, so it sees /clock from t = 0): free-running, a controller lagging behind the wall clock feeds
     back late, which these stiff gains do not forgive for long on a busy 2-core machine."""
-    lock = sim.DomainLock(use_env=False)
+    lock = DomainLock(use_env=False)
     params = tmp_path / 'watcher.yaml'
     params.write_text(ClockWatcher.PARAMS)
     try:
@@ -573,7 +574,7 @@ def test_a_stray_publisher_on_another_domain_cannot_drive_the_arm(tmp_path, clea
     """Well-formed commands for every stamp of the run, 2000 a second, on another ROS
     domain: the run never hears them (nothing rejected) and records the clean run exactly."""
     _, clean = clean_run
-    lock = sim.DomainLock(use_env=False)
+    lock = DomainLock(use_env=False)
     try:
         with Stray(lock.domain_id, listen=True) as stray:
             stray.flood()
@@ -596,7 +597,7 @@ def test_a_stray_publisher_on_the_same_domain_is_rejected_and_counted(tmp_path, 
     (A well-formed command with the awaited stamp cannot be told from the controller's on a
     shared domain; keeping others off a run's domain, or SROS2, is what prevents that.)"""
     _, clean = clean_run
-    lock = sim.DomainLock(use_env=False)
+    lock = DomainLock(use_env=False)
     try:
         with Stray(lock.domain_id) as stray:
             env = {**os.environ, 'ROS_DOMAIN_ID': str(lock.domain_id)}

@@ -12,16 +12,11 @@ from __future__ import annotations
 import contextlib
 import gc
 import json
-import signal
-import sys
 import time
 from typing import Any, Callable
 
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
-from rclpy.task import Future
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time
@@ -29,8 +24,6 @@ from std_msgs.msg import String
 
 from robot_2r import config as cfg
 from robot_2r.errors import Robot2RError
-from robot_2r.fastdds import use_short_heartbeat
-from robot_2r.nodes.base import make_executor
 
 from robot_2r.topics import DATA_QOS, LATCHED_QOS, READY_QOS, READY_TOPIC  # noqa: F401 - re-exported for the nodes
 
@@ -140,73 +133,6 @@ class ReadyReporter:
             self._timer = None
 
 
-def run(node_factory: Callable[..., Node], argv: list[str] | None = None) -> int:
-    """Run one node as a process: parse --ros-args, spin, stop cleanly on SIGINT/SIGTERM.
-
-    Exit codes: 0 done, 1 failed at run time, 2 bad configuration.
-    """
-    argv = sys.argv if argv is None else argv
-    use_short_heartbeat()  # robot-2r-sim has set it up already for the nodes it starts
-    context = rclpy.Context()
-    rclpy.init(args=argv, context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    stop = {'signal': None}
-
-    def on_signal(signum, _frame):
-        # Only note it: the loop below stops between callbacks. (Shutting the context down
-        # here, inside whatever callback was running, made its next publish raise.)
-        stop['signal'] = signum
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    node = None
-    code = 0
-    try:
-        node = node_factory(context=context)
-    except Robot2RError as err:
-        print(f'{getattr(node_factory, "NODE_NAME", "node")}: error: {err}', file=sys.stderr)
-        rclpy.try_shutdown(context=context)
-        return 2
-    executor = make_executor(context)
-    executor.add_node(node)
-    # A node that lingers (the plant) keeps spinning after it has finished, so its writers
-    # stay alive until every reader holds every message; robot-2r-sim stops it then.
-    linger = getattr(node, 'LINGER', False)
-    # Spin in C++ until the node finishes (or every 0.1 s, to see a signal): returning to a
-    # Python loop after each callback costs a good part of a lockstep step.
-    finished = Future()
-    if not linger and hasattr(node, 'on_finished'):
-        node.on_finished.append(lambda: finished.done() or finished.set_result(True))
-    try:
-        with lean_garbage_collection():
-            while context.ok() and stop['signal'] is None and (linger or not getattr(node, 'finished', False)):
-                executor.spin_until_future_complete(finished, timeout_sec=0.1)
-        drain = getattr(node, 'drain', None)
-        if stop['signal'] is not None and drain is not None:
-            drain(executor)  # the recorder takes what the middleware already holds for it
-    except (ExternalShutdownException, KeyboardInterrupt):
-        pass  # SIGINT / SIGTERM: stop cleanly below
-    except Robot2RError as err:
-        print(f'{node.get_name()}: error: {err}', file=sys.stderr)
-        code = 1
-    except Exception:  # an unexpected failure still closes what the node holds
-        import traceback
-        traceback.print_exc()
-        code = 1
-    finally:
-        failure = getattr(node, 'failure', None)
-        if failure and code == 0:
-            print(f'{node.get_name()}: error: {failure}', file=sys.stderr)
-            code = 1
-        flush_publishers(node)
-        close = getattr(node, 'close', None)
-        if close is not None:
-            close()
-        executor.shutdown(timeout_sec=1.0) if hasattr(executor, 'shutdown') else None
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    return code
-
-
 def flush_publishers(node: Node, limit: float = 2.0) -> None:
     """Before a node's process exits: wait (at most ``limit`` s in all) until every reader
     has acknowledged everything the node published. A sample a reader missed on the first
@@ -231,19 +157,33 @@ class StepClock:
     Every node of the suite already reads the step's time from its own input (/clock for
     the trajectory generator and the recorder, the /joint_states stamp for the controller
     and the contact emulator; the plant makes it), and in lockstep the two are the same
-    t_k. The time source's own typed /clock subscription was one more delivery, decoding and
-    Python callback a step in every node process, for a number the node already has:
-    dropping it took --mode processes from 0.96x to 1.12x real time here (make bench, same
-    day, median of three). The clock still reads simulation time and use_sim_time is still
-    true; with use_sim_time false nothing is changed and set() does nothing.
+    t_k; the time source's own typed /clock subscription would be one more delivery and
+    Python callback a step (docs/performance.md). The clock still reads simulation time.
+    With use_sim_time false nothing is changed and :meth:`set` does nothing.
+
+    This reaches rclpy's ``Node._time_source`` (``detach_node()`` itself is public). Should
+    an rclpy lack it, the node logs a warning and its clock follows /clock through rclpy's
+    own time source: correct, one subscription a node slower.
     """
 
     def __init__(self, node: Node):
-        source = getattr(node, '_time_source', None)  # rclpy: Node._time_source, a TimeSource
         self._clock = None
-        if source is not None and source.ros_time_is_active:
+        if not node.get_parameter('use_sim_time').value:
+            return
+        source = getattr(node, '_time_source', None)  # rclpy: Node._time_source, a TimeSource
+        if source is None or not hasattr(source, 'detach_node'):
+            node.get_logger().warning(
+                'this rclpy has no Node._time_source to detach: the clock follows /clock '
+                "through rclpy's time source (one more /clock subscription, slower)")
+            return
+        if source.ros_time_is_active:
             source.detach_node()  # destroys its /clock subscription; the clock stays on ROS time
             self._clock = node.get_clock()
+
+    @property
+    def fast(self) -> bool:
+        """Whether the clock is set from the steps (rclpy's time source detached)."""
+        return self._clock is not None
 
     def set(self, ns: int) -> None:
         """Simulation time t_k (ns) from now on."""

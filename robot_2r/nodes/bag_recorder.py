@@ -19,7 +19,8 @@ from rosbags.typesys import Stores, get_typestore
 
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
-from robot_2r.nodes._common import ReadyReporter, StepClock, declare_parameters, run
+from robot_2r.nodes._common import ReadyReporter, StepClock, declare_parameters
+from robot_2r.nodes.base import SuiteNode, run, spin_until_quiet
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
 NODE_NAME = 'bag_recorder'
@@ -58,12 +59,11 @@ def typestore():
         return get_typestore(Stores.ROS2_JAZZY)
 
 
-class BagRecorder(Node):
+class BagRecorder(SuiteNode):
     NODE_NAME = NODE_NAME
 
     def __init__(self, *, context=None, parameter_overrides=None):
-        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides,
-                         automatically_declare_parameters_from_overrides=False)
+        super().__init__(context=context, parameter_overrides=parameter_overrides)
         p = declare_parameters(self, NODE_NAME)
         self.topics = list(p['topics']) or list(topics.TYPES)
         unknown = [t for t in self.topics if t not in topics.TYPES]
@@ -88,9 +88,6 @@ class BagRecorder(Node):
         self.counts = {t: 0 for t in self.topics}
         self.repeats = 0
         self.last_clock_ns = -1
-        self.finished = False
-        self.on_finished: list = []  # called once when every step topic is complete
-        self.failure = None
         self._closed = False
         connections = {t: self._writer.add_connection(t, topics.TYPES[t], typestore=store)
                        for t in self.topics}
@@ -126,9 +123,7 @@ class BagRecorder(Node):
             write(connection, ns, data)
             counts[topic] += 1
             if check and not self.finished and counts[topic] >= self.expected and self.complete():
-                self.finished = True
-                for callback in self.on_finished:
-                    callback()
+                self.mark_finished()
         return on_message
 
     def complete(self) -> bool:
@@ -139,24 +134,13 @@ class BagRecorder(Node):
             self._writer.write(connection, ns, data)
         except Exception as err:  # a full disk, say: stop the run, keep what is written
             self.failure = self.failure or f'writing the bag failed: {err}'
-            self.finished = True
-            for callback in self.on_finished:
-                callback()
+            self.mark_finished()
 
     def drain(self, executor, quiet_for: float = 0.2, limit: float = 3.0) -> None:
         """On a stop signal: keep taking messages until none came for ``quiet_for`` s (at
         most ``limit`` s), so what the middleware already delivered reaches the bag.
         robot-2r-sim stops the recorder last, once every publisher has exited."""
-        deadline = time.monotonic() + limit
-        last, since = -1, time.monotonic()
-        while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.02)
-            total = sum(self.counts.values())
-            now = time.monotonic()
-            if total != last:
-                last, since = total, now
-            elif now - since > quiet_for:
-                return
+        spin_until_quiet(executor, lambda: sum(self.counts.values()), quiet_for=quiet_for, limit=limit)
 
     def close(self) -> None:
         """Write what is queued and close the bag with its metadata. Safe to call twice."""

@@ -1,8 +1,26 @@
-"""What every node of the suite shares as a process and in an executor: the executor
-itself (:func:`make_executor`)."""
+"""What every node of the suite shares as a node and as a process: the :class:`SuiteNode`
+base class (how a node says it is done or failed, closes and drains), the executor
+(:func:`make_executor`) and the process runner behind each node's ``main()`` (:func:`run`).
+
+A user's own node need not derive from anything of ours: the lockstep rule is the topic
+contract (docs/design.md). These are for the suite's nodes and for tools that host them.
+"""
 from __future__ import annotations
 
-__all__ = ['make_executor']
+import signal
+import sys
+import time
+from typing import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.task import Future
+
+from robot_2r.errors import Robot2RError
+from robot_2r.fastdds import use_short_heartbeat
+
+__all__ = ['SuiteNode', 'make_executor', 'run', 'spin_until_quiet']
 
 
 def make_executor(context=None):
@@ -14,3 +32,125 @@ def make_executor(context=None):
     except ImportError:
         from rclpy.executors import SingleThreadedExecutor
         return SingleThreadedExecutor(context=context)
+
+
+def spin_until_quiet(executor, count: Callable[[], int], *, quiet_for: float, limit: float) -> None:
+    """Spin until ``count()`` has not changed for ``quiet_for`` s of wall time (at most
+    ``limit`` s): what the middleware already holds for the executor's nodes is taken."""
+    deadline = time.monotonic() + limit
+    last, since = -1, time.monotonic()
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+        total = count()
+        now = time.monotonic()
+        if total != last:
+            last, since = total, now
+        elif now - since > quiet_for:
+            return
+
+
+class SuiteNode(Node):
+    """A node of the suite, named ``NODE_NAME``, with what its hosts (:func:`run`, the
+    runners of :mod:`robot_2r.run`) rely on.
+
+    Attributes:
+        finished: True once the node is done by itself (the plant after its last step,
+            the recorder holding every step); most nodes never are.
+        failure: one line saying why the node cannot go on, or None.
+        on_finished: callables called once, when ``finished`` turns true.
+        LINGER: a process host keeps spinning a finished node until it is stopped (the
+            plant: its writers stay alive until every reader holds every message).
+    """
+
+    NODE_NAME = ''
+    LINGER = False
+
+    def __init__(self, *, context=None, parameter_overrides=None):
+        super().__init__(self.NODE_NAME, context=context, parameter_overrides=parameter_overrides,
+                         automatically_declare_parameters_from_overrides=False)
+        self.finished = False
+        self.failure: str | None = None
+        self.on_finished: list[Callable[[], None]] = []
+
+    def mark_finished(self) -> None:
+        """Turn ``finished`` true and call ``on_finished`` (once)."""
+        if self.finished:
+            return
+        self.finished = True
+        for callback in self.on_finished:
+            callback()
+
+    def drain(self, executor) -> None:
+        """On a stop signal: take what the middleware already delivered (nothing here)."""
+
+    def close(self) -> None:
+        """Release what the node holds (files), before it is destroyed. Safe to call twice."""
+
+
+def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -> int:
+    """Run one node as a process: parse --ros-args, spin, stop cleanly on SIGINT/SIGTERM.
+
+    Exit codes: 0 done, 1 failed at run time, 2 the node could not start (bad
+    configuration, a bag folder it may not write...), in one line on stderr.
+    """
+    argv = sys.argv if argv is None else argv
+    use_short_heartbeat()  # robot-2r-sim has set it up already for the nodes it starts
+    context = rclpy.Context()
+    rclpy.init(args=argv, context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    stop = {'signal': None}
+
+    def on_signal(signum, _frame):
+        # Only note it: the loop below stops between callbacks. (Shutting the context down
+        # here, inside whatever callback was running, made its next publish raise.)
+        stop['signal'] = signum
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    name = getattr(node_factory, 'NODE_NAME', None) or 'node'
+    try:
+        node = node_factory(context=context)
+    except Exception as err:  # noqa: BLE001 - whatever stops a node starting is one line
+        text = ' '.join(str(err).splitlines()) or type(err).__name__
+        print(f'{name}: error: {text}', file=sys.stderr)
+        rclpy.try_shutdown(context=context)
+        return 2
+    executor = make_executor(context)
+    executor.add_node(node)
+    try:
+        return _spin(node, executor, context, stop)
+    finally:
+        from robot_2r.nodes._common import flush_publishers
+        flush_publishers(node)
+        node.close()
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def _spin(node: SuiteNode, executor, context, stop: dict) -> int:
+    from robot_2r.nodes._common import lean_garbage_collection
+    # Spin in C++ until the node finishes (or every 0.1 s, to see a signal): returning to a
+    # Python loop after each callback costs a good part of a lockstep step.
+    finished = Future()
+    if not node.LINGER:
+        node.on_finished.append(lambda: finished.done() or finished.set_result(True))
+    code = 0
+    try:
+        with lean_garbage_collection():
+            while context.ok() and stop['signal'] is None and (node.LINGER or not node.finished):
+                executor.spin_until_future_complete(finished, timeout_sec=0.1)
+        if stop['signal'] is not None:
+            node.drain(executor)  # the recorder takes what the middleware already holds for it
+    except (ExternalShutdownException, KeyboardInterrupt):
+        pass  # SIGINT / SIGTERM: stop cleanly
+    except Robot2RError as err:
+        print(f'{node.get_name()}: error: {err}', file=sys.stderr)
+        code = 1
+    except Exception:  # an unexpected failure: its traceback, and the node still closes
+        import traceback
+        traceback.print_exc()
+        code = 1
+    if node.failure and code == 0:
+        print(f'{node.get_name()}: error: {node.failure}', file=sys.stderr)
+        code = 1
+    return code

@@ -19,7 +19,8 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian
 from robot_2r.model.contact import Box, Disk, HalfPlane, contact_force
-from robot_2r.nodes._common import LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters, run
+from robot_2r.nodes._common import LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
 NODE_NAME = 'contact_emulator'
@@ -54,12 +55,11 @@ def object_marker(shape) -> Marker:
     return m
 
 
-class ContactEmulator(Node):
+class ContactEmulator(SuiteNode):
     NODE_NAME = NODE_NAME
 
     def __init__(self, *, context=None, parameter_overrides=None):
-        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides,
-                         automatically_declare_parameters_from_overrides=False)
+        super().__init__(context=context, parameter_overrides=parameter_overrides)
         p = declare_parameters(self, NODE_NAME)
         self.arm = cfg.arm_parameters(p)
         self.shape = cfg.contact_shape(p)

@@ -29,7 +29,8 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.closed_loop import PlantSettings, plant_step, safe_torque
 from robot_2r.model.simtime import step_ns
-from robot_2r.nodes._common import Rejections, StepClock, declare_parameters, run
+from robot_2r.nodes._common import Rejections, StepClock, declare_parameters
+from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.topics import DATA_QOS, READY_QOS, READY_TOPIC
 
 NODE_NAME = 'plant'
@@ -37,7 +38,7 @@ PROGRESS_PERIOD = 2.0  # s of wall time between progress files (robot-2r-sim sho
 RESEND_AFTER = 1.0     # s of wall time without an answer before the plant announces the step again
 
 
-class Plant(Node):
+class Plant(SuiteNode):
     """The simulated arm. ``finished`` turns true when ``duration`` is reached; ``failure``
     holds a one-line reason when the run cannot go on (a stalled peer, say)."""
 
@@ -45,8 +46,7 @@ class Plant(Node):
     LINGER = True  # as a process, keep publishers alive after the last step until stopped
 
     def __init__(self, *, context=None, parameter_overrides=None):
-        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides,
-                         automatically_declare_parameters_from_overrides=False)
+        super().__init__(context=context, parameter_overrides=parameter_overrides)
         p = declare_parameters(self, NODE_NAME)
         self.params = p
         self.step_clock = StepClock(self)
@@ -71,9 +71,6 @@ class Plant(Node):
         self.saturated_steps = 0
         self.watchdog_steps = 0
         self.watchdog_active = False
-        self.finished = False
-        self.on_finished: list = []  # called once when stepping stops (an in-process host waits on it)
-        self.failure: str | None = None
         self.started = False
         self.rejections = Rejections(self)
         self.reports: dict[str, dict] = {}
@@ -192,10 +189,8 @@ class Plant(Node):
         """Stop stepping; write the summary file (robot-2r-sim waits for it)."""
         if self.finished:
             return
-        self.finished = True
         self._finished_wall = time.monotonic()
-        for callback in self.on_finished:
-            callback()
+        self.mark_finished()
         if self.params['summary_path']:
             tmp = self.params['summary_path'] + '.tmp'
             with open(tmp, 'w') as f:

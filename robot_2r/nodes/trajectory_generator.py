@@ -14,18 +14,18 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns
 from robot_2r.model.trajectory import target
-from robot_2r.nodes._common import LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters, run
+from robot_2r.nodes._common import LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.topics import DATA_QOS
 
 NODE_NAME = 'trajectory_generator'
 
 
-class TrajectoryGenerator(Node):
+class TrajectoryGenerator(SuiteNode):
     NODE_NAME = NODE_NAME
 
     def __init__(self, *, context=None, parameter_overrides=None):
-        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides,
-                         automatically_declare_parameters_from_overrides=False)
+        super().__init__(context=context, parameter_overrides=parameter_overrides)
         self.ellipse = cfg.ellipse(declare_parameters(self, NODE_NAME))
         self.step_clock = StepClock(self)
         self.rejections = Rejections(self)

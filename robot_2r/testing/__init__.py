@@ -1,12 +1,17 @@
 """Helpers for in-process integration tests of the suite, ours and our users'.
 
+    from robot_2r.testing import isolated_context, make_executor, spin_until
+
     with isolated_context() as context:
         node = TrajectoryGenerator(context=context)
-        ...
+        executor = make_executor(context)
+        executor.add_node(node)
         assert spin_until(executor, lambda: received, max_spins=500)
 
 Each context lives on a ROS domain of its own (a lock file per domain), so tests and test
-runs on one machine never hear each other; spinning is bounded, never sleep-and-hope.
+runs on one machine never hear each other; spinning is bounded, never sleep-and-hope. The
+pytest plugin (:mod:`robot_2r.testing.plugin`) gives the same as fixtures: ``ros_context``,
+``executor`` and ``suite`` (:class:`Suite`).
 """
 from __future__ import annotations
 
@@ -16,8 +21,8 @@ from typing import Callable, Iterator
 
 from robot_2r.nodes.base import make_executor
 
-__all__ = ['isolated_context', 'make_executor', 'message_fields', 'read_bag_messages', 'rss_kib',
-           'spin_until', 'wait_matched']
+__all__ = ['Suite', 'isolated_context', 'make_executor', 'message_fields', 'read_bag_messages',
+           'rss_kib', 'spin_until', 'wait_matched']
 
 
 @contextlib.contextmanager
@@ -45,6 +50,61 @@ def spin_until(executor, predicate: Callable[[], bool], *, max_spins: int = 2000
             return True
         executor.spin_once(timeout_sec=timeout_sec)
     return predicate()
+
+
+class Suite:
+    """The suite's nodes for one scenario, built on ``context`` and added to ``executor``.
+
+    ``without`` leaves nodes out (so a test's own node takes the role), ``record`` adds the
+    recorder (bag at ``bag``), ``extra_nodes`` are built on the context like
+    :func:`robot_2r.simulate`'s, and ``params`` override a parameter: ``duration=0.1`` for
+    the plant's, or ``{'impedance_controller': {'stiffness': [...]}}`` for any node's.
+
+    Attributes:
+        config: the run's planned configuration.
+        nodes: {name: node} of every node built, the plant under ``'plant'``.
+    """
+
+    def __init__(self, context, executor, scenario: str = 'free', *, without=(), record: bool = False,
+                 bag=None, extra_nodes=(), params=None):
+        from robot_2r.run.in_process import build_nodes
+        from robot_2r.run.plan import plan, resolve
+        layers = {k: v for k, v in (params or {}).items() if isinstance(v, dict)}
+        plant = {k: v for k, v in (params or {}).items() if not isinstance(v, dict)}
+        config = resolve(scenario, duration=plant.pop('duration', None))
+        if layers or plant:
+            from robot_2r import config as cfg
+            config = cfg.validate(cfg.merge(config, layers, {'plant': plant}))
+        names, self.config = plan(config, bag=None if bag is None else str(bag), record=record,
+                                  scenario=scenario, without=without)
+        self._executor = executor
+        self.nodes = build_nodes(self.config, names, context, extra_nodes=extra_nodes)
+        for node in self.nodes.values():
+            executor.add_node(node)
+
+    @property
+    def plant(self):
+        """The plant node."""
+        return self.nodes['plant']
+
+    def spin_until_done(self, max_spins: int = 100_000) -> bool:
+        """Spin (bounded) until the plant has run its duration (and the recorder, if any,
+        holds every step) or failed; return whether it finished without failure."""
+        recorder = self.nodes.get('bag_recorder')
+        spin_until(self._executor, lambda: self.plant.failure is not None or (
+            self.plant.finished and (recorder is None or recorder.finished)), max_spins=max_spins,
+            timeout_sec=0.01)
+        return self.plant.finished and self.plant.failure is None
+
+    def destroy(self) -> None:
+        """Close and destroy every node (closing the bag first)."""
+        for node in reversed(list(self.nodes.values())):
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            self._executor.remove_node(node)
+            node.destroy_node()
+        self.nodes = {}
 
 
 def wait_matched(executor, *endpoints, max_spins: int = 2000) -> bool:

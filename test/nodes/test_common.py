@@ -9,7 +9,8 @@ from geometry_msgs.msg import PoseStamped  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
 from robot_2r import config as cfg  # noqa: E402
-from robot_2r import sim, topics  # noqa: E402
+from robot_2r import topics  # noqa: E402
+from robot_2r.run.plan import plan  # noqa: E402
 from robot_2r.nodes import NODE_CLASSES  # noqa: E402
 from robot_2r.nodes.trajectory_generator import TrajectoryGenerator  # noqa: E402
 
@@ -27,7 +28,7 @@ def test_every_node_clock_reads_the_step_it_handles_without_a_clock_subscription
     use_sim_time true and its clock ends at the last step's t_k, yet only the nodes that read
     /clock for their work (trajectory generator, recorder) subscribe to it, once each."""
     config = cfg.load(scenario='contact_wall', overrides={'plant': {'duration': STEPS * DT_NS / 1e9}})
-    names, config = sim.plan(config, bag=str(tmp_path / 'bag'), record=True, scenario='contact_wall')
+    names, config = plan(config, bag=str(tmp_path / 'bag'), record=True, scenario='contact_wall')
     built = {}
     for name in names:
         params = {k: v for k, v in cfg.node_parameters(config, name).items() if v != []}
@@ -41,6 +42,7 @@ def test_every_node_clock_reads_the_step_it_handles_without_a_clock_subscription
         clock = node.get_clock()
         assert clock.ros_time_is_active, name
         assert clock.now().nanoseconds == last, name
+    assert all(node.step_clock.fast for node in built.values())  # rclpy's time source detached
     assert {name: _clock_subscriptions(node) for name, node in built.items()} == {
         'plant': 0, 'trajectory_generator': 1, 'impedance_controller': 0, 'contact_emulator': 0,
         'bag_recorder': 1}
@@ -59,3 +61,20 @@ def test_without_sim_time_the_node_keeps_the_system_clock(make_node, probe, matc
     spin(lambda: len(poses) == 1, what='the answer')
     assert not gen.get_clock().ros_time_is_active
     assert gen.get_clock().now().nanoseconds > 1_000_000_000 * 1_000_000_000  # after 2001
+
+
+def test_without_rclpys_time_source_the_clock_falls_back_with_a_warning(make_node, capfd):
+    """An rclpy without Node._time_source: StepClock says so in a warning and leaves the
+    clock to rclpy's own time source (not the fast path), instead of failing or going
+    slower in silence."""
+    from robot_2r.nodes._common import StepClock
+    gen = make_node(TrajectoryGenerator, use_sim_time=True)
+    source = gen._time_source
+    del gen._time_source
+    try:
+        clock = StepClock(gen)
+    finally:
+        gen._time_source = source
+    assert not clock.fast
+    clock.set(5)  # does nothing, raises nothing
+    assert "no Node._time_source to detach" in capfd.readouterr().err

@@ -1,0 +1,143 @@
+"""Running the suite: :func:`simulate` plans a run, takes a ROS domain, runs the nodes
+(in one process or one process each), releases the domain and returns a
+:class:`RunResult`: exactly what ``robot-2r-sim`` does, in one call.
+
+    >>> import robot_2r
+    >>> result = robot_2r.simulate('free', duration=0.05, record=False)  # doctest: +SKIP
+    >>> result.steps, result.ok                                          # doctest: +SKIP
+    (50, True)
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+from robot_2r import config as cfg
+from robot_2r import topics
+from robot_2r.domain import DomainLock
+from robot_2r.errors import Robot2RError
+from robot_2r.run.plan import plan, prepare_bag, resolve
+from robot_2r.run.result import RunResult, StopRequest, stop_reason
+
+__all__ = ['MODES', 'RunResult', 'StopRequest', 'simulate']
+
+MODES = ('in-process', 'processes')
+
+
+def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-process',
+             duration: float | None = None, bag: str | Path | None = None, record: bool = True,
+             extra_nodes: Sequence[Callable] = (), domain_id: int | None = None, quiet: bool = True,
+             real_time: float | None = None, diagnostics: bool = True,
+             params_files: Sequence[str] = (), without: Sequence[str] = (),
+             node_classes: Mapping[str, Callable] | None = None,
+             executables: Mapping[str, Sequence[str]] | None = None,
+             stop_event: StopRequest | None = None, run_file: str | None = None) -> RunResult:
+    """Run the node suite once and return what happened.
+
+    Args:
+        scenario_or_config: a scenario name in ``config/`` (``'free'``, ``'contact_wall'``...),
+            a scenario YAML file, or a configuration from :func:`robot_2r.config.load`.
+        mode: ``'in-process'`` (one executor) or ``'processes'`` (one process per node).
+        duration: simulated seconds (default: the configuration's ``plant.duration``).
+        bag: the bag folder to write (default ``bags/<scenario>-<time>``); must not exist.
+        record: False runs without the recorder (no bag).
+        extra_nodes: the user's own nodes, in-process: callables taking ``context=`` (a
+            ``rclpy.node.Node`` subclass, say), built on the run's Context and spun in the
+            run's executor.
+        domain_id: the ROS domain; default ``ROS_DOMAIN_ID``, else the first free one.
+        quiet: False prints a header and progress lines on stderr.
+        real_time: free-running at this real-time factor instead of lockstep.
+        diagnostics: False leaves out the per-step diagnostic topics (``--no-diagnostics``).
+        params_files: ROS 2 parameter files layered on the scenario.
+        without: suite nodes not to start (``trajectory_generator``, ``impedance_controller``,
+            ``contact_emulator``), so that the user's own take their role.
+        node_classes: in-process, a node's class replaced (``{'plant': MyPlant}``).
+        executables: in processes, a node's command replaced (argv before ``--ros-args``).
+        stop_event: set it (from a signal handler, say) to stop the run between steps.
+        run_file: write the run's pids and domain to this JSON file.
+
+    Returns:
+        The run's :class:`RunResult`; ``result.failure`` says why, when it failed.
+
+    Raises:
+        Robot2RError: a bad configuration or argument, before any node starts (the message
+            names the field).
+    """
+    if mode not in MODES:
+        raise Robot2RError(f'--mode: must be one of {", ".join(MODES)}, got {mode!r}')
+    if extra_nodes and mode != 'in-process':
+        raise Robot2RError("extra_nodes: runs in the run's own executor, so needs mode='in-process'")
+    config = resolve(scenario_or_config, duration=duration, real_time=real_time,
+                     diagnostics=diagnostics, params_files=params_files, without=without)
+    scenario = scenario_or_config if isinstance(scenario_or_config, str) else 'run'
+    nodes, config = plan(config, bag=None if bag is None else str(bag), record=record,
+                         scenario=scenario, without=without)
+    if record:
+        prepare_bag(config['bag_recorder']['bag_path'])
+    lock = DomainLock() if domain_id is None else None
+    domain = lock.domain_id if lock is not None else _checked_domain(domain_id)
+    try:
+        if stop_event is not None and stop_event.is_set():
+            return RunResult(steps=0, sim_time=0.0, wall_time=0.0, bag=None, domain_id=domain,
+                             failure=f'{stop_reason(stop_event)} before the run started',
+                             signal=stop_event.signum)
+        if not quiet:
+            left_out = f', without {", ".join(without)}' if without else ''
+            print(f'robot-2r-sim: {Path(scenario).stem}, {config["plant"]["duration"]:g} s, '
+                  f'{mode}{left_out}, ROS_DOMAIN_ID={domain}', file=sys.stderr, flush=True)
+        result = _run(config, nodes, mode, domain=domain, quiet=quiet, stop_event=stop_event,
+                      run_file=run_file, node_classes=node_classes, executables=executables,
+                      extra_nodes=extra_nodes)
+    finally:
+        if lock is not None:
+            lock.release()
+    return _summarise(result, config)
+
+
+def _checked_domain(domain_id) -> int:
+    if isinstance(domain_id, bool) or not isinstance(domain_id, int) or not 0 <= domain_id <= 232:
+        raise Robot2RError(f'domain_id: must be a whole number 0..232, got {domain_id!r}')
+    return domain_id
+
+
+def _run(config, nodes, mode, *, domain, extra_nodes, node_classes, executables, **kwargs) -> RunResult:
+    try:
+        if mode == 'in-process':
+            from robot_2r.run.in_process import run_in_process
+            return run_in_process(config, nodes, domain_id=domain, node_classes=node_classes,
+                                  extra_nodes=extra_nodes, **kwargs)
+        from robot_2r.run.processes import run_processes
+        return run_processes(config, nodes, domain_id=domain, executables=executables, **kwargs)
+    except Robot2RError as err:  # a node refused to start, say
+        bag = Path(config['bag_recorder']['bag_path']) if 'bag_recorder' in nodes else None
+        return RunResult(steps=0, sim_time=0.0, wall_time=0.0, bag=bag, domain_id=domain,
+                         failure=str(err), plant={'failure': str(err)})
+
+
+def _summarise(result: RunResult, config: cfg.Config) -> RunResult:
+    """The figures read back from the bag (RMS tracking error), and a short or unclosed
+    bag turned into a failure."""
+    if result.signal is not None and result.steps == 0 and result.bag is None:
+        return result
+    expected = config['bag_recorder'].get('expected_steps', 0) if result.bag else 0
+    if result.bag is not None and (result.bag / 'metadata.yaml').is_file():
+        try:
+            from robot_2r.analysis.quick import rms_tracking_error
+            result.rms_tracking_error = rms_tracking_error(result.bag)
+            if not result.plant:  # the plant died before it could say how far it got
+                result.steps = max(_bag_counts(result.bag).get(topics.CLOCK, 0) - 1, 0)
+                result.sim_time = result.steps * config[cfg.SHARED]['dt']
+        except Exception as err:  # noqa: BLE001 - any reader error means the same to the user
+            result.failure = result.failure or f'bag unreadable: {" ".join(str(err).splitlines())}'
+    elif result.bag is not None:
+        result.failure = result.failure or f'bag {result.bag} was not closed'
+    if result.failure is None and expected and result.steps != expected:
+        result.failure = f'ran {result.steps} steps, expected {expected}'
+    return result
+
+
+def _bag_counts(bag: Path) -> dict[str, int]:
+    from rosbags.rosbag2 import Reader
+    with Reader(bag) as reader:
+        return {c.topic: c.msgcount for c in reader.connections}

@@ -1,0 +1,121 @@
+"""Planning a run: its configuration resolved and checked, which nodes run, and the
+parameters that wire them together (expected readers, the recorder's topics and bag).
+
+Nothing here starts a node: a bad configuration stops the run here, naming the field.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+from robot_2r import config as cfg
+from robot_2r import topics
+from robot_2r.errors import Robot2RError
+from robot_2r.model.simtime import step_ns
+
+__all__ = ['DIAGNOSTIC_NODES', 'NODE_ORDER', 'OPTIONAL_NODES', 'WATCHDOG_COVERS', 'plan',
+           'prepare_bag', 'resolve', 'step_count']
+
+# Start order: the recorder first (it must hear everything), the plant last.
+NODE_ORDER = ('bag_recorder', 'trajectory_generator', 'impedance_controller', 'contact_emulator', 'plant')
+# The nodes a run may leave out so that the user's own take their role.
+OPTIONAL_NODES = ('trajectory_generator', 'impedance_controller', 'contact_emulator')
+# In free-running mode the plant's watchdog covers for these nodes going silent.
+WATCHDOG_COVERS = ('trajectory_generator', 'impedance_controller')
+# Each of these nodes has a publish_diagnostics parameter for its per-step extras.
+DIAGNOSTIC_NODES = ('plant', 'impedance_controller', 'contact_emulator')
+
+
+def _positive(field: str, value: float | None, what: str) -> None:
+    if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise Robot2RError(f'{field}: must be a positive {what}, got {value!r}')
+
+
+def resolve(scenario_or_config: str | cfg.Config = 'free', *, duration: float | None = None,
+            real_time: float | None = None, diagnostics: bool = True,
+            params_files: tuple[str, ...] | list[str] = (),
+            without: tuple[str, ...] | list[str] = ()) -> cfg.Config:
+    """The run's validated configuration: a scenario (name in config/ or YAML file) with
+    ``params_files`` on top, or a configuration from :func:`robot_2r.config.load`; then
+    ``duration`` (s), ``real_time`` (free-running factor) and ``diagnostics``."""
+    _positive('--duration', duration, 'number of seconds')
+    _positive('--real-time', real_time, 'factor')
+    overrides: cfg.Config = {'plant': {}}
+    if duration is not None:
+        overrides['plant']['duration'] = duration
+    if real_time is not None:
+        overrides['plant']['real_time_factor'] = real_time
+    if not diagnostics:
+        for node in DIAGNOSTIC_NODES:
+            overrides.setdefault(node, {})['publish_diagnostics'] = False
+    if isinstance(scenario_or_config, dict):
+        layers = [cfg.read_params_file(Path(p), '--params-file') for p in params_files]
+        config = cfg.validate(cfg.merge(scenario_or_config, *layers, overrides))
+    else:
+        config = cfg.load(scenario=scenario_or_config, params_files=params_files, overrides=overrides)
+    if config['plant']['duration'] <= 0:
+        raise Robot2RError('plant.duration: robot-2r-sim needs a positive duration')
+    unknown = [n for n in without if n not in OPTIONAL_NODES]
+    if unknown:
+        raise Robot2RError(f'--without: {unknown[0]!r} is not one of {", ".join(OPTIONAL_NODES)}')
+    if without and config['plant']['real_time_factor'] <= 0:
+        raise Robot2RError(f'--without: needs --real-time (in lockstep the plant would wait for '
+                           f'{without[0]} forever)')
+    return config
+
+
+def step_count(config: cfg.Config) -> int:
+    """Lockstep steps in the run: duration / dt, in whole nanoseconds."""
+    return round(config['plant']['duration'] * 1e9) // step_ns(config[cfg.SHARED]['dt'])
+
+
+def plan(config: cfg.Config, *, bag: str | None, record: bool, scenario: str,
+         without: tuple[str, ...] | list[str] = ()) -> tuple[list[str], cfg.Config]:
+    """Which nodes run (in start order), and the parameters that wire them together."""
+    use_contact = config['plant']['use_contact']
+    nodes = [n for n in NODE_ORDER if (n != 'contact_emulator' or use_contact)
+             and (n != 'bag_recorder' or record) and n not in without]
+    config = cfg.merge(config)
+    # The suite's nodes, and any of the user's own that plant.expect_nodes names (each must
+    # publish a readiness report on /robot_2r/ready, see nodes/_common.py).
+    suite = [n for n in nodes if n != 'plant']
+    config['plant']['expect_nodes'] = suite + [n for n in config['plant']['expect_nodes'] if n not in suite]
+    if record:
+        _plan_recorder(config, bag=bag, scenario=scenario)
+    return nodes, config
+
+
+def _plan_recorder(config: cfg.Config, *, bag: str | None, scenario: str) -> None:
+    use_contact = config['plant']['use_contact']
+    recorded = list(topics.STEP_TOPICS_CORE)
+    if config['impedance_controller']['publish_diagnostics']:
+        recorded += topics.STEP_TOPICS_DIAGNOSTICS
+    if use_contact:
+        recorded.append(topics.CONTACT_WRENCH)
+        if config['contact_emulator']['publish_diagnostics']:
+            recorded.append(topics.CONTACT_STATE)
+        if config['plant']['publish_diagnostics']:
+            recorded.append(topics.EXTERNAL_EFFORT)
+        recorded += topics.LATCHED_TOPICS
+    rec = config['bag_recorder']
+    rec['topics'] = recorded
+    free_running = config['plant']['real_time_factor'] > 0
+    rec['expected_steps'] = 0 if free_running else step_count(config)
+    stem = Path(scenario).stem
+    rec['bag_path'] = str(bag or rec['bag_path'] or f'bags/{stem}-{time.strftime("%Y%m%d-%H%M%S")}')
+    run_config = {n: v for n, v in config.items() if n != 'bag_recorder'}
+    rec['run_config'] = json.dumps({'scenario': stem, **run_config}, sort_keys=True)
+
+
+def prepare_bag(path: str | Path) -> Path:
+    """Check that the bag folder is new and create its parent; raise naming --bag if not."""
+    bag = Path(path)
+    if bag.exists():
+        raise Robot2RError(f'--bag: {bag} exists already')
+    try:
+        bag.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise Robot2RError(f'--bag: cannot create the folder {str(bag.parent)!r}: {err.strerror}') from err
+    return bag
