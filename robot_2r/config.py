@@ -430,3 +430,41 @@ def contact_parameters(values: dict[str, Any]):
                                  damping_depth=values['damping_depth'])
     except Robot2RError as err:
         raise Robot2RError(f'contact_emulator.{err}') from err
+
+
+# The parameter table of docs/design.md ---------------------------------------------------
+
+def _cell(text: str) -> str:
+    return text.replace('|', '\\|').replace('<', '&lt;')
+
+
+def _number_text(value: float) -> str:
+    return f'{value:g}'.replace('e+0', 'e').replace('e+', 'e')
+
+
+def _range_text(spec: ParamSpec) -> str:
+    """The values a parameter accepts, as the table shows them."""
+    if spec.choices:
+        return 'one of ' + ', '.join(spec.choices)
+    if spec.length is not None:
+        return f'{spec.length} numbers'
+    if spec.low is None and spec.high is None:
+        return 'any' if spec.type in ('double', 'integer') else ''
+    low = '-inf' if spec.low is None else _number_text(spec.low)
+    high = 'inf' if spec.high is None or spec.high == INF else _number_text(spec.high)
+    opening = '(' if spec.positive or spec.low is None else '['
+    closing = ')' if high == 'inf' else ']'
+    return f'{opening}{low}, {high}{closing}'
+
+
+def parameter_table() -> str:
+    """Every parameter of :data:`SCHEMA` as the Markdown table of docs/design.md (section,
+    name, type, default as JSON, accepted range, description); test/test_docs.py checks
+    that the document holds exactly this table."""
+    lines = ['| section | name | type | default | range | description |',
+             '|---|---|---|---|---|---|']
+    for section, specs in SCHEMA.items():
+        for spec in specs:
+            lines.append(f'| `{section}` | `{spec.name}` | {spec.type} | `{json.dumps(spec.default)}` '
+                         f'| {_cell(_range_text(spec))} | {_cell(spec.description)} |')
+    return '\n'.join(lines) + '\n'
