@@ -15,7 +15,7 @@
    --no-bag``: no bag_recorder node), both modes, and from the two the cost of recording per
    step (median, p99 and mean with - without) and per recorded message (divided by the
    run's step topics, 10 for contact_wall: core + diagnostics + contact);
-2c. the same graph with ``--no-diagnostics`` (recording on, only DESIGN's six topics each
+2c. the same graph with ``--no-diagnostics`` (recording on, only the six contract topics each
    step: no controller F and torque terms, no /contact/state, no /plant/external_effort),
    both modes: what a batch user gets by leaving the per-step extras out;
 3. the monolithic closed loop (``robot_2r.model.closed_loop.simulate`` with contact), per
@@ -544,7 +544,7 @@ def run_graph_variants(variants, *, duration: float, repeat: int, workdir: Path,
 def run_graph(duration: float, *, processes: bool, workdir: Path, record: bool = True,
               diagnostics: bool = True) -> dict:
     """The full graph; ``record=False`` runs it as ``robot-2r-sim --no-bag`` (no recorder),
-    ``diagnostics=False`` as ``--no-diagnostics`` (only DESIGN's topics each step)."""
+    ``diagnostics=False`` as ``--no-diagnostics`` (only the contract topics each step)."""
     from robot_2r import config as cfg
     from robot_2r import sim
 

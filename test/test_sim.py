@@ -166,7 +166,7 @@ def test_bad_configuration_stops_before_any_node_starts(tmp_path, capfd):
 
 def test_no_diagnostics_records_the_contract_topics_and_the_same_run(tmp_path, wall_bag):
     """--no-diagnostics (here in --mode processes, each node given the flag through its
-    parameter file): each step only DESIGN's topics (and the latched object); every message
+    parameter file): each step only the contract's core topics (and the latched object); every message
     equals the full in-process run's, and the analysis rebuilds /contact/state from q exactly."""
     from robot_2r.analysis.bag import load_run
     lean = run_sim(tmp_path, 'lean', '--scenario', 'contact_wall', '--duration', '1.5', '--no-diagnostics',

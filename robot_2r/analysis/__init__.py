@@ -1,4 +1,4 @@
-"""Bag analysis of robot_2r runs, with no ROS running (DESIGN.md section 3).
+"""Bag analysis of robot_2r runs, with no ROS running (docs/design.md section 8).
 
 ``bag.load_run`` reads a bag into arrays, ``metrics.compute`` reports tracking error,
 contact and the power balance, ``figures`` draws Fig. 3.3c and friends, ``cli`` is

@@ -1,4 +1,4 @@
-"""Read one robot_2r bag into numpy arrays, with no ROS running (DESIGN.md section 3).
+"""Read one robot_2r bag into numpy arrays, with no ROS running (docs/design.md section 8).
 
 :func:`load_run` opens a rosbag2 bag (the folder, or its ``.mcap`` file) with
 ``rosbags.highlevel.AnyReader``, collects the raw CDR bytes of every topic in one pass and

@@ -16,7 +16,7 @@ check fails it falls back to the typestore, message by message, with the same ou
 CDR as ROS 2 writes it: a 4-byte encapsulation header (``00 01`` little-endian), then the
 fields with alignment relative to the end of that header (4 for strings and sequence
 counts, 8 for float64). Padding bytes may hold junk and buffers may be longer than the
-message (DESIGN.md section 4: ``rclpy`` leaves stray bytes), so neither is checked.
+message (``rclpy`` leaves stray bytes: docs/design.md section 8), so neither is checked.
 """
 from __future__ import annotations
 

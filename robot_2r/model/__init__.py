@@ -1,4 +1,4 @@
-"""Pure numpy core of robot_2r: no ROS import here (DESIGN.md section 1)."""
+"""Pure numpy core of robot_2r: no ROS import here (docs/model.md)."""
 from robot_2r.model.arm import (ArmParameters, coriolis_matrix, coriolis_vector,
                                 external_torque, forward_dynamics, forward_kinematics,
                                 gravity_vector, inverse_dynamics, jacobian, kinetic_energy,

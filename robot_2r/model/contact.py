@@ -188,7 +188,7 @@ def signed_distance(p: ArrayLike, shape: Shape) -> tuple[float, Vector]:
 
 @dataclass(frozen=True)
 class ContactParameters:
-    """Penalty contact parameters (DESIGN.md defaults k = 1e4, d = 30, mu = 0.3).
+    """Penalty contact parameters (defaults k = 1e4, d = 30, mu = 0.3: docs/model.md).
 
     >>> ContactParameters(friction=-1.0)
     Traceback (most recent call last):

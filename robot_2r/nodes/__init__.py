@@ -1,4 +1,4 @@
-"""The suite's rclpy nodes, one per module (DESIGN.md section 2)."""
+"""The suite's rclpy nodes, one per module (docs/design.md)."""
 from robot_2r.nodes.bag_recorder import BagRecorder
 from robot_2r.nodes.contact_emulator import ContactEmulator
 from robot_2r.nodes.impedance_controller import ImpedanceController

@@ -1,5 +1,5 @@
 """plant: the arm's dynamics. Publishes /clock and /joint_states, applies /effort_command
-(and /contact/wrench) held over each step (DESIGN.md section 2); with contact, also J^T F
+(and /contact/wrench) held over each step (docs/design.md section 4); with contact, also J^T F
 on /plant/external_effort unless publish_diagnostics is false.
 
 Lockstep (real_time_factor 0): publish /clock = t_k and the state stamped t_k, wait for the

@@ -1,7 +1,7 @@
 """Synthetic robot_2r bags for the analysis tests and the benchmark.
 
-Two sources of data, both written as the bag recorder writes a lockstep run (DESIGN.md
-section 3: rosbag2, storage mcap, metadata version 9, one message per step topic per step,
+Two sources of data, both written as the bag recorder writes a lockstep run (docs/design.md
+section 8: rosbag2, storage mcap, metadata version 9, one message per step topic per step,
 bag timestamp = simulation stamp, the resolved configuration in ``custom_data``):
 
 * :func:`simulate` -- the closed loop of the pure model (RK4 plant, impedance controller,

@@ -1,5 +1,5 @@
 """Tests of robot_2r.model.arm: kinematics (eqs. 3.1-3.3), dynamics (3.4-3.8), energies,
-the chapter's errata (DESIGN.md section 1) and ArmParameters validation.
+the chapter's errata (docs/model.md, Errata) and ArmParameters validation.
 
 Where a test differentiates numerically, the step sizes and tolerances are chosen from the
 finite-difference error (truncation ~h^2, rounding ~eps*|f|/h) and the tolerance is scaled
@@ -409,7 +409,7 @@ def test_worked_example_coriolis():
 
 
 # --------------------------------------------------------------------------------------
-# Errata of the chapter (DESIGN.md section 1), pinned
+# Errata of the chapter (docs/model.md, Errata), pinned
 # --------------------------------------------------------------------------------------
 
 def test_erratum_m22_is_quarter_m2_l2_squared(rng):
@@ -526,7 +526,7 @@ def test_erratum_dl_dq1_gravity_term(rng):
 
 
 def test_printed_partials_of_lagrangian_are_right(rng):
-    # DESIGN.md: besides the errata, the chapter's dL/dqd1, dL/dqd2 and dL/dq2 are right.
+    # docs/model.md: besides the errata, the chapter's dL/dqd1, dL/dqd2 and dL/dq2 are right.
     # dL/dqd2 = (1/2 m2 l1 l2 c2) qd1 + 1/4 m2 l2^2 qd1 + 1/4 m2 l2^2 qd2 already carries the
     # 1/4 that M22 lost in print.
     hq, hv = 1e-6, 0.1
