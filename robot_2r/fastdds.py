@@ -2,11 +2,10 @@
 
 Fast DDS acknowledges reliable samples only when the writer's periodic heartbeat asks,
 every 3 s by default, so a node that waits on its way out until its readers hold all it
-published (nodes._common.flush_publishers) waited out its whole 2 s limit at every stop,
-and a loaded machine pushed a node past robot_2r.sim.STOP_GRACE. Every 100 ms, the
-acknowledgements come within ~0.1 s (measured: each node stopped in 0.45 s instead of
-2.4 s), at the cost of a heartbeat and an ACKNACK per writer and reader pair ten times a
-second.
+published (nodes._common.flush_publishers) would wait out its whole 2 s limit at every
+stop, and on a loaded machine pass robot_2r.sim.STOP_GRACE. Every 100 ms, the
+acknowledgements come within ~0.1 s (docs/performance.md), at the cost of a heartbeat and
+an ACKNACK per writer and reader pair ten times a second.
 """
 from __future__ import annotations
 

@@ -231,10 +231,9 @@ class StepClock:
     Every node of the suite already reads the step's time from its own input (/clock for
     the trajectory generator and the recorder, the /joint_states stamp for the controller
     and the contact emulator; the plant makes it), and in lockstep the two are the same
-    t_k. The time source's own typed /clock subscription was one more delivery, decoding and
-    Python callback a step in every node process, for a number the node already has:
-    dropping it took --mode processes from 0.96x to 1.12x real time here (make bench, same
-    day, median of three). The clock still reads simulation time and use_sim_time is still
+    t_k. The time source's own typed /clock subscription would be one more delivery, decoding
+    and Python callback a step in every node process, for a number the node already has
+    (docs/performance.md). The clock still reads simulation time and use_sim_time is still
     true; with use_sim_time false nothing is changed and set() does nothing.
     """
 
@@ -257,8 +256,7 @@ def lean_garbage_collection():
     collect young objects less often. Each step allocates a few hundred short-lived objects
     (messages, tuples, small arrays) that reference counting frees at once, yet they trip
     the cyclic collector's generation-0 threshold (700) every few steps, and each pass
-    then walks the young survivors of rclpy, rosbags and numpy. Measured here: contact_wall
-    in-process went from about 1.8x to 2.4x real time."""
+    then walks the young survivors of rclpy, rosbags and numpy (its gain: docs/performance.md)."""
     thresholds = gc.get_threshold()
     gc.collect()
     gc.freeze()

@@ -1,10 +1,10 @@
 """bag_recorder: records every topic of the suite, raw, to a rosbag2 bag (storage mcap,
 metadata version 9) with ``rosbags``; each message is timestamped with its simulation
 time, read from the header stamp inside the CDR bytes it received (so nothing is
-re-serialised). Messages are written in the callback that takes them: about 6 us each into
-the MCAP chunk buffer. A writer thread was tried and measured slower by far (the GIL
-hand-off on every message cost ~100 us). The bag is closed, metadata and all, when the node
-stops for any reason it can see (done, SIGINT, SIGTERM, an error)."""
+re-serialised). Messages are written in the callback that takes them, into the MCAP chunk
+buffer (no writer thread: a GIL hand-off a message costs more than the write; see
+docs/performance.md). The bag is closed, metadata and all, when the node stops for any
+reason it can see (done, SIGINT, SIGTERM, an error)."""
 from __future__ import annotations
 
 import collections
