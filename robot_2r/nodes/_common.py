@@ -197,8 +197,7 @@ def lean_garbage_collection():
     collect young objects less often. Each step allocates a few hundred short-lived objects
     (messages, tuples, small arrays) that reference counting frees at once, yet they trip
     the cyclic collector's generation-0 threshold (700) every few steps, and each pass
-    then walks the young survivors of rclpy, rosbags and numpy. Measured here: contact_wall
-    in-process went from about 1.8x to 2.4x real time."""
+    then walks the young survivors of rclpy, rosbags and numpy (its gain: docs/performance.md)."""
     thresholds = gc.get_threshold()
     gc.collect()
     gc.freeze()
