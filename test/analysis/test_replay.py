@@ -31,7 +31,7 @@ from robot_2r.testing import make_executor  # noqa: E402
 from robot_2r.topics import DATA_QOS, LATCHED_QOS  # noqa: E402
 from robot_2r.nodes.bag_recorder import _msg_class, stamp_from_cdr, typestore  # noqa: E402
 from robot_2r.analysis.replay import spin_for  # noqa: E402
-from robot_2r.sim import DomainLock  # noqa: E402
+from robot_2r.domain import DomainLock  # noqa: E402
 from robot_2r.testing import isolated_context, message_fields, read_bag_messages  # noqa: E402
 
 SCRIPT = Path(sys.executable).parent / 'robot-2r-replay'
