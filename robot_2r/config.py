@@ -79,9 +79,9 @@ SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
         _d('watchdog_timeout', 0.05, 's of wall time without a fresh command before the watchdog trips (free-running)', 0.0, 60.0, positive=True),
         _d('watchdog_damping', 2.0, 'N m s/rad, joint damping of the watchdog safe mode (gravity held, joints braked)', 0.0, INF),
         ParamSpec('expect_nodes', 'string_array', [],
-                  'nodes that must report ready before the first step; empty: trajectory_generator, '
-                  'impedance_controller and, with use_contact, contact_emulator'),
-        _d('start_timeout', 30.0, 's of wall time to wait for the expected nodes before giving up', 0.0, 3600.0, positive=True),
+                  'nodes of the suite whose readiness reports the first step also waits for '
+                  '(robot-2r-sim names those it runs); empty: the ROS graph alone decides'),
+        _d('start_timeout', 30.0, 's of wall time to wait for the graph to be ready before giving up', 0.0, 3600.0, positive=True),
         ParamSpec('summary_path', 'string', '', 'file the plant writes its run summary to (JSON) when it stops; empty: none'),
         _d('stall_timeout', 10.0, 's of wall time to wait for an answer in lockstep before giving up; 0 waits forever', 0.0, 1e6),
     ),

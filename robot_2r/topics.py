@@ -41,6 +41,9 @@ TYPES = {
     EXTERNAL_EFFORT: 'sensor_msgs/msg/JointState',
 }
 
+# The lockstep contract proper: what a node of the user's must publish to take a role.
+CONTRACT = (CLOCK, JOINT_STATES, TARGET_POSE, TARGET_TWIST, EFFORT_COMMAND, CONTACT_WRENCH)
+
 # Topics carrying exactly one message per lockstep step.
 STEP_TOPICS_CORE = (CLOCK, JOINT_STATES, TARGET_POSE, TARGET_TWIST, EFFORT_COMMAND)
 STEP_TOPICS_DIAGNOSTICS = (CONTROLLER_FORCE, CONTROLLER_TERMS)

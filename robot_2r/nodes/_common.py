@@ -240,3 +240,21 @@ class LastAnswer:
     def resend(self) -> None:
         for publisher, data in self._messages:
             publisher.publish(data)
+
+
+class EndWithUpstream:
+    """A node started on its own ends with its run: once it has answered a step
+    (``answered()``) and the writer of the input it answers (``subscription``) has left
+    the graph, the node is finished (checked every 0.1 s of wall time)."""
+
+    def __init__(self, node, subscription, answered: Callable[[], bool]):
+        self._node = node
+        self._subscription = subscription
+        self._answered = answered
+        node.create_timer(0.1, self._check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _check(self) -> None:
+        node = self._node
+        if not node.finished and self._answered() and self._subscription.get_publisher_count() == 0:
+            node.get_logger().info(f'the writer of {self._subscription.topic_name} has gone: the run is over')
+            node.mark_finished()

@@ -13,7 +13,7 @@ import struct
 import time
 from pathlib import Path
 
-from rclpy.node import Node
+from rclpy.clock import Clock as RosClock, ClockType
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
@@ -24,6 +24,7 @@ from robot_2r.nodes.base import SuiteNode, run, spin_until_quiet
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
 NODE_NAME = 'bag_recorder'
+RUN_OVER_QUIET = 0.3  # s of wall time without a message, after the plant has gone, before stopping
 _STAMP = struct.Struct('<iI')
 _STAMP_BE = struct.Struct('>iI')
 
@@ -50,6 +51,19 @@ def stamp_of_marker_array(data: bytes) -> int:
         return 0
     sec, nanosec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 8)
     return sec * 1_000_000_000 + nanosec
+
+
+def _same_values(a, b) -> bool:
+    """Field-by-field equality of two deserialised messages (numpy arrays by value)."""
+    import numpy as np
+    if hasattr(a, '__dataclass_fields__'):
+        return type(a) is type(b) and all(_same_values(getattr(a, k), getattr(b, k))
+                                          for k in a.__dataclass_fields__)
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and a.shape == b.shape and bool(np.array_equal(a, b))
+    if isinstance(a, (list, tuple)):
+        return isinstance(b, (list, tuple)) and len(a) == len(b) and all(map(_same_values, a, b))
+    return bool(a == b)
 
 
 def typestore():
@@ -89,13 +103,21 @@ class BagRecorder(SuiteNode):
         self.repeats = 0
         self.last_clock_ns = -1
         self._closed = False
+        self._store = store
+        self._last_message = time.monotonic()
+        self._clock_sub = None
         connections = {t: self._writer.add_connection(t, topics.TYPES[t], typestore=store)
                        for t in self.topics}
         for topic in self.topics:
             qos = LATCHED_QOS if topic in topics.LATCHED_TOPICS else DATA_QOS
-            self.create_subscription(_msg_class(topics.TYPES[topic]), topic,
-                                     self._callback(topic, connections[topic]), qos, raw=True)
+            sub = self.create_subscription(_msg_class(topics.TYPES[topic]), topic,
+                                           self._callback(topic, connections[topic]), qos, raw=True)
+            if topic == topics.CLOCK:
+                self._clock_sub = sub
         self.ready = ReadyReporter(self, [], self.step_topics)
+        if self.expected == 0 and self._clock_sub is not None:
+            # Not told how long the run is: it ends when the plant's /clock writer has gone.
+            self.create_timer(0.1, self._check_run_over, clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
     def _callback(self, topic: str, connection):
         counts, write = self.counts, self._write
@@ -104,8 +126,11 @@ class BagRecorder(SuiteNode):
         check = self.expected > 0
 
         recent: collections.deque = collections.deque(maxlen=4)
+        last = [-1, b'']  # stamp and bytes of the topic's last message written
+        msgtype = topics.TYPES[topic]
 
         def on_message(data: bytes) -> None:
+            self._last_message = time.monotonic()
             if data in recent:
                 # a step the plant re-announced, answered again: the same bytes, kept once
                 self.repeats += 1
@@ -113,6 +138,10 @@ class BagRecorder(SuiteNode):
             recent.append(data)
             if has_stamp:
                 ns = stamp_from_cdr(data)
+                if ns == last[0] and self._same_message(msgtype, last[1], data):
+                    self.repeats += 1  # the same answer again, serialised with other padding
+                    return
+                last[0], last[1] = ns, data
                 if is_clock:
                     if self.last_clock_ns < 0:
                         self.ready.stop()
@@ -125,6 +154,23 @@ class BagRecorder(SuiteNode):
             if check and not self.finished and counts[topic] >= self.expected and self.complete():
                 self.mark_finished()
         return on_message
+
+    def _same_message(self, msgtype: str, a: bytes, b: bytes) -> bool:
+        """Whether two serialised messages hold the same field values (CDR padding may
+        differ between two serialisations of one message)."""
+        try:
+            return _same_values(self._store.deserialize_cdr(a, msgtype), self._store.deserialize_cdr(b, msgtype))
+        except Exception:  # noqa: BLE001 - a message that does not decode is no repeat
+            return False
+
+    def _check_run_over(self) -> None:
+        """Standalone: once the /clock writer it recorded from has gone and nothing came
+        for RUN_OVER_QUIET s, the run is over: finish (the bag is closed on the way out)."""
+        if self.finished or self.last_clock_ns < 0 or self._clock_sub.get_publisher_count() > 0:
+            return
+        if time.monotonic() - self._last_message > RUN_OVER_QUIET:
+            self.get_logger().info('the plant has gone: the run is over')
+            self.mark_finished()
 
     def complete(self) -> bool:
         return all(self.counts[t] >= self.expected for t in self.step_topics)

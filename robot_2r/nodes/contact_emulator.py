@@ -19,7 +19,7 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian
 from robot_2r.model.contact import Box, Disk, HalfPlane, contact_force
-from robot_2r.nodes._common import LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.nodes._common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
@@ -74,7 +74,8 @@ class ContactEmulator(SuiteNode):
                           if p['publish_diagnostics'] else None)
         self.pub_markers = self.create_publisher(MarkerArray, topics.CONTACT_MARKERS, LATCHED_QOS)
         self.pub_markers.publish(MarkerArray(markers=[object_marker(self.shape)]))
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
+        source = self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
+        EndWithUpstream(self, source, lambda: self.answer.ns >= 0)
         self.ready = ReadyReporter(self, [pub for pub in (self.pub_wrench, self.pub_state) if pub],
                                    [topics.JOINT_STATES])
 

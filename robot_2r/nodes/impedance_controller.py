@@ -13,7 +13,7 @@ from robot_2r import conversions as conv
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.control import impedance_control
-from robot_2r.nodes._common import LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.nodes._common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.topics import DATA_QOS
 
@@ -44,7 +44,8 @@ class ImpedanceController(SuiteNode):
             self.pub_terms = self.create_publisher(JointState, topics.CONTROLLER_TERMS, DATA_QOS)
             pubs += [self.pub_force, self.pub_terms]
         # Hot-path topics travel as raw CDR (see conversions): decoded and checked here.
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
+        source = self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
+        EndWithUpstream(self, source, lambda: self.answered_ns >= 0)
         self.create_subscription(PoseStamped, topics.TARGET_POSE, self.on_pose, DATA_QOS, raw=True)
         self.create_subscription(TwistStamped, topics.TARGET_TWIST, self.on_twist, DATA_QOS, raw=True)
         self.ready = ReadyReporter(self, pubs, [topics.JOINT_STATES, topics.TARGET_POSE,

@@ -35,7 +35,11 @@ from robot_2r.topics import DATA_QOS, READY_QOS, READY_TOPIC
 
 NODE_NAME = 'plant'
 PROGRESS_PERIOD = 2.0  # s of wall time between progress files (robot-2r-sim shows them)
-RESEND_AFTER = 1.0     # s of wall time without an answer before the plant announces the step again
+RESEND_FIRST = 0.05    # s of wall time without a first answer before t_0 is announced again
+RESEND_AFTER = 1.0     # s of wall time without an answer before a later step is announced again
+READY_HOLD = 0.03      # s of wall time the graph must look ready before the first step
+# Contract inputs of the answering nodes: a reader of one of these with no writer would wait.
+_ANSWER_INPUTS = (topics.TARGET_POSE, topics.TARGET_TWIST)
 
 
 class Plant(SuiteNode):
@@ -57,9 +61,10 @@ class Plant(SuiteNode):
         self.use_contact = p['use_contact']
         self.rtf = p['real_time_factor']
         self.steps_total = round(p['duration'] * 1e9) // self.settings.dt_ns if p['duration'] > 0 else None
-        self.expect_nodes = list(p['expect_nodes']) or (
-            ['trajectory_generator', 'impedance_controller']
-            + (['contact_emulator'] if self.use_contact else []))
+        self.expect_nodes = list(p['expect_nodes'])
+        # Standalone (ros2 run) the plant exits once done and acknowledged; under
+        # robot-2r-sim (summary_path set) it lingers until stopped, writers alive.
+        self.LINGER = bool(p['summary_path'])
 
         self.q = np.array(p['initial_position'], dtype=float)
         self.qd = np.array(p['initial_velocity'], dtype=float)
@@ -81,6 +86,9 @@ class Plant(SuiteNode):
         self._next_progress = 0.0
         self._last_resend = 0.0
         self._resent_ns = -1
+        self._answered = False  # any input accepted yet (fast re-announcements until then)
+        self._ready_since: float | None = None
+        self.waiting_for: str | None = 'the ROS graph'
         self.resends = 0
 
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, DATA_QOS)
@@ -88,10 +96,11 @@ class Plant(SuiteNode):
         self.pub_ext = (self.create_publisher(JointState, topics.EXTERNAL_EFFORT, DATA_QOS)
                         if self.use_contact and self.params['publish_diagnostics'] else None)
         # Hot-path topics travel as raw CDR (see conversions): decoded and checked here.
-        self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_command, DATA_QOS, raw=True)
+        self._inputs = [self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_command,
+                                                 DATA_QOS, raw=True)]
         if self.use_contact:
-            self.create_subscription(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench, DATA_QOS,
-                                     raw=True)
+            self._inputs.append(self.create_subscription(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench,
+                                                         DATA_QOS, raw=True))
         self.create_subscription(String, READY_TOPIC, self.on_ready, READY_QOS)
         self._start_deadline = time.monotonic() + p['start_timeout']
         self._poll = self.create_timer(0.01, self.poll, clock=self._steady)
@@ -104,48 +113,47 @@ class Plant(SuiteNode):
         except (ValueError, KeyError, TypeError):
             self.rejections.reject(READY_TOPIC, 'not a readiness report')
 
-    def expected_readers(self) -> dict[str, int]:
-        readers: dict[str, int] = {}
-        subscribes = [self.reports[n]['subscribes'] for n in self.expect_nodes if n in self.reports]
-        for topic_list in subscribes:
-            for topic in topic_list:
-                readers[topic] = readers.get(topic, 0) + 1
-        return readers
-
     def _own_publishers(self) -> list:
         return [self.pub_clock, self.pub_state] + ([self.pub_ext] if self.pub_ext else [])
 
-    def graph_ready(self) -> bool:
-        if any(n not in self.reports for n in self.expect_nodes):
-            return False
-        readers = self.expected_readers()
-        readers[topics.EFFORT_COMMAND] = readers.get(topics.EFFORT_COMMAND, 0) + 1
-        if self.use_contact:
-            readers[topics.CONTACT_WRENCH] = readers.get(topics.CONTACT_WRENCH, 0) + 1
-        if any(pub.get_subscription_count() < readers.get(pub.topic_name, 0) for pub in self._own_publishers()):
-            return False
-        for name in self.expect_nodes:
-            for topic, matched in self.reports[name]['matched'].items():
-                if matched < readers.get(topic, 0):
-                    return False
-        return self.readers_matched()
+    def readiness(self) -> str | None:
+        """What the first step still waits for (None: ready), read from the ROS graph.
 
-    def readers_matched(self) -> bool:
-        """The reader side of the handshake: every expected node that reports it ('heard')
-        has matched, on each topic it reads, a writer of the plant's or of such a node, and
-        so have the plant's own subscriptions (a reader that matches a writer after its
-        first sample never gets that sample)."""
-        reporting = [n for n in self.expect_nodes if 'heard' in self.reports[n]]
-        # what is really published: a topic a node leaves out (publish_diagnostics false,
-        # no contact) has no writer to wait for
-        written = {pub.topic_name for pub in self._own_publishers()}
-        written.update(t for n in reporting for t in self.reports[n]['matched'])
-        for name in reporting:
-            heard = self.reports[name]['heard']
-            if any(heard.get(t, 0) < 1 for t in self.reports[name]['subscribes'] if t in written):
-                return False
-        return all(sub.get_publisher_count() >= 1 for sub in self.subscriptions
-                   if sub.topic_name in written and sub.topic_name not in topics.PUBLISHES['plant'])
+        Ready when each input (``/effort_command``, and ``/contact/wrench`` with contact)
+        has a writer matched to the plant, each of the plant's writers has matched every
+        reader the graph shows on its topic (at least one on ``/joint_states``), every
+        target topic someone reads has a writer, and each node of ``expect_nodes`` has
+        reported on ``/robot_2r/ready`` that its own endpoints match what the graph shows.
+        Nothing but the first is asked of a node outside the suite; a sample it still
+        misses is covered by announcing t_0 again (RESEND_FIRST)."""
+        for sub in self._inputs:
+            if sub.get_publisher_count() < 1:
+                return f'a publisher on {sub.topic_name}'
+        for pub in self._own_publishers():
+            readers = max(self.count_subscribers(pub.topic_name), int(pub is self.pub_state))
+            if pub.get_subscription_count() < readers:
+                return f'{pub.topic_name} to reach its {readers} readers'
+        for topic in _ANSWER_INPUTS:
+            if self.count_subscribers(topic) > 0 and self.count_publishers(topic) == 0:
+                return f'a publisher on {topic}'
+        missing = [n for n in self.expect_nodes if n not in self.reports]
+        if missing:
+            return f'a readiness report from {", ".join(missing)}'
+        for name in self.expect_nodes:
+            waits = self._report_waits(self.reports[name])
+            if waits:
+                return f'{name}: {waits}'
+        return None
+
+    def _report_waits(self, report: dict) -> str | None:
+        """What one of our nodes' reports shows unmatched against the graph, or None."""
+        for topic, matched in report.get('matched', {}).items():
+            if matched < self.count_subscribers(topic):
+                return f'{topic} to reach its readers'
+        for topic, heard in report.get('heard', {}).items():
+            if heard < self.count_publishers(topic):
+                return f'a match with the writers of {topic}'
+        return None
 
     def poll(self) -> None:
         now = time.monotonic()
@@ -153,21 +161,31 @@ class Plant(SuiteNode):
             self._next_progress = now + PROGRESS_PERIOD
             self.write_progress()
         if not self.started:
-            if self.graph_ready():
-                self.start()
-            elif now > self._start_deadline:
-                missing = [n for n in self.expect_nodes if n not in self.reports]
-                self.fail(f'start-up: {"no report from " + ", ".join(missing) if missing else "endpoints not matched"} '
-                          f'after {self.params["start_timeout"]:g} s')
+            self.try_start(now)
             return
-        if self.rtf == 0.0 and not self.finished and now - self._last_progress > RESEND_AFTER \
-                and now - self._last_resend > RESEND_AFTER:
-            self.resend_state()
+        wait = RESEND_AFTER if self._answered else RESEND_FIRST
+        if self.rtf == 0.0 and not self.finished and now - self._last_progress > wait \
+                and now - self._last_resend > wait:
+            self.resend_state(wait)
         if self.rtf == 0.0 and self.params['stall_timeout'] > 0 and not self.finished \
                 and now - self._last_progress > self.params['stall_timeout']:
             waiting = 'effort_command' if self.command is None else 'contact wrench'
             self.fail(f'stalled at t = {self.k * self.settings.dt:.3f} s waiting for {waiting} '
                       f'for {self.params["stall_timeout"]:g} s')
+
+    def try_start(self, now: float) -> None:
+        """Start once the graph has looked ready for READY_HOLD s; fail after start_timeout."""
+        waiting = self.readiness()
+        if waiting != self.waiting_for:
+            self.waiting_for = waiting
+            self._ready_since = now if waiting is None else None
+            if waiting is not None:
+                self.get_logger().info(f'waiting for {waiting}')
+        if waiting is None and now - self._ready_since >= READY_HOLD:
+            self.start()
+        elif now > self._start_deadline:
+            self.fail(f'start-up: still waiting for {waiting or "the ROS graph"} after '
+                      f'{self.params["start_timeout"]:g} s')
 
     def fail(self, reason: str) -> None:
         self.failure = reason
@@ -199,6 +217,7 @@ class Plant(SuiteNode):
 
     def start(self) -> None:
         self.started = True
+        self.waiting_for = None
         self._started_wall = time.monotonic()
         self.reports.clear()
         self._last_progress = time.monotonic()
@@ -221,16 +240,19 @@ class Plant(SuiteNode):
         if self.pub_ext is not None:
             self.pub_ext.publish(conv.EFFORT.encode_effort(ns, self.applied_ext))
 
-    def resend_state(self) -> None:
-        """Announce the awaited step again. Reliable DDS can still lose a writer's first
-        samples to a reader that matched it a moment too late (seen, rarely, at t = 0 in
-        --mode processes); every node answers a repeat of its latest stamp with its answer
-        again, and the recorder keeps one copy, so a resend changes no recorded message."""
+    def resend_state(self, after: float) -> None:
+        """Announce the awaited step again, ``after`` s without an answer. A reader that
+        matched a writer a moment too late misses the writer's first samples (reliable,
+        volatile DDS): t_0 is announced again every RESEND_FIRST s until a first answer
+        comes, a later step after RESEND_AFTER s. Every node answers a repeat of its latest
+        stamp with its answer again, the plant takes one answer per step and the recorder
+        keeps one message per step, so a resend changes no recorded message."""
         self._last_resend = time.monotonic()
         self._resent_ns = self.stamp_ns
         self.resends += 1
-        self.get_logger().warning(f'no answer for t = {self.k * self.settings.dt:.3f} s after '
-                                  f'{RESEND_AFTER:g} s; announcing it again')
+        if self._answered:
+            self.get_logger().warning(f'no answer for t = {self.k * self.settings.dt:.3f} s after '
+                                      f'{after:g} s; announcing it again')
         self.publish_state()
 
     def _accept(self, topic: str, ns: int, slot_full: bool) -> bool:
@@ -259,6 +281,7 @@ class Plant(SuiteNode):
             return None
         if not self._accept(topic, ns, slot_full):
             return None
+        self._answered = True
         return np.array(value)
 
     def on_command(self, data: bytes) -> None:

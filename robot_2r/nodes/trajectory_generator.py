@@ -14,7 +14,7 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns
 from robot_2r.model.trajectory import target
-from robot_2r.nodes._common import LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.nodes._common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.topics import DATA_QOS
 
@@ -32,7 +32,8 @@ class TrajectoryGenerator(SuiteNode):
         self.answer = LastAnswer()
         self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_QOS)
-        self.create_subscription(Clock, topics.CLOCK, self.on_clock, DATA_QOS, raw=True)
+        source = self.create_subscription(Clock, topics.CLOCK, self.on_clock, DATA_QOS, raw=True)
+        EndWithUpstream(self, source, lambda: self.answer.ns >= 0)
         self.ready = ReadyReporter(self, [self.pub_pose, self.pub_twist], [topics.CLOCK])
 
     @property

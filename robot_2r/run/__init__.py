@@ -17,7 +17,7 @@ from robot_2r import config as cfg
 from robot_2r import topics
 from robot_2r.domain import DomainLock
 from robot_2r.errors import Robot2RError
-from robot_2r.run.plan import plan, prepare_bag, resolve
+from robot_2r.run.plan import awaited_topics, plan, prepare_bag, resolve
 from robot_2r.run.result import RunResult, StopRequest, stop_reason
 
 __all__ = ['MODES', 'RunResult', 'StopRequest', 'simulate']
@@ -86,6 +86,11 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
             left_out = f', without {", ".join(without)}' if without else ''
             print(f'robot-2r-sim: {Path(scenario).stem}, {config["plant"]["duration"]:g} s, '
                   f'{mode}{left_out}, ROS_DOMAIN_ID={domain}', file=sys.stderr, flush=True)
+            awaited = [t for t in awaited_topics(without)
+                       if t != topics.CONTACT_WRENCH or config['plant']['use_contact']]
+            if awaited and not extra_nodes:
+                print(f'robot-2r-sim: waiting for a publisher on {", ".join(awaited)}: start your '
+                      f'{" and ".join(without)} on ROS_DOMAIN_ID={domain}', file=sys.stderr, flush=True)
         result = _run(config, nodes, mode, domain=domain, quiet=quiet, stop_event=stop_event,
                       run_file=run_file, node_classes=node_classes, executables=executables,
                       extra_nodes=extra_nodes)

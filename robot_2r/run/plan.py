@@ -15,7 +15,7 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import step_ns
 
-__all__ = ['DIAGNOSTIC_NODES', 'NODE_ORDER', 'OPTIONAL_NODES', 'WATCHDOG_COVERS', 'plan',
+__all__ = ['DIAGNOSTIC_NODES', 'NODE_ORDER', 'OPTIONAL_NODES', 'WATCHDOG_COVERS', 'awaited_topics', 'plan',
            'prepare_bag', 'resolve', 'step_count']
 
 # Start order: the recorder first (it must hear everything), the plant last.
@@ -60,9 +60,6 @@ def resolve(scenario_or_config: str | cfg.Config = 'free', *, duration: float | 
     unknown = [n for n in without if n not in OPTIONAL_NODES]
     if unknown:
         raise Robot2RError(f'--without: {unknown[0]!r} is not one of {", ".join(OPTIONAL_NODES)}')
-    if without and config['plant']['real_time_factor'] <= 0:
-        raise Robot2RError(f'--without: needs --real-time (in lockstep the plant would wait for '
-                           f'{without[0]} forever)')
     return config
 
 
@@ -83,22 +80,31 @@ def plan(config: cfg.Config, *, bag: str | None, record: bool, scenario: str,
     suite = [n for n in nodes if n != 'plant']
     config['plant']['expect_nodes'] = suite + [n for n in config['plant']['expect_nodes'] if n not in suite]
     if record:
-        _plan_recorder(config, bag=bag, scenario=scenario)
+        _plan_recorder(config, nodes, bag=bag, scenario=scenario)
     return nodes, config
 
 
-def _plan_recorder(config: cfg.Config, *, bag: str | None, scenario: str) -> None:
+def awaited_topics(without) -> list[str]:
+    """The contract topics the nodes left out (``without``) publish: what a run waits for
+    from the user's own nodes."""
+    return [t for n in OPTIONAL_NODES if n in without for t in topics.PUBLISHES[n] if t in topics.CONTRACT]
+
+
+def _plan_recorder(config: cfg.Config, nodes: list[str], *, bag: str | None, scenario: str) -> None:
+    """The recorder's topics: the contract's, and the extras of the suite's nodes that run
+    (a node of the user's taking a role publishes the contract topics only)."""
     use_contact = config['plant']['use_contact']
     recorded = list(topics.STEP_TOPICS_CORE)
-    if config['impedance_controller']['publish_diagnostics']:
+    if 'impedance_controller' in nodes and config['impedance_controller']['publish_diagnostics']:
         recorded += topics.STEP_TOPICS_DIAGNOSTICS
     if use_contact:
         recorded.append(topics.CONTACT_WRENCH)
-        if config['contact_emulator']['publish_diagnostics']:
+        if 'contact_emulator' in nodes and config['contact_emulator']['publish_diagnostics']:
             recorded.append(topics.CONTACT_STATE)
         if config['plant']['publish_diagnostics']:
             recorded.append(topics.EXTERNAL_EFFORT)
-        recorded += topics.LATCHED_TOPICS
+        if 'contact_emulator' in nodes:
+            recorded += topics.LATCHED_TOPICS
     rec = config['bag_recorder']
     rec['topics'] = recorded
     free_running = config['plant']['real_time_factor'] > 0
