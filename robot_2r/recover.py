@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from robot_2r.errors import Robot2RError
+from robot_2r.msgtypes import typestore
 
 MAGIC = b'\x89MCAP0\r\n'
 RECOVERED_KEY = 'robot_2r.recovered'
@@ -68,14 +69,6 @@ def complete_prefix(data: bytes) -> tuple[int, bool]:
             return start, True
         end = stop
     return end, False
-
-
-def _typestore():
-    from rosbags.typesys import Stores, get_typestore
-    try:
-        return get_typestore(Stores.ROS2_KILTED)
-    except (AttributeError, KeyError):
-        return get_typestore(Stores.ROS2_JAZZY)
 
 
 def read_complete_records(data: bytes):
@@ -123,7 +116,7 @@ def recover_bag(bag: Path | str, *, custom_data: dict[str, str] | None = None,
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir()
     rebuilt = staging / bag.name          # the writer names its file after the folder
-    store = _typestore()
+    store = typestore()
     counts: dict[str, int] = {}
     with Writer(rebuilt, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         for key, value in (custom_data or {}).items():

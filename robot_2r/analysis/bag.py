@@ -36,6 +36,7 @@ from robot_2r import config as _config
 from robot_2r import topics
 from robot_2r.analysis import cdr
 from robot_2r.errors import Robot2RError
+from robot_2r.msgtypes import topic_types, typestore
 from robot_2r.model.arm import forward_kinematics
 from robot_2r.model.contact import signed_distance
 
@@ -242,15 +243,7 @@ def _read_decoded(path: Path) -> tuple[dict[str, str], dict[str, cdr.Decoded], d
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.rosbag2 import ReaderError
     try:
-        from rosbags.typesys import Stores, get_typestore
-        try:
-            default_store = get_typestore(Stores.ROS2_KILTED)
-        except AttributeError:
-            default_store = get_typestore(Stores.ROS2_JAZZY)
-    except ImportError:  # pragma: no cover
-        default_store = None
-    try:
-        with AnyReader([path], default_typestore=default_store) as reader:
+        with AnyReader([path], default_typestore=typestore()) as reader:
             custom = custom_data(reader, path)
             msgtypes: dict[str, str] = {}
             counts: dict[str, int] = {}

@@ -79,7 +79,8 @@ from robot_2r.analysis.bag import bag_folder, config_from_custom, custom_data, f
 from robot_2r.errors import Robot2RError
 from robot_2r.testing import make_executor
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
-from robot_2r.nodes.bag_recorder import _msg_class, stamp_from_cdr, typestore
+from robot_2r.msgtypes import message_class as _msg_class, typestore
+from robot_2r.nodes.bag_recorder import stamp_from_cdr
 
 try:
     from rclpy._rclpy_pybind11 import RCLError as _PublishError

@@ -15,10 +15,11 @@ from pathlib import Path
 
 from rclpy.node import Node
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
 
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
+from robot_2r.model.simtime import NS_PER_S
+from robot_2r.msgtypes import message_class, typestore
 from robot_2r.nodes._common import ReadyReporter, StepClock, declare_parameters, run
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
@@ -27,17 +28,11 @@ _STAMP = struct.Struct('<iI')
 _STAMP_BE = struct.Struct('>iI')
 
 
-def _msg_class(type_name: str):
-    pkg, _, name = type_name.split('/')
-    module = __import__(f'{pkg}.msg', fromlist=[name])
-    return getattr(module, name)
-
-
 def stamp_from_cdr(data: bytes) -> int:
     """Simulation time (ns) of a serialised message whose first field is a Time (a
     std_msgs/Header or rosgraph_msgs/Clock): bytes 4..12 after the CDR encapsulation."""
     sec, nanosec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 4)
-    return sec * 1_000_000_000 + nanosec
+    return sec * NS_PER_S + nanosec
 
 
 def stamp_of_marker_array(data: bytes) -> int:
@@ -48,14 +43,7 @@ def stamp_of_marker_array(data: bytes) -> int:
     if count == 0:
         return 0
     sec, nanosec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 8)
-    return sec * 1_000_000_000 + nanosec
-
-
-def typestore():
-    try:
-        return get_typestore(Stores.ROS2_KILTED)
-    except (AttributeError, KeyError):
-        return get_typestore(Stores.ROS2_JAZZY)
+    return sec * NS_PER_S + nanosec
 
 
 class BagRecorder(Node):
@@ -96,7 +84,7 @@ class BagRecorder(Node):
                        for t in self.topics}
         for topic in self.topics:
             qos = LATCHED_QOS if topic in topics.LATCHED_TOPICS else DATA_QOS
-            self.create_subscription(_msg_class(topics.TYPES[topic]), topic,
+            self.create_subscription(message_class(topics.TYPES[topic]), topic,
                                      self._callback(topic, connections[topic]), qos, raw=True)
         self.ready = ReadyReporter(self, [], self.step_topics)
 
@@ -123,7 +111,8 @@ class BagRecorder(Node):
                     self.step_clock.set(ns)
             else:
                 ns = stamp_of_marker_array(data)
-            write(connection, ns, data)
+            if not write(connection, ns, data):
+                return   # not in the bag: not counted
             counts[topic] += 1
             if check and not self.finished and counts[topic] >= self.expected and self.complete():
                 self.finished = True
@@ -134,14 +123,19 @@ class BagRecorder(Node):
     def complete(self) -> bool:
         return all(self.counts[t] >= self.expected for t in self.step_topics)
 
-    def _write(self, connection, ns: int, data: bytes) -> None:
+    def _write(self, connection, ns: int, data: bytes) -> bool:
+        """Write one message (bag timestamp ``ns``, simulation time in ns); whether it was
+        written. A failed write (a full disk, say) records :attr:`failure` and finishes the
+        run (``on_finished``), keeping what is written."""
         try:
             self._writer.write(connection, ns, data)
-        except Exception as err:  # a full disk, say: stop the run, keep what is written
+        except Exception as err:  # noqa: BLE001 - the writer's errors are not one type
             self.failure = self.failure or f'writing the bag failed: {err}'
             self.finished = True
             for callback in self.on_finished:
                 callback()
+            return False
+        return True
 
     def drain(self, executor, quiet_for: float = 0.2, limit: float = 3.0) -> None:
         """On a stop signal: keep taking messages until none came for ``quiet_for`` s (at

@@ -24,12 +24,12 @@ from typing import Any, Callable
 
 import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
 
 from robot_2r import config as cfg
 from robot_2r import topics
 from robot_2r.model import external_torque, impedance_control, rk4_step, target
 from robot_2r.model.contact import contact_force
+from robot_2r.msgtypes import typestore
 
 NS = 1_000_000_000
 
@@ -185,13 +185,6 @@ def tracking_recording(duration: float, offset: Callable[[np.ndarray], np.ndarra
 
 # Writing ---------------------------------------------------------------------------------
 
-def _typestore():
-    try:
-        return get_typestore(Stores.ROS2_KILTED)
-    except (AttributeError, KeyError):  # older rosbags
-        return get_typestore(Stores.ROS2_JAZZY)
-
-
 def _padding_positions(store, raw: bytes, msgtype: str) -> list[int]:
     """Byte positions of ``raw`` whose value does not change the deserialised message:
     the CDR alignment padding (found by perturbing each zero byte, not by layout rules)."""
@@ -249,7 +242,7 @@ def write_bag(path: str | Path, rec: Recording, *, dirty: bool = False,
     messages to leave out (a recorder that lost them).
     """
     path = Path(path)
-    store = _typestore()
+    store = typestore()
     T = store.types
     Time = T['builtin_interfaces/msg/Time']
     Header = T['std_msgs/msg/Header']

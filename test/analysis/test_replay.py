@@ -29,7 +29,8 @@ from robot_2r.analysis import replay  # noqa: E402
 from robot_2r.analysis.bag import lenient_deserializer  # noqa: E402
 from robot_2r.testing import make_executor  # noqa: E402
 from robot_2r.topics import DATA_QOS, LATCHED_QOS  # noqa: E402
-from robot_2r.nodes.bag_recorder import _msg_class, stamp_from_cdr, typestore  # noqa: E402
+from robot_2r.msgtypes import message_class, typestore  # noqa: E402
+from robot_2r.nodes.bag_recorder import stamp_from_cdr  # noqa: E402
 from robot_2r.analysis.replay import spin_for  # noqa: E402
 from robot_2r.sim import DomainLock  # noqa: E402
 from robot_2r.testing import isolated_context, message_fields, read_bag_messages  # noqa: E402
@@ -93,7 +94,7 @@ class Recorder(Node):
         super().__init__('replay_test_recorder', context=context)
         self.got: dict[str, list[bytes]] = {t: [] for t in msgtypes}
         self.subs = [self.create_subscription(
-            _msg_class(mt), t, self.got[t].append,
+            message_class(mt), t, self.got[t].append,
             LATCHED_QOS if t in topics.LATCHED_TOPICS else DATA_QOS, raw=True)
             for t, mt in msgtypes.items()]
 

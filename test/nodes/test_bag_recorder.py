@@ -19,17 +19,18 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 from robot_2r import topics  # noqa: E402
 from robot_2r.errors import Robot2RError  # noqa: E402
 from robot_2r.topics import LATCHED_QOS  # noqa: E402
-from robot_2r.nodes.bag_recorder import BagRecorder, stamp_from_cdr, typestore  # noqa: E402
+from robot_2r.model.simtime import NS_PER_S  # noqa: E402
+from robot_2r.msgtypes import typestore  # noqa: E402
+from robot_2r.nodes.bag_recorder import BagRecorder, stamp_from_cdr  # noqa: E402
 
-NS = 1_000_000_000
 RECORDED = [topics.CLOCK, topics.JOINT_STATES, topics.TARGET_POSE, topics.CONTACT_MARKERS]
 # Stamps with non-zero seconds and nanoseconds, so both halves of the stamp are checked.
-STAMPS = [0, 1_000_000, 2_500_000_007, 3 * NS + 999_999_999]
+STAMPS = [0, 1_000_000, 2_500_000_007, 3 * NS_PER_S + 999_999_999]
 RUN_CONFIG = json.dumps({'plant': {'dt': 0.001}, 'note': 'node-level test'}, sort_keys=True)
 
 
 def set_stamp(stamp, ns):
-    stamp.sec, stamp.nanosec = divmod(ns, NS)
+    stamp.sec, stamp.nanosec = divmod(ns, NS_PER_S)
 
 
 def clock(ns):
@@ -139,7 +140,7 @@ def test_records_raw_messages_to_an_mcap_bag(tmp_path, marker_source, make_node,
             assert deserialize_message(raw, type(msg)) == msg, topic
             if topic != topics.CONTACT_MARKERS:
                 stamp = decoded.clock if topic == topics.CLOCK else decoded.header.stamp
-                assert timestamp == stamp.sec * NS + stamp.nanosec == stamp_from_cdr(raw)
+                assert timestamp == stamp.sec * NS_PER_S + stamp.nanosec == stamp_from_cdr(raw)
     assert [t for t, _, _ in got[topics.CLOCK]] == STAMPS
     assert [t for t, _, _ in got[topics.TARGET_POSE]] == STAMPS
     # The latched marker has no stamp: it is filed at the latest clock seen (or 0).
@@ -176,3 +177,37 @@ def test_unknown_topic_is_refused(tmp_path, ros_context):
             Parameter('bag_path', value=str(tmp_path / 'bag')),
             Parameter('topics', value=['/clock', '/no_such_topic'])])
     assert not (tmp_path / 'bag').exists()
+
+
+def test_a_message_whose_write_failed_is_not_counted(tmp_path, make_node, probe, matched, spin,
+                                                     monkeypatch):
+    bag = tmp_path / 'bag'
+    rec = make_node(BagRecorder, bag_path=str(bag), topics=[topics.CLOCK, topics.JOINT_STATES],
+                    expected_steps=len(STAMPS))
+    finished = []
+    rec.on_finished.append(lambda: finished.append(True))
+    src = probe('source')
+    pub = src.pub(topics.JOINT_STATES, JointState)
+    matched(pub)
+    real_write = rec._writer.write
+    written = []
+
+    def write(connection, ns, data):
+        if ns == STAMPS[1]:
+            raise OSError(28, 'No space left on device')
+        written.append(ns)
+        real_write(connection, ns, data)
+
+    monkeypatch.setattr(rec._writer, 'write', write)
+    for k, ns in enumerate(STAMPS[:3]):
+        pub.publish(state(ns, k))
+    spin(lambda: len(written) == 2, what='the two writable states')
+    assert rec.failure == 'writing the bag failed: [Errno 28] No space left on device'
+    assert rec.finished and finished
+    assert rec.counts == {topics.CLOCK: 0, topics.JOINT_STATES: 2}   # not the failed one
+    rec.close()
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert {t['topic_metadata']['name']: t['message_count']
+            for t in meta['topics_with_message_count']} == rec.counts
+    _, got = read_bag(bag)
+    assert [t for t, _, _ in got[topics.JOINT_STATES]] == [STAMPS[0], STAMPS[2]]
