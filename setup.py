@@ -15,7 +15,7 @@ NODES = {
 TOOLS = {
     'robot-2r-sim': 'robot_2r.sim:main',
     'robot-2r-analyze': 'robot_2r.analysis.cli:main',
-    'robot-2r-replay': 'robot_2r.analysis.replay:main',
+    'robot-2r-replay': 'robot_2r.replay.cli:main',
 }
 
 setup(
