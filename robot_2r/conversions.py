@@ -1,16 +1,18 @@
-"""Messages <-> numbers, in one place. Fields get Python floats and lists, never numpy
-arrays (the suite runs its tests with ROS_PYTHON_CHECK_FIELDS=1).
+"""Typed rclpy messages <-> numbers, for tools, tests and users' own nodes: builders
+(``joint_state``, ``pose``, ...) that fill a message in place and readers (``read_effort``,
+``read_point``, ...) that check one and return plain floats. Fields get Python floats and
+lists, never numpy arrays (the suite runs its tests with ROS_PYTHON_CHECK_FIELDS=1).
 
-Inbound checks raise :class:`Robot2RError` with a short reason, which the node logs
-(throttled), counts and drops; nothing invalid reaches the model.
-
-Two halves: typed message builders and readers (``joint_state``, ``read_effort``, ...) for
-tools, tests and users' own nodes; and, below, the raw CDR codecs the suite's nodes use on
-the lockstep hot path. Both read and write the same fields with the same checks.
+Stamps are simulation time in integer ns; positions in m (frame ``base``), velocities in
+m/s, forces in N, joint angles in rad, joint rates in rad/s, torques in N m. Inbound checks
+raise :class:`Robot2RError` with a short reason, which a node logs (throttled), counts and
+drops; nothing invalid reaches the model. The suite's own nodes use the raw CDR codecs of
+:mod:`robot_2r.wire` on the lockstep hot path instead; both read and write the same fields
+with the same checks (:func:`robot_2r.wire.check_frame`,
+:func:`robot_2r.wire.check_joint_names`, :func:`robot_2r.wire.finite_pair`).
 """
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
 from builtin_interfaces.msg import Time
@@ -18,11 +20,14 @@ from geometry_msgs.msg import PoseStamped, TwistStamped, Vector3Stamped, WrenchS
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import NS_PER_S
 from robot_2r.topics import BASE_FRAME, JOINT_NAMES, TERM_NAMES
+from robot_2r.wire import check_frame, check_joint_names, finite_pair
 
-JOINTS = list(JOINT_NAMES)
+__all__ = ['clock', 'contact_state', 'effort', 'joint_state', 'new_joint_state', 'new_pose',
+           'new_torque_terms', 'new_twist', 'new_vector3', 'new_wrench', 'pose', 'read_effort',
+           'read_force', 'read_joint_state', 'read_point', 'read_velocity', 'set_stamp',
+           'stamp_ns', 'torque_terms', 'twist', 'wrench']
 
 
 def set_stamp(stamp: Time, ns: int) -> None:
@@ -131,330 +136,32 @@ def contact_state(msg: Vector3Stamped, ns: int, penetration: float, distance: fl
 
 # Inbound --------------------------------------------------------------------------------
 
-def _finite_pair(values, what: str) -> tuple[float, float]:
-    if len(values) != 2:
-        raise Robot2RError(f'{what}: expected 2 values, got {len(values)}')
-    a, b = float(values[0]), float(values[1])
-    if not (math.isfinite(a) and math.isfinite(b)):
-        raise Robot2RError(f'{what}: not finite ({a!r}, {b!r})')
-    return a, b
-
-
-def _check_names(msg: JointState) -> None:
-    if list(msg.name) != JOINTS:
-        raise Robot2RError(f'joint names {list(msg.name)!r}, expected {JOINTS!r}')
-
-
 def read_effort(msg: JointState) -> tuple[float, float]:
     """(tau1, tau2) in N m from an /effort_command; raises Robot2RError if malformed."""
-    _check_names(msg)
-    return _finite_pair(msg.effort, 'effort')
+    check_joint_names(list(msg.name))
+    return finite_pair(msg.effort, 'effort')
 
 
 def read_joint_state(msg: JointState) -> tuple[tuple[float, float], tuple[float, float]]:
     """((q1, q2), (qd1, qd2)) from a /joint_states; raises Robot2RError if malformed."""
-    _check_names(msg)
-    return _finite_pair(msg.position, 'position'), _finite_pair(msg.velocity, 'velocity')
-
-
-def _check_frame(msg) -> None:
-    if msg.header.frame_id not in (BASE_FRAME, ''):
-        raise Robot2RError(f'frame {msg.header.frame_id!r}, expected {BASE_FRAME!r}')
+    check_joint_names(list(msg.name))
+    return finite_pair(msg.position, 'position'), finite_pair(msg.velocity, 'velocity')
 
 
 def read_force(msg: WrenchStamped) -> tuple[float, float]:
     """(fx, fy) in N from a WrenchStamped in frame base; raises Robot2RError if malformed."""
-    _check_frame(msg)
+    check_frame(msg.header.frame_id)
     f = msg.wrench.force
-    return _finite_pair((f.x, f.y), 'force')
+    return finite_pair((f.x, f.y), 'force')
 
 
 def read_point(msg: PoseStamped) -> tuple[float, float]:
     """(x, y) in m from a PoseStamped in frame base; raises Robot2RError if malformed."""
-    _check_frame(msg)
-    return _finite_pair((msg.pose.position.x, msg.pose.position.y), 'target position')
+    check_frame(msg.header.frame_id)
+    return finite_pair((msg.pose.position.x, msg.pose.position.y), 'target position')
 
 
 def read_velocity(msg: TwistStamped) -> tuple[float, float]:
     """(vx, vy) in m/s from a TwistStamped in frame base; raises Robot2RError if malformed."""
-    _check_frame(msg)
-    return _finite_pair((msg.twist.linear.x, msg.twist.linear.y), 'target velocity')
-
-
-# Raw CDR --------------------------------------------------------------------------------
-# The lockstep hot path publishes and takes serialised bytes: for these few fixed-layout
-# messages, struct packing is ~10x cheaper than rclpy's generic message conversion (measured
-# 11 us to serialise and 20 us to deserialise a JointState, against ~1-2 us here). Layout:
-# XCDR1 little-endian (the encapsulation header 00 01 00 00), each primitive aligned to its
-# size relative to the byte after the header, strings as uint32 length (with the NUL) +
-# bytes + NUL, sequences as uint32 count + elements. test/test_conversions_cdr.py checks
-# every encoder and decoder against rclpy's own serialisation.
-
-import operator as _operator
-import struct as _struct
-
-_HEADER = b'\x00\x01\x00\x00'
-_STAMP = _struct.Struct('<iI')
-_U32 = _struct.Struct('<I')
-_AFTER_STAMP = len(_HEADER) + _STAMP.size  # where a header's frame_id starts
-
-
-def _pad(n: int, align: int) -> int:
-    return (-n) % align
-
-
-def _string(s: str, offset: int) -> bytes:
-    """A CDR string at ``offset`` (relative to the data start), with its alignment padding."""
-    raw = s.encode() + b'\x00'
-    return b'\x00' * _pad(offset, 4) + _U32.pack(len(raw)) + raw
-
-
-class _Prefix:
-    """Header (stamp + frame_id) followed by fixed bytes, pre-rendered once per layout."""
-
-    def __init__(self, frame_id: str, names: Sequence[str] | None = None):
-        body = _string(frame_id, 8)
-        if names is not None:
-            off = 8 + len(body)
-            chunk = b'\x00' * _pad(off, 4) + _U32.pack(len(names))
-            off += len(chunk)
-            for name in names:
-                part = _string(name, off)
-                chunk += part
-                off += len(part)
-            body += chunk
-        self.tail = body
-        self.length = 8 + len(body)  # data bytes after the stamp's start
-
-
-def _doubles_struct(prefix_len: int, count: int) -> _struct.Struct:
-    return _struct.Struct(f'<{_pad(prefix_len, 8)}x{count}d')
-
-
-class JointStateCodec:
-    """sensor_msgs/JointState with fixed names and 2-element (or empty) arrays."""
-
-    def __init__(self, names: Sequence[str] = JOINT_NAMES, *, with_state: bool = True):
-        self.names = list(names)
-        self.prefix = _Prefix('', self.names)
-        n = len(self.names)
-        self.n = n
-        off = self.prefix.length
-        # position and velocity (n each, or empty), then effort (n)
-        parts = []
-        fmt = '<'
-        for filled in (with_state, with_state, True):
-            count = n if filled else 0
-            pad4 = _pad(off, 4)
-            fmt += f'{pad4}xI'
-            off += pad4 + 4
-            if count:
-                pad8 = _pad(off, 8)
-                fmt += f'{pad8}x{count}d'
-                off += pad8 + 8 * count
-            parts.append(count)
-        self.counts = tuple(parts)
-        self.body = _struct.Struct(fmt)
-        # read_own: where the body starts, the whole size, and which unpacked values are
-        # the three array counts and which the doubles
-        self._body_at = _AFTER_STAMP + len(self.prefix.tail)
-        self._size = self._body_at + self.body.size
-        at, i = [], 0
-        for count in self.counts:
-            at.append(i)
-            i += 1 + count
-        self._counts_of = _operator.itemgetter(*at)
-        self._doubles_of = _operator.itemgetter(*(j for j in range(i) if j not in at))
-
-    def encode(self, ns: int, position, velocity, effort) -> bytes:
-        sec, nanosec = divmod(ns, NS_PER_S)
-        values = []
-        for count, seq in zip(self.counts, (position, velocity, effort)):
-            values.append(count)
-            if count:
-                values.extend(float(v) for v in seq)
-        return _HEADER + _STAMP.pack(sec, nanosec) + self.prefix.tail + self.body.pack(*values)
-
-    def encode_effort(self, ns: int, effort) -> bytes:
-        return self.encode(ns, (), (), effort)
-
-    def read_own(self, data: bytes) -> tuple[int, tuple[float, ...]] | None:
-        """(stamp ns, the doubles in order: position, velocity, effort) when ``data`` has
-        exactly the layout :meth:`encode` writes (same names, frame, padding, array
-        lengths); None otherwise, and the general decoder takes over. The suite's own
-        messages always match, so the lockstep path skips re-reading the names."""
-        if len(data) != self._size or data[_AFTER_STAMP:self._body_at] != self.prefix.tail:
-            return None
-        values = self.body.unpack_from(data, self._body_at)
-        if self._counts_of(values) != self.counts:
-            return None
-        sec, nanosec = _STAMP.unpack_from(data, 4)
-        return sec * NS_PER_S + nanosec, self._doubles_of(values)
-
-
-def _read_string(data: bytes, off: int) -> tuple[str, int]:
-    off += _pad(off - 4, 4)
-    (length,) = _U32.unpack_from(data, off)
-    off += 4
-    if length == 0 or off + length > len(data):
-        raise Robot2RError('malformed string in message')
-    return data[off:off + length - 1].decode('utf-8', 'replace'), off + length
-
-
-def _read_doubles(data: bytes, off: int) -> tuple[tuple[float, ...], int]:
-    off += _pad(off - 4, 4)
-    (count,) = _U32.unpack_from(data, off)
-    off += 4
-    if count == 0:
-        return (), off
-    off += _pad(off - 4, 8)
-    end = off + 8 * count
-    if end > len(data):
-        raise Robot2RError('malformed sequence in message')
-    return _struct.unpack_from(f'<{count}d', data, off), end
-
-
-def decode_header(data: bytes) -> tuple[int, str, int]:
-    """(stamp ns, frame_id, offset after the header) of a serialised stamped message."""
-    if len(data) < 16 or data[1] != 1:
-        raise Robot2RError('not little-endian CDR')
-    sec, nanosec = _STAMP.unpack_from(data, 4)
-    frame, off = _read_string(data, _AFTER_STAMP)
-    return sec * NS_PER_S + nanosec, frame, off
-
-
-def decode_joint_state(data: bytes):
-    """(stamp ns, names, position, velocity, effort) of a serialised JointState."""
-    try:
-        ns, _frame, off = decode_header(data)
-        off += _pad(off - 4, 4)
-        (count,) = _U32.unpack_from(data, off)
-        off += 4
-        if count > 64:
-            raise Robot2RError(f'{count} joint names')
-        names = []
-        for _ in range(count):
-            name, off = _read_string(data, off)
-            names.append(name)
-        position, off = _read_doubles(data, off)
-        velocity, off = _read_doubles(data, off)
-        effort, off = _read_doubles(data, off)
-    except _struct.error as err:
-        raise Robot2RError(f'truncated JointState: {err}') from err
-    return ns, names, position, velocity, effort
-
-
-def _check_joint_names(names) -> None:
-    if names != JOINTS:
-        raise Robot2RError(f'joint names {names!r}, expected {JOINTS!r}')
-
-
-def read_effort_raw(data: bytes) -> tuple[int, tuple[float, float]]:
-    """(stamp ns, (tau1, tau2)) from a serialised /effort_command; Robot2RError if malformed."""
-    own = EFFORT.read_own(data)
-    if own is not None:
-        return own[0], _finite_pair(own[1], 'effort')
-    ns, names, _p, _v, effort = decode_joint_state(data)
-    _check_joint_names(names)
-    return ns, _finite_pair(effort, 'effort')
-
-
-def read_joint_state_raw(data: bytes):
-    """(stamp ns, (q1, q2), (qd1, qd2)) from a serialised /joint_states."""
-    own = JOINT_STATE.read_own(data)
-    if own is not None:
-        ns, (q1, q2, qd1, qd2, _e1, _e2) = own
-        return ns, _finite_pair((q1, q2), 'position'), _finite_pair((qd1, qd2), 'velocity')
-    ns, names, position, velocity, _e = decode_joint_state(data)
-    _check_joint_names(names)
-    return ns, _finite_pair(position, 'position'), _finite_pair(velocity, 'velocity')
-
-
-class StampedVectorCodec:
-    """Messages made of a Header and then ``count`` doubles: PoseStamped (7: position,
-    orientation), TwistStamped and WrenchStamped (6), Vector3Stamped (3)."""
-
-    def __init__(self, count: int, frame_id: str = BASE_FRAME):
-        self.prefix = _Prefix(frame_id)
-        self.frame_id = frame_id
-        self.count = count
-        self.body = _doubles_struct(self.prefix.length, count)
-        self._body_at = _AFTER_STAMP + len(self.prefix.tail)
-        self._size = self._body_at + self.body.size
-
-    def encode(self, ns: int, *values: float) -> bytes:
-        sec, nanosec = divmod(ns, NS_PER_S)
-        return _HEADER + _STAMP.pack(sec, nanosec) + self.prefix.tail + self.body.pack(*values)
-
-    def decode(self, data: bytes) -> tuple[int, str, tuple[float, ...]]:
-        if len(data) == self._size and data[_AFTER_STAMP:self._body_at] == self.prefix.tail:
-            # the layout encode() writes (frame base): the suite's own messages
-            sec, nanosec = _STAMP.unpack_from(data, 4)
-            return sec * NS_PER_S + nanosec, self.frame_id, self.body.unpack_from(data, self._body_at)
-        try:
-            ns, frame, off = decode_header(data)
-            off += _pad(off - 4, 8)
-            values = _struct.unpack_from(f'<{self.count}d', data, off)
-        except _struct.error as err:
-            raise Robot2RError(f'truncated message: {err}') from err
-        return ns, frame, values
-
-
-def _check_frame_id(frame: str) -> None:
-    if frame not in (BASE_FRAME, ''):
-        raise Robot2RError(f'frame {frame!r}, expected {BASE_FRAME!r}')
-
-
-POSE = StampedVectorCodec(7)
-TWIST = StampedVectorCodec(6)
-WRENCH = StampedVectorCodec(6)
-VECTOR3 = StampedVectorCodec(3)
-JOINT_STATE = JointStateCodec()
-EFFORT = JointStateCodec(with_state=False)
-TORQUE_TERMS = JointStateCodec(TERM_NAMES, with_state=False)
-
-
-def encode_clock(ns: int) -> bytes:
-    return _HEADER + _STAMP.pack(*divmod(ns, NS_PER_S))
-
-
-def decode_clock(data: bytes) -> int:
-    if len(data) < _AFTER_STAMP:
-        raise Robot2RError('truncated Clock')
-    sec, nanosec = _STAMP.unpack_from(data, 4)
-    return sec * NS_PER_S + nanosec
-
-
-def encode_pose(ns: int, p) -> bytes:
-    """/target_pose: position (m) in frame base, z = 0, identity orientation."""
-    return POSE.encode(ns, float(p[0]), float(p[1]), 0.0, 0.0, 0.0, 0.0, 1.0)
-
-
-def encode_twist(ns: int, v) -> bytes:
-    return TWIST.encode(ns, float(v[0]), float(v[1]), 0.0, 0.0, 0.0, 0.0)
-
-
-def encode_wrench(ns: int, force) -> bytes:
-    return WRENCH.encode(ns, float(force[0]), float(force[1]), 0.0, 0.0, 0.0, 0.0)
-
-
-def encode_contact_state(ns: int, penetration: float, distance: float, in_contact: bool) -> bytes:
-    return VECTOR3.encode(ns, float(penetration), float(distance), 1.0 if in_contact else 0.0)
-
-
-def read_point_raw(data: bytes) -> tuple[int, tuple[float, float]]:
-    ns, frame, values = POSE.decode(data)
-    _check_frame_id(frame)
-    return ns, _finite_pair(values[:2], 'target position')
-
-
-def read_velocity_raw(data: bytes) -> tuple[int, tuple[float, float]]:
-    ns, frame, values = TWIST.decode(data)
-    _check_frame_id(frame)
-    return ns, _finite_pair(values[:2], 'target velocity')
-
-
-def read_force_raw(data: bytes) -> tuple[int, tuple[float, float]]:
-    ns, frame, values = WRENCH.decode(data)
-    _check_frame_id(frame)
-    return ns, _finite_pair(values[:2], 'force')
+    check_frame(msg.header.frame_id)
+    return finite_pair((msg.twist.linear.x, msg.twist.linear.y), 'target velocity')

@@ -16,7 +16,7 @@ def rms_tracking_error(bag: Path) -> float | None:
     from rosbags.highlevel import AnyReader
 
     from robot_2r import config as cfg
-    from robot_2r import conversions as conv
+    from robot_2r import wire
     from robot_2r import topics
     from robot_2r.analysis.bag import config_from_custom, custom_data
     from robot_2r.model.arm import forward_kinematics
@@ -31,11 +31,11 @@ def rms_tracking_error(bag: Path) -> float | None:
             total, count = 0.0, 0
             for conn, _ns, raw in reader.messages(connections=wanted):
                 if conn.topic == topics.JOINT_STATES:
-                    ns, q, _qd = conv.read_joint_state_raw(bytes(raw))
+                    ns, q, _qd = wire.read_joint_state_raw(bytes(raw))
                     mine, other = pending_q, pending_p
                     value = q
                 else:
-                    ns, value = conv.read_point_raw(bytes(raw))
+                    ns, value = wire.read_point_raw(bytes(raw))
                     mine, other = pending_p, pending_q
                 if ns in other:
                     partner = other.pop(ns)

@@ -14,7 +14,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from robot_2r import config as cfg
-from robot_2r import conversions as conv
+from robot_2r import wire
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian
@@ -80,7 +80,7 @@ class ContactEmulator(Node):
 
     def on_state(self, data: bytes) -> None:
         try:
-            ns, q, qd = conv.read_joint_state_raw(data)
+            ns, q, qd = wire.read_joint_state_raw(data)
         except Robot2RError as err:
             self.rejections.reject(topics.JOINT_STATES, str(err))
             return
@@ -93,9 +93,9 @@ class ContactEmulator(Node):
                                self.contact_params, mobility=end_effector_mobility(q, self.arm),
                                dt=self.dt)
         self.contact_steps += result.in_contact
-        answer = [(self.pub_wrench, conv.encode_wrench(ns, result.force))]
+        answer = [(self.pub_wrench, wire.encode_wrench(ns, result.force))]
         if self.pub_state is not None:
-            answer.append((self.pub_state, conv.encode_contact_state(
+            answer.append((self.pub_state, wire.encode_contact_state(
                 ns, result.penetration, result.distance, result.in_contact)))
         self.answer.send(*answer)
 

@@ -9,7 +9,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from robot_2r import config as cfg
-from robot_2r import conversions as conv
+from robot_2r import wire
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.control import impedance_control
@@ -67,20 +67,20 @@ class ImpedanceController(Node):
         return (ns, *values)
 
     def on_state(self, data: bytes) -> None:
-        state = self._read(topics.JOINT_STATES, conv.read_joint_state_raw, data)
+        state = self._read(topics.JOINT_STATES, wire.read_joint_state_raw, data)
         if state is not None:
             self.state = state
             self.step_clock.set(state[0])
             self.try_answer()
 
     def on_pose(self, data: bytes) -> None:
-        pose = self._read(topics.TARGET_POSE, conv.read_point_raw, data)
+        pose = self._read(topics.TARGET_POSE, wire.read_point_raw, data)
         if pose is not None:
             self.pose = pose
             self.try_answer()
 
     def on_twist(self, data: bytes) -> None:
-        twist = self._read(topics.TARGET_TWIST, conv.read_velocity_raw, data)
+        twist = self._read(topics.TARGET_TWIST, wire.read_velocity_raw, data)
         if twist is not None:
             self.twist = twist
             self.try_answer()
@@ -98,10 +98,10 @@ class ImpedanceController(Node):
         self.answered_ns = ns
         self.state = self.pose = self.twist = None
         self.commands += 1
-        answer = [(self.pub_cmd, conv.EFFORT.encode_effort(ns, terms.tau))]
+        answer = [(self.pub_cmd, wire.EFFORT.encode_effort(ns, terms.tau))]
         if self.pub_force is not None:
-            answer.append((self.pub_force, conv.encode_wrench(ns, terms.force)))
-            answer.append((self.pub_terms, conv.TORQUE_TERMS.encode_effort(
+            answer.append((self.pub_force, wire.encode_wrench(ns, terms.force)))
+            answer.append((self.pub_terms, wire.TORQUE_TERMS.encode_effort(
                 ns, (*terms.tau_g, *terms.tau_f, *terms.tau_i))))
         self.answer.send(*answer)
 

@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from robot_2r import config as cfg
-from robot_2r import conversions as conv
+from robot_2r import wire
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.closed_loop import PlantSettings, plant_step, safe_torque
@@ -221,10 +221,10 @@ class Plant(Node):
         ns = self.stamp_ns
         self.step_clock.set(ns)
         if clock:
-            self.pub_clock.publish(conv.encode_clock(ns))
-        self.pub_state.publish(conv.JOINT_STATE.encode(ns, self.q, self.qd, self.applied))
+            self.pub_clock.publish(wire.encode_clock(ns))
+        self.pub_state.publish(wire.JOINT_STATE.encode(ns, self.q, self.qd, self.applied))
         if self.pub_ext is not None:
-            self.pub_ext.publish(conv.EFFORT.encode_effort(ns, self.applied_ext))
+            self.pub_ext.publish(wire.EFFORT.encode_effort(ns, self.applied_ext))
 
     def resend_state(self) -> None:
         """Announce the awaited step again. Reliable DDS can still lose a writer's first
@@ -267,7 +267,7 @@ class Plant(Node):
         return np.array(value)
 
     def on_command(self, data: bytes) -> None:
-        tau = self._take(topics.EFFORT_COMMAND, conv.read_effort_raw, data, self.command is not None)
+        tau = self._take(topics.EFFORT_COMMAND, wire.read_effort_raw, data, self.command is not None)
         if tau is None:
             return
         self.command = tau
@@ -276,7 +276,7 @@ class Plant(Node):
             self.try_step()
 
     def on_wrench(self, data: bytes) -> None:
-        force = self._take(topics.CONTACT_WRENCH, conv.read_force_raw, data, self.force is not None)
+        force = self._take(topics.CONTACT_WRENCH, wire.read_force_raw, data, self.force is not None)
         if force is None:
             return
         self.force = force
@@ -296,7 +296,7 @@ class Plant(Node):
             # The target at t_k+1 does not depend on the state: announcing the time before
             # integrating lets the trajectory generator (another process, perhaps) work
             # while the plant does. /clock still precedes the state it belongs to.
-            self.pub_clock.publish(conv.encode_clock((self.k + 1) * self.settings.dt_ns))
+            self.pub_clock.publish(wire.encode_clock((self.k + 1) * self.settings.dt_ns))
         self.q, self.qd, self.applied, self.applied_ext, saturated = plant_step(
             self.q, self.qd, tau, force, self.settings)
         if saturated:

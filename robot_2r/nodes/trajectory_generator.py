@@ -9,7 +9,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from robot_2r import config as cfg
-from robot_2r import conversions as conv
+from robot_2r import wire
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns
@@ -42,7 +42,7 @@ class TrajectoryGenerator(Node):
 
     def on_clock(self, data: bytes) -> None:
         try:
-            ns = conv.decode_clock(data)
+            ns = wire.decode_clock(data)
         except Robot2RError as err:
             self.rejections.reject(topics.CLOCK, str(err))
             return
@@ -51,8 +51,8 @@ class TrajectoryGenerator(Node):
         self.ready.stop()  # from the first step on; a no-op after it
         self.step_clock.set(ns)
         p, v = target(seconds_from_ns(ns), self.ellipse)
-        self.answer.send((self.pub_pose, conv.encode_pose(ns, p)),
-                         (self.pub_twist, conv.encode_twist(ns, v)))
+        self.answer.send((self.pub_pose, wire.encode_pose(ns, p)),
+                         (self.pub_twist, wire.encode_twist(ns, v)))
 
 
 def main(argv=None) -> int:

@@ -1,5 +1,5 @@
-"""The raw CDR encoders and decoders of robot_2r.conversions against rclpy's own
-serialisation, both ways, at random values."""
+"""The raw CDR encoders and decoders of robot_2r.wire against rclpy's own serialisation,
+both ways, at random values; and the checks the raw and the typed readers share."""
 from __future__ import annotations
 
 import math
@@ -11,22 +11,23 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from robot_2r import conversions as conv
+from robot_2r import conversions, wire
 from robot_2r.errors import Robot2RError
+from robot_2r.model.simtime import NS_PER_S
 from robot_2r.topics import TERM_NAMES
 
 rng = np.random.default_rng(7)
-STAMPS = [0, 1, 999_999_999, 1_000_000_000, 1_234_567_891, 2**31 * 1_000_000_000 - 1]
+STAMPS = [0, 1, 999_999_999, NS_PER_S, 1_234_567_891, 2**31 * NS_PER_S - 1]
 
 
 def stamp_of(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
 
 
 @pytest.mark.parametrize('ns', STAMPS)
 def test_joint_state_encodes_what_rclpy_reads(ns):
     q, qd, tau = rng.normal(size=2), rng.normal(size=2), rng.normal(size=2) * 100
-    msg = deserialize_message(conv.JOINT_STATE.encode(ns, q, qd, tau), JointState)
+    msg = deserialize_message(wire.JOINT_STATE.encode(ns, q, qd, tau), JointState)
     assert stamp_of(msg) == ns and msg.header.frame_id == ''
     assert list(msg.name) == ['joint1', 'joint2']
     assert list(msg.position) == q.tolist() and list(msg.velocity) == qd.tolist()
@@ -34,65 +35,65 @@ def test_joint_state_encodes_what_rclpy_reads(ns):
 
 
 def test_effort_only_and_torque_terms_encode_empty_state_arrays():
-    msg = deserialize_message(conv.EFFORT.encode_effort(5, (1.5, -2.5)), JointState)
+    msg = deserialize_message(wire.EFFORT.encode_effort(5, (1.5, -2.5)), JointState)
     assert list(msg.position) == [] and list(msg.velocity) == [] and list(msg.effort) == [1.5, -2.5]
     values = rng.normal(size=6).tolist()
-    msg = deserialize_message(conv.TORQUE_TERMS.encode_effort(5, values), JointState)
+    msg = deserialize_message(wire.TORQUE_TERMS.encode_effort(5, values), JointState)
     assert list(msg.name) == list(TERM_NAMES) and list(msg.effort) == values
 
 
 @pytest.mark.parametrize('ns', STAMPS)
 def test_decoders_read_what_rclpy_writes(ns):
     msg = JointState()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, NS_PER_S)
     msg.header.frame_id = 'some_frame_of_odd_length'
     msg.name = ['joint1', 'joint2']
     msg.position, msg.velocity, msg.effort = [0.25, -1.5], [3.0, 4.0], [5.0, 6.0]
-    assert conv.read_joint_state_raw(bytes(serialize_message(msg))) == (ns, (0.25, -1.5), (3.0, 4.0))
-    assert conv.read_effort_raw(bytes(serialize_message(msg))) == (ns, (5.0, 6.0))
+    assert wire.read_joint_state_raw(bytes(serialize_message(msg))) == (ns, (0.25, -1.5), (3.0, 4.0))
+    assert wire.read_effort_raw(bytes(serialize_message(msg))) == (ns, (5.0, 6.0))
     pose = PoseStamped()
     pose.header.stamp = msg.header.stamp
     pose.header.frame_id = 'base'
     pose.pose.position.x, pose.pose.position.y = 0.3, 0.5
-    assert conv.read_point_raw(bytes(serialize_message(pose))) == (ns, (0.3, 0.5))
+    assert wire.read_point_raw(bytes(serialize_message(pose))) == (ns, (0.3, 0.5))
     twist = TwistStamped()
     twist.header = pose.header
     twist.twist.linear.x, twist.twist.linear.y = -0.1, 0.2
-    assert conv.read_velocity_raw(bytes(serialize_message(twist))) == (ns, (-0.1, 0.2))
+    assert wire.read_velocity_raw(bytes(serialize_message(twist))) == (ns, (-0.1, 0.2))
     wrench = WrenchStamped()
     wrench.header = pose.header
     wrench.wrench.force.x, wrench.wrench.force.y = 7.0, -8.0
-    assert conv.read_force_raw(bytes(serialize_message(wrench))) == (ns, (7.0, -8.0))
+    assert wire.read_force_raw(bytes(serialize_message(wrench))) == (ns, (7.0, -8.0))
     clock = Clock()
     clock.clock = msg.header.stamp
-    assert conv.decode_clock(bytes(serialize_message(clock))) == ns
+    assert wire.decode_clock(bytes(serialize_message(clock))) == ns
 
 
 @pytest.mark.parametrize('ns', STAMPS)
 def test_stamped_vectors_encode_what_rclpy_reads(ns):
     p, v, f = rng.normal(size=2), rng.normal(size=2), rng.normal(size=2)
-    pose = deserialize_message(conv.encode_pose(ns, p), PoseStamped)
+    pose = deserialize_message(wire.encode_pose(ns, p), PoseStamped)
     assert stamp_of(pose) == ns and pose.header.frame_id == 'base'
     assert (pose.pose.position.x, pose.pose.position.y, pose.pose.position.z) == (p[0], p[1], 0.0)
     assert (pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z,
             pose.pose.orientation.w) == (0.0, 0.0, 0.0, 1.0)
-    twist = deserialize_message(conv.encode_twist(ns, v), TwistStamped)
+    twist = deserialize_message(wire.encode_twist(ns, v), TwistStamped)
     assert (twist.twist.linear.x, twist.twist.linear.y, twist.twist.angular.z) == (v[0], v[1], 0.0)
-    wrench = deserialize_message(conv.encode_wrench(ns, f), WrenchStamped)
+    wrench = deserialize_message(wire.encode_wrench(ns, f), WrenchStamped)
     assert (wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.torque.z) == (f[0], f[1], 0.0)
-    state = deserialize_message(conv.encode_contact_state(ns, 0.01, -0.01, True), Vector3Stamped)
+    state = deserialize_message(wire.encode_contact_state(ns, 0.01, -0.01, True), Vector3Stamped)
     assert (state.vector.x, state.vector.y, state.vector.z) == (0.01, -0.01, 1.0)
-    assert deserialize_message(conv.encode_clock(ns), Clock).clock.nanosec == ns % 1_000_000_000
+    assert deserialize_message(wire.encode_clock(ns), Clock).clock.nanosec == ns % NS_PER_S
 
 
 def test_round_trips_through_our_own_codecs():
     for ns in STAMPS:
         q, qd = tuple(rng.normal(size=2)), tuple(rng.normal(size=2))
-        assert conv.read_joint_state_raw(conv.JOINT_STATE.encode(ns, q, qd, (0.0, 0.0))) == (ns, q, qd)
-        assert conv.read_point_raw(conv.encode_pose(ns, q)) == (ns, q)
-        assert conv.read_velocity_raw(conv.encode_twist(ns, q)) == (ns, q)
-        assert conv.read_force_raw(conv.encode_wrench(ns, q)) == (ns, q)
-        assert conv.decode_clock(conv.encode_clock(ns)) == ns
+        assert wire.read_joint_state_raw(wire.JOINT_STATE.encode(ns, q, qd, (0.0, 0.0))) == (ns, q, qd)
+        assert wire.read_point_raw(wire.encode_pose(ns, q)) == (ns, q)
+        assert wire.read_velocity_raw(wire.encode_twist(ns, q)) == (ns, q)
+        assert wire.read_force_raw(wire.encode_wrench(ns, q)) == (ns, q)
+        assert wire.decode_clock(wire.encode_clock(ns)) == ns
 
 
 def bad_joint_state(**fields) -> bytes:
@@ -118,43 +119,61 @@ def bad_joint_state(**fields) -> bytes:
 ])
 def test_malformed_commands_are_refused_with_a_reason(data, reason):
     with pytest.raises(Robot2RError, match=reason):
-        conv.read_effort_raw(data)
+        wire.read_effort_raw(data)
 
 
 def test_targets_in_another_frame_are_refused():
     pose = PoseStamped()
     pose.header.frame_id = 'world'
     with pytest.raises(Robot2RError, match='frame'):
-        conv.read_point_raw(bytes(serialize_message(pose)))
+        wire.read_point_raw(bytes(serialize_message(pose)))
 
 
 def test_own_layout_shortcut_agrees_with_the_general_decoder():
     """read_own (the lockstep shortcut) and decode_joint_state read the same numbers."""
     for ns in STAMPS:
         q, qd, tau = (tuple(rng.normal(size=2)) for _ in range(3))
-        data = conv.JOINT_STATE.encode(ns, q, qd, tau)
-        stamp, names, position, velocity, effort = conv.decode_joint_state(data)
-        assert conv.JOINT_STATE.read_own(data) == (stamp, (*position, *velocity, *effort))
+        data = wire.JOINT_STATE.encode(ns, q, qd, tau)
+        stamp, names, position, velocity, effort = wire.decode_joint_state(data)
+        assert wire.JOINT_STATE.read_own(data) == (stamp, (*position, *velocity, *effort))
         assert names == ['joint1', 'joint2'] and (position, velocity, effort) == (q, qd, tau)
-        data = conv.EFFORT.encode_effort(ns, tau)
-        assert conv.EFFORT.read_own(data) == (ns, tau)
-        assert conv.POSE.decode(conv.encode_pose(ns, q)) == (ns, 'base', (*q, 0.0, 0.0, 0.0, 0.0, 1.0))
+        data = wire.EFFORT.encode_effort(ns, tau)
+        assert wire.EFFORT.read_own(data) == (ns, tau)
+        assert wire.POSE.decode(wire.encode_pose(ns, q)) == (ns, 'base', (*q, 0.0, 0.0, 0.0, 0.0, 1.0))
 
 
 def test_messages_off_the_own_layout_take_the_general_decoder():
     """Same length but another joint name, stray padding bytes or another frame: the
     shortcut declines and the general decoder reads (or refuses) the message."""
-    data = conv.JOINT_STATE.encode(7, (0.1, 0.2), (0.3, 0.4), (0.0, 0.0))
+    data = wire.JOINT_STATE.encode(7, (0.1, 0.2), (0.3, 0.4), (0.0, 0.0))
     renamed = data.replace(b'joint2', b'joint3')
-    assert len(renamed) == len(data) and conv.JOINT_STATE.read_own(renamed) is None
+    assert len(renamed) == len(data) and wire.JOINT_STATE.read_own(renamed) is None
     with pytest.raises(Robot2RError, match='joint names'):
-        conv.read_joint_state_raw(renamed)
+        wire.read_joint_state_raw(renamed)
     # the frame_id '' leaves 3 padding bytes before the names count: fill them
     at = data.index(b'\x02\x00\x00\x00', 12) - 3
     assert data[at:at + 3] == b'\x00\x00\x00'
     padded = data[:at] + b'\xff\xff\xff' + data[at + 3:]
-    assert conv.JOINT_STATE.read_own(padded) is None
-    assert conv.read_joint_state_raw(padded) == (7, (0.1, 0.2), (0.3, 0.4))
-    other_frame = conv.StampedVectorCodec(7, 'bas3').encode(7, 0.3, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0)
+    assert wire.JOINT_STATE.read_own(padded) is None
+    assert wire.read_joint_state_raw(padded) == (7, (0.1, 0.2), (0.3, 0.4))
+    other_frame = wire.StampedVectorCodec(7, 'bas3').encode(7, 0.3, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0)
     with pytest.raises(Robot2RError, match='frame'):
-        conv.read_point_raw(other_frame)
+        wire.read_point_raw(other_frame)
+
+
+def test_raw_and_typed_readers_refuse_with_the_same_reason():
+    """One check_frame and one check_joint_names behind both halves: same messages."""
+    pose = PoseStamped()
+    pose.header.frame_id = 'world'
+    with pytest.raises(Robot2RError) as raw:
+        wire.read_point_raw(bytes(serialize_message(pose)))
+    with pytest.raises(Robot2RError) as typed:
+        conversions.read_point(pose)
+    assert str(raw.value) == str(typed.value) == "frame 'world', expected 'base'"
+    state = JointState(name=['joint2', 'joint1'], position=[0.0, 0.0], velocity=[0.0, 0.0])
+    with pytest.raises(Robot2RError) as raw:
+        wire.read_joint_state_raw(bytes(serialize_message(state)))
+    with pytest.raises(Robot2RError) as typed:
+        conversions.read_joint_state(state)
+    assert str(raw.value) == str(typed.value) == \
+        "joint names ['joint2', 'joint1'], expected ['joint1', 'joint2']"
