@@ -245,13 +245,13 @@ def _read_decoded(path: Path) -> tuple[dict[str, str], dict[str, cdr.Decoded], d
     try:
         with AnyReader([path], default_typestore=typestore()) as reader:
             custom = custom_data(reader, path)
-            msgtypes: dict[str, str] = {}
+            msgtypes = topic_types(reader.connections)   # a topic's first connection
             counts: dict[str, int] = {}
             for conn in reader.connections:
-                msgtypes[conn.topic] = conn.msgtype
                 counts[conn.topic] = counts.get(conn.topic, 0) + conn.msgcount
-            wanted = [c for c in reader.connections
-                      if c.topic in topics.TYPES and c.msgtype in cdr.SUPPORTED_TYPES]
+            # A connection of another type than its topic's is not decoded as that type.
+            wanted = [c for c in reader.connections if c.topic in topics.TYPES
+                      and c.msgtype == msgtypes[c.topic] and c.msgtype in cdr.SUPPORTED_TYPES]
             deserialize = lenient_deserializer(reader.typestore)
             decoders = {c.topic: cdr.TopicDecoder(c.msgtype, deserialize, expected=counts[c.topic])
                         for c in wanted}
