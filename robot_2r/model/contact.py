@@ -243,6 +243,16 @@ def contact_force(p: ArrayLike, v: ArrayLike, shape: Shape,
     ``mu Fn / slip_velocity`` (thousands of N s/m) held for 1 ms overshoots and chatters at
     stiction, pumping energy in; the cap keeps sampled friction dissipative.
 
+    Where the arm is singular (q2 = 0 or pi: the arm stretched or folded) and the tangent
+    lies along the arm, t^T mobility t = 0: the effective mass along t is infinite. A force
+    along t then gives point C no acceleration at all (J^T t = 0: it maps to no joint
+    torque, the links take it), so no held friction force can reverse the sliding in one
+    step and the cap, ``m_t |v_t| / dt``, is infinite: friction is the regularised law
+    alone, finite and bounded by ``mu Fn``. The same holds for a computed t^T mobility t
+    that rounding made zero or negative (it is never physically negative), and it is the
+    limit of the cap as q2 -> 0 (m_t grows as 1 / q2^2 while v_t = t . J qd shrinks as q2,
+    so the cap grows as 1 / q2).
+
     Implements the force law of the module docstring. Out of contact (distance > 0) the
     force is exactly zero and ``in_contact`` is False. Exactly on the surface (distance 0)
     the point is in contact but the force is zero (delta = 0 and the damping ramp is 0).
@@ -285,9 +295,11 @@ def contact_force(p: ArrayLike, v: ArrayLike, shape: Shape,
         tx, ty = -ny, nx
         inv_mass = (tx * (float(mobility[0][0]) * tx + float(mobility[0][1]) * ty)
                     + ty * (float(mobility[1][0]) * tx + float(mobility[1][1]) * ty))
-        cap = abs(v_t) / (inv_mass * dt)
-        if abs(ft) > cap:
-            ft = math.copysign(cap, ft)
+        held = inv_mass * dt   # s/kg; <= 0: infinite effective mass along t, no cap
+        if held > 0.0:
+            cap = abs(v_t) / held
+            if abs(ft) > cap:
+                ft = math.copysign(cap, ft)
     return ContactResult(force=np.array((fn * nx - ft * ny, fn * ny + ft * nx)),
                          penetration=delta, distance=dist, in_contact=True,
                          normal=np.array((nx, ny)), normal_force=fn, tangential_force=ft)

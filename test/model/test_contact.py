@@ -330,6 +330,46 @@ def test_friction_regularisation_values():
     assert contact_force((-0.202, 0.0), (0.0, 0.0), WALL, PARAMS).tangential_force == 0.0
 
 
+@pytest.mark.parametrize('q1', [0.0, 0.7, -2.1])
+@pytest.mark.parametrize('slide', [0.0, 0.2, -3.0])
+def test_friction_cap_at_the_singularity_along_the_arm_is_no_cap(q1, slide):
+    """q2 = 0 and the tangent along the arm: J M^-1 J^T gives no mobility along t (infinite
+    effective mass; exactly 0 at q1 = 0, rounding elsewhere), so a held friction force cannot
+    reverse the sliding and is the regularised law alone: finite, |Ft| < mu Fn, no division
+    by zero. ``slide`` is the velocity along the arm (m/s, 0 for a state the arm can reach)."""
+    from robot_2r.model.arm import ArmParameters, end_effector_mobility, forward_kinematics
+    arm = ArmParameters()
+    q = (q1, 0.0)
+    mob = end_effector_mobility(q, arm)
+    along = np.array((math.cos(q1), math.sin(q1)))            # the arm's direction
+    normal = (along[1], -along[0])                            # tangent (-n_y, n_x) = along
+    tip = forward_kinematics(q, arm)
+    wall = HalfPlane(point=tuple(tip + 0.002 * np.array(normal)), normal=normal)  # 2 mm in
+    v = slide * along - 0.05 * np.array(normal)               # pressing in at 0.05 m/s
+    r = contact_force(tip, v, wall, PARAMS, mobility=mob, dt=1e-3)
+    free = contact_force(tip, v, wall, PARAMS)
+    assert np.allclose(r.tangent, along, atol=1e-15)
+    assert np.all(np.isfinite(r.force)) and math.isfinite(r.tangential_force)
+    assert r.normal_force == free.normal_force > 0.0
+    assert r.tangential_force == free.tangential_force          # not capped
+    assert abs(r.tangential_force) < PARAMS.friction * r.normal_force
+
+
+def test_friction_cap_ignores_a_mobility_rounded_below_zero():
+    """t^T mobility t is never negative; computed a hair below zero it means the same as 0
+    (no cap), not a negative cap that would flip and inflate the force."""
+    mob = np.array(((1.5, 0.0), (0.0, -1e-20)))               # WALL: t = (0, 1)
+    r = contact_force((-0.202, 0.0), (-0.01, 0.3), WALL, PARAMS, mobility=mob, dt=1e-3)
+    free = contact_force((-0.202, 0.0), (-0.01, 0.3), WALL, PARAMS)
+    assert r.tangential_force == free.tangential_force
+    assert abs(r.tangential_force) < PARAMS.friction * r.normal_force
+    # near the singularity the cap does not bind either: it grows as 1 / q2
+    from robot_2r.model.arm import ArmParameters, end_effector_mobility
+    mob = end_effector_mobility((math.pi / 2, 1e-6), ArmParameters())   # arm along +y
+    r = contact_force((-0.202, 0.0), (-0.01, 0.3), WALL, PARAMS, mobility=mob, dt=1e-3)
+    assert r.tangential_force == free.tangential_force
+
+
 @pytest.mark.parametrize('push', [0.5, 10.0, 40.0])
 def test_static_penetration_is_force_over_stiffness(push):
     k = PARAMS.stiffness
