@@ -27,6 +27,7 @@ import yaml
 from robot_2r import config as cfg
 from robot_2r import sim, topics
 from robot_2r.testing import message_fields, read_bag_messages
+from robot_2r.model.simtime import NS_PER_S
 
 SIM = str(Path(sys.executable).parent / 'robot-2r-sim')
 DT_NS = 1_000_000
@@ -503,7 +504,7 @@ class ClockWatcher(Peer):
         self.node.create_timer(0.02, lambda: ready.publish(report))
 
     def _on_clock(self, msg) -> None:
-        self.last_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        self.last_ns = msg.clock.sec * NS_PER_S + msg.clock.nanosec
 
 
 class Stray(Peer):
@@ -536,7 +537,7 @@ class Stray(Peer):
 
     def send(self, ns: int, effort, names=('joint1', 'joint2')) -> None:
         msg = self._JointState()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(ns), 1_000_000_000)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(ns), NS_PER_S)
         msg.header.frame_id = 'stray'
         msg.name = list(names)
         msg.effort = [float(e) for e in effort]
@@ -551,7 +552,7 @@ class Stray(Peer):
         """Each state it hears stamped t_k is answered with a NaN command and one with
         wrong joint names, both stamped t_k, and well-formed commands stamped in the future
         and in the past."""
-        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        ns = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
         self.states += 1
         self.send(ns, [math.nan, 0.0])
         self.send(ns, [1.0, 1.0], names=('a', 'b'))

@@ -18,13 +18,14 @@ from robot_2r.model.closed_loop import PlantSettings, simulate
 from robot_2r.model.control import impedance_control
 from robot_2r.model.trajectory import target
 from robot_2r.testing import message_fields as fields, read_bag_messages as read_bag
+from robot_2r.model.simtime import NS_PER_S
 
 DT_NS = 1_000_000
 
 
 def stamp(msg) -> int:
     t = msg.clock if hasattr(msg, 'clock') else msg.header.stamp
-    return t.sec * 1_000_000_000 + t.nanosec
+    return t.sec * NS_PER_S + t.nanosec
 
 
 def run_sim(tmp_path: Path, name: str, *args: str) -> Path:

@@ -39,8 +39,8 @@ from robot_2r.errors import Robot2RError
 from robot_2r.msgtypes import topic_types, typestore
 from robot_2r.model.arm import forward_kinematics
 from robot_2r.model.contact import signed_distance
+from robot_2r.model.simtime import NS_PER_S
 
-NS = 1_000_000_000
 _STEP_TOPICS = topics.STEP_TOPICS_CORE + topics.STEP_TOPICS_DIAGNOSTICS + topics.STEP_TOPICS_CONTACT
 
 
@@ -94,7 +94,7 @@ class Run:
     def dt(self) -> float:
         """Step (s): the median spacing of the stamps (exact ns), else the configured dt."""
         if self.n > 1:
-            return float(np.median(np.diff(self.stamp_ns))) / NS
+            return float(np.median(np.diff(self.stamp_ns))) / NS_PER_S
         for section in (_config.SHARED, 'plant'):   # dt moved from plant to /**
             dt = self.config.get(section, {}).get('dt')
             if isinstance(dt, (int, float)) and dt > 0:
@@ -386,7 +386,7 @@ def load_run(path: str | Path) -> Run:
         info.setdefault(topic, TopicInfo(msgtype, counts.get(topic, 0)))
 
     nan2 = np.full((len(grid), 2), np.nan)
-    t = (grid // NS).astype(np.float64) + (grid % NS) * 1e-9
+    t = (grid // NS_PER_S).astype(np.float64) + (grid % NS_PER_S) * 1e-9
     st = arrays['state']
     run = Run(path=path, stamp_ns=grid, t=t, q=st[:, 0:2], qd=st[:, 2:4],
                effort_applied=st[:, 4:6],
@@ -418,7 +418,7 @@ def contact_state_from_q(q: np.ndarray, arm, shape) -> np.ndarray:
 
 def seconds(ns: int) -> float:
     """Seconds of an integer-ns stamp the way a ROS stamp is read (sec + nanosec * 1e-9)."""
-    sec, nsec = divmod(int(ns), NS)
+    sec, nsec = divmod(int(ns), NS_PER_S)
     return sec + nsec * 1e-9
 
 

@@ -26,6 +26,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from robot_2r.model.simtime import NS_PER_S
+
 # Field names of the decoded arrays, per message type: (kind, name, count) tokens.
 #   'header': stamp + frame_id;  'time': a bare builtin_interfaces/Time (Clock);
 #   'f64': fixed float64 block of ``count``;  'seq_f64': sequence<float64>;
@@ -169,7 +171,7 @@ def _f64_columns(mat: np.ndarray, offset: int, count: int) -> np.ndarray:
 def _stamps(mat: np.ndarray, offset: int) -> np.ndarray:
     sec = np.ascontiguousarray(mat[:, offset:offset + 4]).view('<i4').reshape(-1)
     nsec = np.ascontiguousarray(mat[:, offset + 4:offset + 8]).view('<u4').reshape(-1)
-    return sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)
+    return sec.astype(np.int64) * NS_PER_S + nsec.astype(np.int64)
 
 
 def _fast(raws: Sequence[bytes], msgtype: str) -> Decoded | None:
@@ -193,9 +195,9 @@ def _extract(msg: Any, msgtype: str) -> tuple[int, dict[str, np.ndarray], dict[s
     """Stamp (ns), float blocks and strings of one deserialised message (slow path)."""
     if msgtype == 'rosgraph_msgs/msg/Clock':
         stamp = msg.clock
-        return stamp.sec * 1_000_000_000 + stamp.nanosec, {}, {}
+        return stamp.sec * NS_PER_S + stamp.nanosec, {}, {}
     stamp = msg.header.stamp
-    ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+    ns = stamp.sec * NS_PER_S + stamp.nanosec
     strings = {'frame_id': [msg.header.frame_id]}
     if msgtype == 'sensor_msgs/msg/JointState':
         strings['name'] = list(msg.name)

@@ -30,8 +30,8 @@ from robot_2r import topics
 from robot_2r.model import external_torque, impedance_control, rk4_step, target
 from robot_2r.model.contact import contact_force
 from robot_2r.msgtypes import typestore
+from robot_2r.model.simtime import NS_PER_S
 
-NS = 1_000_000_000
 
 
 @dataclass
@@ -82,8 +82,8 @@ def simulate(config: dict, duration: float) -> Recording:
         shape = cfg.contact_shape(config['contact_emulator'])
         cparams = cfg.contact_parameters(config['contact_emulator'])
     dt = shared['dt'] if 'dt' in shared else plant['dt']   # dt lives in /** (formerly plant)
-    dt_ns = round(dt * NS)
-    n = int(round(duration * NS)) // dt_ns + 1
+    dt_ns = round(dt * NS_PER_S)
+    n = int(round(duration * NS_PER_S)) // dt_ns + 1
     b = np.array(plant['friction'], dtype=float).reshape(2, 2)
     limit = np.array(plant['torque_limit'], dtype=float)
     q = np.array(plant['initial_position'], dtype=float)
@@ -97,7 +97,7 @@ def simulate(config: dict, duration: float) -> Recording:
     applied = np.zeros(2)
     tau_ext = np.zeros(2)
     for k in range(n):
-        sec, nsec = divmod(int(stamps[k]), NS)
+        sec, nsec = divmod(int(stamps[k]), NS_PER_S)
         t = sec + nsec * 1e-9
         out['q'][k], out['qd'][k] = q, qd
         out['effort_applied'][k] = applied
@@ -153,10 +153,10 @@ def tracking_recording(duration: float, offset: Callable[[np.ndarray], np.ndarra
     arm = cfg.arm_parameters(config[cfg.SHARED])
     ellipse = cfg.ellipse(config['trajectory_generator'])
     gains = cfg.gains(config['impedance_controller'])
-    dt_ns = round(dt * NS)
-    n = int(round(duration * NS)) // dt_ns + 1
+    dt_ns = round(dt * NS_PER_S)
+    n = int(round(duration * NS_PER_S)) // dt_ns + 1
     stamps = np.arange(n, dtype=np.int64) * dt_ns
-    t = (stamps // NS) + (stamps % NS) * 1e-9
+    t = (stamps // NS_PER_S) + (stamps % NS_PER_S) * 1e-9
     pt = np.stack((ellipse.ax * np.cos(ellipse.f * t) + ellipse.bx,
                    ellipse.ay * np.sin(ellipse.f * t) + ellipse.by), axis=1)
     vt = np.stack((-ellipse.ax * ellipse.f * np.sin(ellipse.f * t),
@@ -312,14 +312,14 @@ def write_bag(path: str | Path, rec: Recording, *, dirty: bool = False,
         if markers and rec.has_contact:
             conns[topics.CONTACT_MARKERS] = writer.add_connection(
                 topics.CONTACT_MARKERS, topics.TYPES[topics.CONTACT_MARKERS], typestore=store)
-            stamp0 = Time(sec=int(rec.stamps_ns[0] // NS), nanosec=int(rec.stamps_ns[0] % NS))
+            stamp0 = Time(sec=int(rec.stamps_ns[0] // NS_PER_S), nanosec=int(rec.stamps_ns[0] % NS_PER_S))
             writer.write(conns[topics.CONTACT_MARKERS], int(rec.stamps_ns[0]),
                          store.serialize_cdr(_marker_array(store, stamp0, rec.config),
                                              topics.TYPES[topics.CONTACT_MARKERS]))
         serialize = store.serialize_cdr
         for k in range(rec.n):
             ns = int(rec.stamps_ns[k])
-            stamp = Time(sec=ns // NS, nanosec=ns % NS)
+            stamp = Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
             for topic in step_topics:
                 if k in drop.get(topic, ()):
                     continue

@@ -12,6 +12,7 @@ from robot_2r import config as cfg  # noqa: E402
 from robot_2r import sim, topics  # noqa: E402
 from robot_2r.nodes import NODE_CLASSES  # noqa: E402
 from robot_2r.nodes.trajectory_generator import TrajectoryGenerator  # noqa: E402
+from robot_2r.model.simtime import NS_PER_S  # noqa: E402
 
 STEPS = 25
 DT_NS = 1_000_000
@@ -58,4 +59,4 @@ def test_without_sim_time_the_node_keeps_the_system_clock(make_node, probe, matc
     clock.publish(msg)
     spin(lambda: len(poses) == 1, what='the answer')
     assert not gen.get_clock().ros_time_is_active
-    assert gen.get_clock().now().nanoseconds > 1_000_000_000 * 1_000_000_000  # after 2001
+    assert gen.get_clock().now().nanoseconds > NS_PER_S * NS_PER_S  # after 2001

@@ -19,6 +19,7 @@ from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobi
 from robot_2r.model.contact import contact_force, signed_distance  # noqa: E402
 from robot_2r.topics import LATCHED_QOS  # noqa: E402
 from robot_2r.nodes.contact_emulator import ContactEmulator  # noqa: E402
+from robot_2r.model.simtime import NS_PER_S  # noqa: E402
 
 MS = 1_000_000
 CONTACT = dict(stiffness=5e3, damping=20.0, friction=0.4, slip_velocity=2e-3, damping_depth=2e-3,
@@ -32,7 +33,7 @@ SHAPES = {
 
 def state_msg(ns, q, qd, names=('joint1', 'joint2')) -> JointState:
     msg = JointState()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, NS_PER_S)
     msg.name = list(names)
     msg.position = [float(v) for v in q]
     msg.velocity = [float(v) for v in qd]
@@ -40,7 +41,7 @@ def state_msg(ns, q, qd, names=('joint1', 'joint2')) -> JointState:
 
 
 def ns_of(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
 
 
 def q_reaching(point, arm) -> tuple[float, float]:

@@ -19,8 +19,9 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from robot_2r import conversions as conv  # noqa: E402
 from robot_2r.errors import Robot2RError  # noqa: E402
 from robot_2r.topics import TERM_NAMES  # noqa: E402
+from robot_2r.model.simtime import NS_PER_S  # noqa: E402
 
-STAMPS = [0, 1, 999_999_999, 1_000_000_000, 1_000_000_001, 12_345_678_901_234]
+STAMPS = [0, 1, 999_999_999, NS_PER_S, 1_000_000_001, 12_345_678_901_234]
 # Inputs of every numeric kind a node might hand over.
 INPUTS = {
     'float64 array': lambda a, b: np.array([a, b]),
@@ -52,7 +53,7 @@ def test_check_fields_is_on_in_this_run():
 def test_stamps_round_trip(ns):
     msg = conv.clock(Clock(), ns)
     assert conv.stamp_ns(msg.clock) == ns
-    assert 0 <= msg.clock.nanosec < 1_000_000_000
+    assert 0 <= msg.clock.nanosec < NS_PER_S
     back = deserialize_message(serialize_message(msg), Clock)
     assert conv.stamp_ns(back.clock) == ns
 

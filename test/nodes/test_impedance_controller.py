@@ -16,6 +16,7 @@ from robot_2r import config as cfg  # noqa: E402
 from robot_2r import topics  # noqa: E402
 from robot_2r.model.control import impedance_control  # noqa: E402
 from robot_2r.nodes.impedance_controller import ImpedanceController  # noqa: E402
+from robot_2r.model.simtime import NS_PER_S  # noqa: E402
 
 MS = 1_000_000
 # Not the defaults, so that the test sees the parameters reach the control law.
@@ -25,12 +26,12 @@ PARAMS = dict(m1=1.7, m2=1.1, l1=0.45, l2=0.35, g=9.5, I1=0.01, I2=0.004,
 
 
 def stamp(msg, ns: int):
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, NS_PER_S)
     return msg
 
 
 def ns_of(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
 
 
 def state_msg(ns, q, qd, names=('joint1', 'joint2'), effort=(0.0, 0.0)) -> JointState:

@@ -23,20 +23,20 @@ from robot_2r import topics  # noqa: E402
 from robot_2r.model.arm import ArmParameters, external_torque, gravity_vector, jacobian  # noqa: E402
 from robot_2r.model.closed_loop import PlantSettings, plant_step  # noqa: E402
 from robot_2r.nodes.plant import Plant  # noqa: E402
+from robot_2r.model.simtime import NS_PER_S  # noqa: E402
 
-NS = 1_000_000_000
 ARM = dict(m1=1.5, m2=1.2, l1=0.45, l2=0.35, g=9.7, I1=0.003, I2=0.002)
 Q0, QD0 = [0.3, -0.5], [0.4, 0.2]
 
 
 def ns_of(msg) -> int:
     stamp = msg.clock if isinstance(msg, Clock) else msg.header.stamp
-    return stamp.sec * NS + stamp.nanosec
+    return stamp.sec * NS_PER_S + stamp.nanosec
 
 
 def command(ns: int, effort, names=('joint1', 'joint2')) -> JointState:
     msg = JointState()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, NS)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, NS_PER_S)
     msg.name = list(names)
     msg.effort = [float(v) for v in effort]
     return msg
@@ -44,7 +44,7 @@ def command(ns: int, effort, names=('joint1', 'joint2')) -> JointState:
 
 def wrench(ns: int, force, frame='base') -> WrenchStamped:
     msg = WrenchStamped()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, NS)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, NS_PER_S)
     msg.header.frame_id = frame
     msg.wrench.force.x, msg.wrench.force.y = float(force[0]), float(force[1])
     return msg
@@ -54,7 +54,7 @@ def settings_for(params) -> PlantSettings:
     """The plant's settings built independently from the parameters given to the node."""
     return PlantSettings(arm=ArmParameters(**{k: params.get(k, v) for k, v in
                                               ArmParameters().__dict__.items()}),
-                         dt_ns=round(params.get('dt', 0.001) * NS),
+                         dt_ns=round(params.get('dt', 0.001) * NS_PER_S),
                          substeps=params.get('substeps', 1),
                          friction=np.array(params.get('friction', [0.0] * 4)).reshape(2, 2),
                          torque_limit=np.array(params.get('torque_limit', [1000.0, 1000.0])))
