@@ -4,6 +4,11 @@ drawn, with the wall time of each stage and the peak memory.
     .venv/bin/python benchmarks/bench_analysis.py                 # bags in a temporary folder
     .venv/bin/python benchmarks/bench_analysis.py --keep /tmp/b   # write once, reuse after
     .venv/bin/python benchmarks/bench_analysis.py --duration 10 --gif
+    .venv/bin/python benchmarks/bench_analysis.py --write-contact-bag DIR --duration 60
+    .venv/bin/python benchmarks/bench_analysis.py --measure DIR/contact_wall-60s   # one JSON line
+
+The last two are the stages benchmarks/bench_graph.py runs, each in a fresh process, so
+that the peak RSS it reports is that of the load + metrics alone.
 
 The bags come from the closed loop of the pure model (test/analysis/synthetic.py), written
 as the bag recorder writes them: a contact run (wall: 11 topics, 660,000 messages at 60 s)
@@ -13,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import json
 import resource
 import shutil
 import sys
@@ -48,6 +54,30 @@ def _bag(folder: Path, scenario: str, duration: float) -> Path:
     return path
 
 
+def write_contact_bag(folder: Path, duration: float) -> Path:
+    """Write (or reuse) the contact_wall bag of ``duration`` simulated seconds in ``folder``;
+    its path, ``folder / 'contact_wall-<duration>s'``."""
+    return _bag(folder, 'contact_wall', duration)
+
+
+def measure_analysis(path: Path) -> dict:
+    """Load + metrics of the bag at ``path`` in this process: wall times (s), max RSS before
+    and after (MB, Linux ru_maxrss), steps, topics, messages and the bag's size (MB)."""
+    gc.collect()
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    t0 = time.perf_counter()
+    run = load_run(path)
+    t1 = time.perf_counter()
+    metrics.compute(run)
+    t2 = time.perf_counter()
+    rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    messages = sum(i.count for i in run.topics.values())
+    return {'load_s': t1 - t0, 'metrics_s': t2 - t1, 'total_s': t2 - t0,
+            'max_rss_mb': rss1, 'rss_before_mb': rss0, 'steps': run.n,
+            'topics': len(run.topics), 'messages': messages,
+            'bag_mb': sum(f.stat().st_size for f in path.iterdir()) / 1e6}
+
+
 def _timed(label: str, func, timings: list[tuple[str, float]]):
     t0 = time.perf_counter()
     result = func()
@@ -62,7 +92,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--gif', action='store_true', help='also time the GIF (10 s of motion)')
     parser.add_argument('--trace-memory', action='store_true',
                         help='also measure the Python heap peak with tracemalloc (slow: a second pass)')
+    parser.add_argument('--write-contact-bag', metavar='DIR',
+                        help='only write (or reuse) the contact bag in DIR, then exit')
+    parser.add_argument('--measure', metavar='BAG',
+                        help='only load + analyse BAG and print the figures as one JSON line')
     args = parser.parse_args(argv)
+    if args.write_contact_bag:
+        write_contact_bag(Path(args.write_contact_bag), args.duration)
+        return 0
+    if args.measure:
+        print(json.dumps(measure_analysis(Path(args.measure))))
+        return 0
 
     tmp = None
     if args.keep:

@@ -698,68 +698,52 @@ def run_model_functions(target_s: float = 0.04, repeats: int = 5) -> dict:
     p_in, v_in = np.array([-0.202, 0.4]), np.array([-0.1, 0.5])
     p_out = np.array([-0.1, 0.4])
     force = np.array([5.0, -1.0])
-    g = dict(A=A, arm=arm, q=q, qd=qd, tau=tau, qdd=qdd, ext=ext, b=b, dt=settings.dt,
-             substeps=settings.substeps, rk4_step=rk4_step, impedance_control=impedance_control,
-             gains=gains, p_t=p_t, v_t=v_t, contact_force=contact_force, shape=shape,
-             cparams=cparams, mob=mob, p_in=p_in, v_in=v_in, p_out=p_out, target=target,
-             ellipse=ellipse, plant_step=plant_step, settings=settings, force=force)
+    # (label, the call as shown in the report, the call, in the issue's list)
     cases = [
-        ('forward_kinematics', 'A.forward_kinematics(q, arm)', True),
-        ('jacobian', 'A.jacobian(q, arm)', True),
-        ('mass_matrix', 'A.mass_matrix(q, arm)', True),
-        ('coriolis_vector', 'A.coriolis_vector(q, qd, arm)', True),
-        ('gravity_vector', 'A.gravity_vector(q, arm)', True),
-        ('forward_dynamics', 'A.forward_dynamics(q, qd, tau, arm)', True),
-        ('inverse_dynamics', 'A.inverse_dynamics(q, qd, qdd, arm)', True),
-        ('rk4_step', 'rk4_step(q, qd, tau, dt, arm, tau_ext=ext, b=b, substeps=substeps)', True),
-        ('impedance_control', 'impedance_control(q, qd, p_t, v_t, arm, gains)', True),
-        ('contact_force', 'contact_force(p_in, v_in, shape, cparams, mobility=mob, dt=dt)', True),
+        ('forward_kinematics', 'A.forward_kinematics(q, arm)',
+         lambda: A.forward_kinematics(q, arm), True),
+        ('jacobian', 'A.jacobian(q, arm)', lambda: A.jacobian(q, arm), True),
+        ('mass_matrix', 'A.mass_matrix(q, arm)', lambda: A.mass_matrix(q, arm), True),
+        ('coriolis_vector', 'A.coriolis_vector(q, qd, arm)',
+         lambda: A.coriolis_vector(q, qd, arm), True),
+        ('gravity_vector', 'A.gravity_vector(q, arm)', lambda: A.gravity_vector(q, arm), True),
+        ('forward_dynamics', 'A.forward_dynamics(q, qd, tau, arm)',
+         lambda: A.forward_dynamics(q, qd, tau, arm), True),
+        ('inverse_dynamics', 'A.inverse_dynamics(q, qd, qdd, arm)',
+         lambda: A.inverse_dynamics(q, qd, qdd, arm), True),
+        ('rk4_step', 'rk4_step(q, qd, tau, dt, arm, tau_ext=ext, b=b, substeps=substeps)',
+         lambda: rk4_step(q, qd, tau, dt, arm, tau_ext=ext, b=b, substeps=substeps), True),
+        ('impedance_control', 'impedance_control(q, qd, p_t, v_t, arm, gains)',
+         lambda: impedance_control(q, qd, p_t, v_t, arm, gains), True),
+        ('contact_force', 'contact_force(p_in, v_in, shape, cparams, mobility=mob, dt=dt)',
+         lambda: contact_force(p_in, v_in, shape, cparams, mobility=mob, dt=dt), True),
         # extras, not in the issue's list
-        ('contact_force (out of contact)', 'contact_force(p_out, v_in, shape, cparams, mobility=mob, dt=dt)', False),
-        ('end_effector_mobility', 'A.end_effector_mobility(q, arm)', False),
-        ('external_torque', 'A.external_torque(q, force, arm)', False),
-        ('target', 'target(1.234, ellipse)', False),
-        ('plant_step', 'plant_step(q, qd, tau, force, settings)', False),
+        ('contact_force (out of contact)',
+         'contact_force(p_out, v_in, shape, cparams, mobility=mob, dt=dt)',
+         lambda: contact_force(p_out, v_in, shape, cparams, mobility=mob, dt=dt), False),
+        ('end_effector_mobility', 'A.end_effector_mobility(q, arm)',
+         lambda: A.end_effector_mobility(q, arm), False),
+        ('external_torque', 'A.external_torque(q, force, arm)',
+         lambda: A.external_torque(q, force, arm), False),
+        ('target', 'target(1.234, ellipse)', lambda: target(1.234, ellipse), False),
+        ('plant_step', 'plant_step(q, qd, tau, force, settings)',
+         lambda: plant_step(q, qd, tau, force, settings), False),
     ]
+    dt, substeps = settings.dt, settings.substeps
     out = {}
-    for label, stmt, listed in cases:
-        timer = timeit.Timer(stmt, globals=g)
+    for label, call, func, listed in cases:
+        # A callable, not a statement string: one Python call (~0.05 us) more per timing.
+        timer = timeit.Timer(func)
         number = 1
         while (spent := timer.timeit(number)) < target_s / 10:
             number *= 2
         number = max(1, round(number * target_s / spent))
         best = min(timer.repeat(repeats, number)) / number
-        out[label] = {'us': best * 1e6, 'listed': listed, 'call': stmt}
+        out[label] = {'us': best * 1e6, 'listed': listed, 'call': call}
     return out
 
 
 # --- analysis of a 60 s bag (benchmarks/bench_analysis.py) --------------------------------------
-_WRITE_BAG = """
-import sys; sys.path.insert(0, {here!r})
-import bench_analysis
-bench_analysis._bag(__import__('pathlib').Path({folder!r}), 'contact_wall', {duration!r})
-"""
-
-_ANALYSE = """
-import gc, json, resource, sys, time
-sys.path.insert(0, {here!r})
-from pathlib import Path
-import bench_analysis
-from bench_analysis import load_run, metrics
-path = Path({path!r})
-gc.collect()
-rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-t0 = time.perf_counter(); run = load_run(path); t1 = time.perf_counter()
-m = metrics.compute(run); t2 = time.perf_counter()
-rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-messages = sum(i.count for i in run.topics.values())
-print(json.dumps({{'load_s': t1 - t0, 'metrics_s': t2 - t1, 'total_s': t2 - t0,
-                  'max_rss_mb': rss1, 'rss_before_mb': rss0, 'steps': run.n,
-                  'topics': len(run.topics), 'messages': messages,
-                  'bag_mb': sum(f.stat().st_size for f in path.iterdir()) / 1e6}}))
-"""
-
-
 def run_analysis(duration: float, keep: str | None) -> dict:
     """Write the bag in one subprocess (not timed), load + analyse it in a fresh one, so the
     peak RSS is that of the analysis alone."""
@@ -772,12 +756,12 @@ def run_analysis(duration: float, keep: str | None) -> dict:
         folder = Path(tmp.name)
     try:
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, '-c', _WRITE_BAG.format(here=str(HERE), folder=str(folder),
-                                                               duration=duration)],
+        script = [sys.executable, str(HERE / 'bench_analysis.py')]
+        subprocess.run([*script, '--write-contact-bag', str(folder), '--duration', repr(duration)],
                        check=True, stdout=subprocess.DEVNULL)
         write_s = time.perf_counter() - t0
         path = folder / f'contact_wall-{duration:g}s'
-        done = subprocess.run([sys.executable, '-c', _ANALYSE.format(here=str(HERE), path=str(path))],
+        done = subprocess.run([*script, '--measure', str(path)],
                               check=True, capture_output=True, text=True)
         out = json.loads(done.stdout.strip().splitlines()[-1])
         out.update(duration_s=duration, write_bag_s=write_s)
