@@ -126,14 +126,15 @@ class Plant(SuiteNode):
         reported on ``/robot_2r/ready`` that its own endpoints match what the graph shows.
         Nothing but the first is asked of a node outside the suite; a sample it still
         misses is covered by announcing t_0 again (RESEND_FIRST)."""
-        for sub in self._inputs:
+        lockstep = self.rtf == 0.0  # free-running, the watchdog covers for missing inputs
+        for sub in self._inputs if lockstep else ():
             if sub.get_publisher_count() < 1:
                 return f'a publisher on {sub.topic_name}'
         for pub in self._own_publishers():
             readers = max(self.count_subscribers(pub.topic_name), int(pub is self.pub_state))
             if pub.get_subscription_count() < readers:
                 return f'{pub.topic_name} to reach its {readers} readers'
-        for topic in _ANSWER_INPUTS:
+        for topic in _ANSWER_INPUTS if lockstep else ():
             if self.count_subscribers(topic) > 0 and self.count_publishers(topic) == 0:
                 return f'a publisher on {topic}'
         missing = [n for n in self.expect_nodes if n not in self.reports]

@@ -148,16 +148,21 @@ def test_publishes_clock_then_state_at_t0_and_waits_for_the_command(
     assert clock_info['source_timestamp'] <= state_info['source_timestamp']
     q, qd, effort = state_of(peer.states[0])
     assert q.tolist() == Q0 and qd.tolist() == QD0 and effort.tolist() == [0.0, 0.0]
-    for _ in range(30):      # no command: nothing more comes
+    for _ in range(30):      # no command: nothing new comes, t_0 at most announced again
         single_threaded.spin_once(timeout_sec=0.005)
-    assert len(peer.states) == len(peer.clocks) == 1 and plant.k == 0
+    assert plant.k == 0 and len(peer.states) == len(peer.clocks) == plant.resends + 1
+    assert all(m == peer.states[0] for m in peer.states) and all(m == peer.clocks[0] for m in peer.clocks)
+    first = len(peer.states) - 1         # the index of t_k is first + k from here on
     for k in range(3):
-        peer.cmd.publish(command(k * 1_000_000, policy(*state_of(peer.states[k])[:2], k)))
-        assert spin_until(single_threaded, lambda: len(peer.states) == k + 2
-                          and len(peer.clocks) == k + 2)
-        ci, si = peer.node.info[topics.CLOCK][k + 1], peer.node.info[topics.JOINT_STATES][k + 1]
+        peer.cmd.publish(command(k * 1_000_000, policy(*state_of(peer.states[first + k])[:2], k)))
+        assert spin_until(single_threaded, lambda: len(peer.states) == first + k + 2
+                          and len(peer.clocks) == first + k + 2)
+        ci = peer.node.info[topics.CLOCK][first + k + 1]
+        si = peer.node.info[topics.JOINT_STATES][first + k + 1]
         assert ci['source_timestamp'] <= si['source_timestamp']
-        assert ns_of(peer.clocks[k + 1]) == ns_of(peer.states[k + 1]) == (k + 1) * 1_000_000
+        assert ns_of(peer.clocks[first + k + 1]) == ns_of(peer.states[first + k + 1]) == (k + 1) * 1_000_000
+    assert plant.resends == first  # none once answered
+    del peer.states[:first]
     assert_states_match(peer.states, reference(PLANT, 3), 1_000_000)
 
 
@@ -388,7 +393,8 @@ def test_stall_timeout_sets_failure_when_no_command_comes(make_node, probe, spin
     peer = Peer(probe)                                  # never answers
     spin(lambda: plant.failure is not None, what='the stall timeout')
     assert 'stalled' in plant.failure and 'effort_command' in plant.failure
-    assert plant.finished and plant.k == 0 and len(peer.states) == 1
+    assert plant.finished and plant.k == 0 and len(peer.states) == plant.resends + 1
+    assert all(m == peer.states[0] for m in peer.states)  # t_0, announced again until answered
     assert plant.summary()['failure'] == plant.failure
 
 
@@ -401,10 +407,20 @@ def test_stall_timeout_names_the_missing_wrench(make_node, probe, spin):
     assert 'contact wrench' in plant.failure and plant.k == 0
 
 
-def test_start_timeout_names_the_silent_node(make_node, spin):
-    plant = make_node(Plant, start_timeout=0.2, **dict(PLANT, expect_nodes=['nobody']))
+def test_start_timeout_names_the_missing_publisher(make_node, spin):
+    """Nobody publishes /effort_command: after start_timeout the plant fails with one line
+    naming the topic, having published nothing."""
+    plant = make_node(Plant, start_timeout=0.2, **{k: v for k, v in PLANT.items() if k != 'expect_nodes'})
     spin(lambda: plant.failure is not None, what='the start timeout')
-    assert 'nobody' in plant.failure and not plant.started and plant.finished
+    assert plant.failure == 'start-up: still waiting for a publisher on /effort_command after 0.2 s'
+    assert not plant.started and plant.finished
+
+
+def test_start_timeout_names_the_silent_node(make_node, probe, spin):
+    plant = make_node(Plant, start_timeout=0.3, **dict(PLANT, expect_nodes=['nobody']))
+    Peer(probe)
+    spin(lambda: plant.failure is not None, what='the start timeout')
+    assert 'readiness report from nobody' in plant.failure and not plant.started and plant.finished
 
 
 def test_a_step_without_answer_is_announced_again_and_a_late_double_answer_is_ignored(
