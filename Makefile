@@ -15,6 +15,7 @@ demo: $(VENV)/.installed
 	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" bash tools/demo.sh $(OUT)
 
 test: $(VENV)/.installed
+	$(VENV)/bin/ruff check .
 	ROS_PYTHON_CHECK_FIELDS=1 $(PY) -m pytest -q -p no:cacheprovider $(PYTEST_ARGS)
 
 bench: $(VENV)/.installed

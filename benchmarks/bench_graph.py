@@ -243,8 +243,8 @@ def run_floor(n: int, *, processes: bool, driver: str = 'future') -> dict:
     'spin_once': a Python loop around spin_once."""
     import rclpy
 
-    from robot_2r.testing import make_executor
     from robot_2r.domain import DomainLock, ros_environment
+    from robot_2r.testing import make_executor
 
     lock = DomainLock()
     child = None
@@ -473,6 +473,47 @@ def _graph_variant(processes: bool, sink: list[int], workdir: Path) -> tuple[dic
     stamps_file = workdir / 'plant_steps.npy'
     stamps_file.unlink(missing_ok=True)
     return {'executables': {'plant': [sys.executable, __file__, '--_timed-plant', str(stamps_file)]}}, stamps_file
+
+
+def _step_topics(config: dict, record: bool) -> int:
+    """The topics the recorder takes once per step (the latched markers excluded)."""
+    from robot_2r import topics
+    if not record:
+        return 0
+    return len([t for t in config['bag_recorder']['topics'] if t not in topics.LATCHED_TOPICS])
+
+
+def _bag_messages(bag: Path) -> int | None:
+    """Messages in the closed bag, from its metadata.yaml (a cross-check of the step topics)."""
+    import yaml
+    try:
+        info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        return int(info['message_count'])
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+        return None
+
+
+def run_graph_variants(variants, *, duration: float, repeat: int, workdir: Path, stage) -> dict:
+    """Each (key, label, run_graph options) ``repeat`` times, the variants interleaved so that
+    a slow spell of this noisy VM hits them alike; per variant, the run of median real-time
+    factor, with every run's real-time factor and median step under 'repeats'."""
+    runs: dict[str, list[dict]] = {key: [] for key, _, _ in variants}
+    for i in range(max(repeat, 1)):
+        for key, label, options in variants:
+            stage(f'{label} ({i + 1}/{max(repeat, 1)})')
+            folder = workdir / f'{key}-{i}'
+            folder.mkdir()
+            runs[key].append(run_graph(duration, workdir=folder, **options))
+    out = {}
+    for key, results in runs.items():
+        ranked = sorted((r for r in results if not r.get('failure')),
+                        key=lambda r: r.get('real_time_factor') or 0.0) or results
+        chosen = dict(ranked[len(ranked) // 2])
+        chosen['repeats'] = {'real_time_factor': [r.get('real_time_factor') for r in results],
+                             'median_us': [r.get('median_us') for r in results],
+                             'failures': [r.get('failure') for r in results if r.get('failure')]}
+        out[key] = chosen
+    return out
 
 
 def run_graph(duration: float, *, processes: bool, workdir: Path, record: bool = True,

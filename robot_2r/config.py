@@ -141,6 +141,7 @@ def specs_for(node: str) -> tuple[ParamSpec, ...]:
 
 
 def defaults() -> Config:
+    """Every parameter at its schema default: {section: {name: value}}."""
     return {node: {s.name: s.default for s in specs} for node, specs in SCHEMA.items()}
 
 
@@ -160,10 +161,12 @@ def config_dir() -> Path:
 
 
 def scenarios() -> list[str]:
+    """The scenario names in the config folder ('free', 'contact_wall', ...)."""
     return sorted(p.stem for p in config_dir().glob('*.yaml') if p.stem != 'robot_2r')
 
 
 def scenario_path(name_or_file: str) -> Path:
+    """The YAML file of a scenario name, or the file given; Robot2RError naming --scenario if none."""
     path = Path(name_or_file)
     if path.suffix in ('.yaml', '.yml') or os.sep in name_or_file:
         if not path.is_file():
@@ -281,6 +284,7 @@ def _coerce(node: str, spec: ParamSpec, value: Any) -> Any:
 
 
 def merge(base: Config, *layers: Config) -> Config:
+    """A copy of ``base`` with each layer's values on top (later wins), section by section."""
     out = {node: dict(values) for node, values in base.items()}
     for layer in layers:
         for node, values in layer.items():
@@ -385,22 +389,26 @@ def to_params_yaml(config: Config) -> str:
 
 
 def to_json(config: Config) -> str:
+    """The configuration as JSON, keys sorted."""
     return json.dumps(config, sort_keys=True)
 
 
 # Builders from flat node parameters to the model's objects ------------------------------
 
 def arm_parameters(values: dict[str, Any]):
+    """The model's ArmParameters from flat node parameters (m1, m2, l1, l2, g, I1, I2)."""
     from robot_2r.model.arm import ArmParameters
     return ArmParameters(**{s.name: values[s.name] for s in ARM})
 
 
 def ellipse(values: dict[str, Any]):
+    """The target Ellipse of eq. 3.12 from the trajectory generator's parameters."""
     from robot_2r.model.trajectory import Ellipse
     return Ellipse(ax=values['ax'], ay=values['ay'], f=values['f'], bx=values['bx'], by=values['by'])
 
 
 def gains(values: dict[str, Any]):
+    """The controller's ImpedanceGains (K, D, b_hat as 2x2) from its parameters."""
     from robot_2r.model.control import ImpedanceGains
     return ImpedanceGains(K=np.array(values['stiffness'], dtype=float).reshape(2, 2),
                           D=np.array(values['damping'], dtype=float).reshape(2, 2),
@@ -408,6 +416,7 @@ def gains(values: dict[str, Any]):
 
 
 def contact_shape(values: dict[str, Any]):
+    """The contact object (HalfPlane, Box or Disk) from the contact emulator's parameters."""
     from robot_2r.model.contact import shape_from_config
     kind = values['shape']
     if kind == 'half_plane':
@@ -423,6 +432,7 @@ def contact_shape(values: dict[str, Any]):
 
 
 def contact_parameters(values: dict[str, Any]):
+    """The penalty law's ContactParameters from the contact emulator's parameters."""
     from robot_2r.model.contact import ContactParameters
     try:
         return ContactParameters(stiffness=values['stiffness'], damping=values['damping'],

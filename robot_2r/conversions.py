@@ -13,7 +13,7 @@ with the same checks (:func:`robot_2r.wire.check_frame`,
 """
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, TwistStamped, Vector3Stamped, WrenchStamped

@@ -8,7 +8,8 @@ package it is asked for, :func:`typestore` imports ``rosbags.typesys`` when call
 from __future__ import annotations
 
 import importlib
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 __all__ = ['message_class', 'topic_types', 'typestore']
 
@@ -33,7 +34,7 @@ def typestore() -> Any:
 
 
 def topic_types(connections: Iterable[Any]) -> dict[str, str]:
-    """topic -> message type of a bag's connections (objects with ``.topic`` and
+    """Topic -> message type of a bag's connections (objects with ``.topic`` and
     ``.msgtype``, in the bag's connection order). A topic recorded through several
     connections gets the type of its first one, for the analysis and the replay alike."""
     types: dict[str, str] = {}

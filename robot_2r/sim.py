@@ -78,6 +78,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """The command line of robot-2r-sim; a bad argument raises Robot2RError (one line)."""
     paragraphs = __doc__.split('\n\n')
     parser = _Parser(prog='robot-2r-sim', description=paragraphs[0],
                      epilog='\n\n'.join(p for p in paragraphs if p.startswith(('Exit codes', 'Run file'))),

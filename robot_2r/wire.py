@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import operator
 import struct
-from typing import Sequence
+from collections.abc import Sequence
 
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import NS_PER_S

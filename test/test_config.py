@@ -140,7 +140,7 @@ def test_params_file_layout_errors_are_one_line(tmp_path, text, message):
     path = write(tmp_path, text)
     with pytest.raises(Robot2RError) as err:
         cfg.load(params_files=[str(path)])
-    assert str(err.value).startswith(f"--params-file: ")
+    assert str(err.value).startswith("--params-file: ")
     assert message in str(err.value) and '\n' not in str(err.value)
 
 

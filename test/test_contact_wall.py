@@ -131,7 +131,7 @@ def test_pressed_into_the_wall_the_energy_never_grows(tmp_path):
     target = (-0.25, 0.5)
     params = tmp_path / 'pressed.yaml'
     params.write_text(
-        'plant:\n  ros__parameters:\n    initial_position: %s\n' % ik(-0.21, 0.5)
+        f'plant:\n  ros__parameters:\n    initial_position: {ik(-0.21, 0.5)}\n'
         + 'trajectory_generator:\n  ros__parameters:\n    ax: 0.0\n    ay: 0.0\n    f: 0.0\n'
         + f'    bx: {target[0]}\n    by: {target[1]}\n')
     bag = tmp_path / 'pressed'

@@ -27,8 +27,8 @@ import yaml
 from robot_2r import config as cfg
 from robot_2r import sim, topics
 from robot_2r.domain import DomainLock
-from robot_2r.testing import message_fields, read_bag_messages
 from robot_2r.model.simtime import NS_PER_S
+from robot_2r.testing import message_fields, read_bag_messages
 
 SIM = str(Path(sys.executable).parent / 'robot-2r-sim')
 DT_NS = 1_000_000

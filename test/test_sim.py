@@ -3,7 +3,6 @@ message and checked against the pure-model references (issue 3)."""
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -16,9 +15,10 @@ from robot_2r import sim, topics
 from robot_2r.model.arm import forward_dynamics, forward_kinematics
 from robot_2r.model.closed_loop import PlantSettings, simulate
 from robot_2r.model.control import impedance_control
-from robot_2r.model.trajectory import target
-from robot_2r.testing import message_fields as fields, read_bag_messages as read_bag
 from robot_2r.model.simtime import NS_PER_S
+from robot_2r.model.trajectory import target
+from robot_2r.testing import message_fields as fields
+from robot_2r.testing import read_bag_messages as read_bag
 
 DT_NS = 1_000_000
 

@@ -36,10 +36,10 @@ from robot_2r import config as _config
 from robot_2r import topics
 from robot_2r.analysis import cdr
 from robot_2r.errors import Robot2RError
-from robot_2r.msgtypes import topic_types, typestore
 from robot_2r.model.arm import forward_kinematics
 from robot_2r.model.contact import signed_distance
 from robot_2r.model.simtime import NS_PER_S
+from robot_2r.msgtypes import topic_types, typestore
 
 _STEP_TOPICS = topics.STEP_TOPICS_CORE + topics.STEP_TOPICS_DIAGNOSTICS + topics.STEP_TOPICS_CONTACT
 

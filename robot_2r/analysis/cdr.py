@@ -21,8 +21,9 @@ message (``rclpy`` leaves stray bytes: docs/design.md section 8), so neither is 
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 

@@ -25,8 +25,9 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from robot_2r.analysis import metrics
 from robot_2r.analysis.bag import Run, load_run

@@ -58,7 +58,7 @@ CONVERGE_TOL = 0.001   # m, distance to the steady state of time_to_converge_s
 # -- vectorised kinematics (eqs. 3.1-3.3) ------------------------------------------------
 
 def end_effector(q: np.ndarray, l1: float, l2: float) -> np.ndarray:
-    """p = (Cx, Cy) (n, 2) for joint angles q (n, 2), eq. 3.1."""
+    """P = (Cx, Cy) (n, 2) for joint angles q (n, 2), eq. 3.1."""
     q1, q12 = q[:, 0], q[:, 0] + q[:, 1]
     return np.stack((l1 * np.cos(q1) + l2 * np.cos(q12),
                      l1 * np.sin(q1) + l2 * np.sin(q12)), axis=1)
@@ -77,7 +77,7 @@ def jacobians(q: np.ndarray, l1: float, l2: float) -> np.ndarray:
 
 
 def end_effector_velocity(q: np.ndarray, qd: np.ndarray, l1: float, l2: float) -> np.ndarray:
-    """v = J(q) qd (n, 2), eq. 3.2."""
+    """V = J(q) qd (n, 2), eq. 3.2."""
     return np.einsum('nij,nj->ni', jacobians(q, l1, l2), qd)
 
 
@@ -180,7 +180,7 @@ def _nanmax_abs(x: np.ndarray) -> float | None:
 # -- the report -------------------------------------------------------------------------
 
 def power_balance(run: Run) -> dict[str, float | None] | None:
-    """eq. 3.10: tau_i . qd against F . v, v = J(q) qd (see the module docstring)."""
+    """Eq. 3.10: tau_i . qd against F . v, v = J(q) qd (see the module docstring)."""
     if run.tau_i is None or run.force is None:
         return None
     arm = run.arm

@@ -16,8 +16,7 @@ def rms_tracking_error(bag: Path) -> float | None:
     from rosbags.highlevel import AnyReader
 
     from robot_2r import config as cfg
-    from robot_2r import wire
-    from robot_2r import topics
+    from robot_2r import topics, wire
     from robot_2r.analysis.bag import config_from_custom, custom_data
     from robot_2r.model.arm import forward_kinematics
     path = Path(bag)

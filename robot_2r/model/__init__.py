@@ -1,9 +1,20 @@
 """Pure numpy core of robot_2r: no ROS import here (docs/model.md)."""
-from robot_2r.model.arm import (ArmParameters, coriolis_matrix, coriolis_vector,
-                                external_torque, forward_dynamics, forward_kinematics,
-                                gravity_vector, inverse_dynamics, jacobian, kinetic_energy,
-                                link_mass_positions, mass_matrix, potential_energy,
-                                total_energy)
+from robot_2r.model.arm import (
+                                ArmParameters,
+                                coriolis_matrix,
+                                coriolis_vector,
+                                external_torque,
+                                forward_dynamics,
+                                forward_kinematics,
+                                gravity_vector,
+                                inverse_dynamics,
+                                jacobian,
+                                kinetic_energy,
+                                link_mass_positions,
+                                mass_matrix,
+                                potential_energy,
+                                total_energy,
+)
 from robot_2r.model.control import ControlTerms, ImpedanceGains, impedance_control
 from robot_2r.model.integrate import rk4_step
 from robot_2r.model.trajectory import Ellipse, target

@@ -8,13 +8,19 @@ it is the speed ceiling of a Python implementation.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
-from robot_2r.model.arm import ArmParameters, end_effector_mobility, external_torque, forward_kinematics, gravity_vector, jacobian
+from robot_2r.model.arm import (
+    ArmParameters,
+    end_effector_mobility,
+    external_torque,
+    forward_kinematics,
+    gravity_vector,
+    jacobian,
+)
 from robot_2r.model.control import ImpedanceGains, impedance_control
 from robot_2r.model.integrate import rk4_step
 from robot_2r.model.simtime import seconds_from_ns
@@ -38,10 +44,12 @@ class PlantSettings:
 
     @property
     def dt(self) -> float:
+        """The step in seconds."""
         return self.dt_ns * 1e-9
 
     @property
     def has_friction(self) -> bool:
+        """Whether any element of b is non-zero."""
         return self._has_friction
 
     def __post_init__(self) -> None:

@@ -54,7 +54,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robot_2r.errors import Robot2RError
-from robot_2r.model.arm import finite_float_fields, finite_number as _number
+from robot_2r.model.arm import finite_float_fields
+from robot_2r.model.arm import finite_number as _number
 
 Vector = NDArray[np.float64]
 

@@ -53,7 +53,8 @@ class ImpedanceGains:
                                             (float(m[1, 0]), float(m[1, 1]))))
 
     @classmethod
-    def isotropic(cls, k: float = 600.0, d: float = 100.0, b_hat: float = 0.0) -> 'ImpedanceGains':
+    def isotropic(cls, k: float = 600.0, d: float = 100.0, b_hat: float = 0.0) -> ImpedanceGains:
+        """Gains K = k I (N/m), D = d I (N s/m), b_hat = b_hat I (N m s/rad)."""
         eye = np.eye(2)
         return cls(K=k * eye, D=d * eye, b_hat=b_hat * eye)
 

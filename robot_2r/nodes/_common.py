@@ -13,7 +13,8 @@ import contextlib
 import gc
 import json
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
@@ -24,7 +25,6 @@ from std_msgs.msg import String
 
 from robot_2r import config as cfg
 from robot_2r.errors import Robot2RError
-
 from robot_2r.topics import DATA_QOS, LATCHED_QOS, READY_QOS, READY_TOPIC  # noqa: F401 - re-exported for the nodes
 
 _ROS_TYPES = {

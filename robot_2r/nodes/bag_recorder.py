@@ -13,7 +13,8 @@ import struct
 import time
 from pathlib import Path
 
-from rclpy.clock import Clock as RosClock, ClockType
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from robot_2r import topics

@@ -9,13 +9,11 @@ import math
 from functools import partial
 
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from robot_2r import config as cfg
-from robot_2r import wire
-from robot_2r import topics
+from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian
 from robot_2r.model.contact import Box, Disk, HalfPlane, contact_force

@@ -5,12 +5,10 @@ terms on /impedance_controller/torque_terms."""
 from __future__ import annotations
 
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from robot_2r import config as cfg
-from robot_2r import wire
-from robot_2r import topics
+from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.control import impedance_control
 from robot_2r.nodes._common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters

@@ -16,16 +16,15 @@ import os
 import time
 
 import numpy as np
-from rclpy.clock import Clock as RosClock, ClockType
-from rclpy.node import Node
 from geometry_msgs.msg import WrenchStamped
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from robot_2r import config as cfg
-from robot_2r import wire
-from robot_2r import topics
+from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.closed_loop import PlantSettings, plant_step, safe_torque
 from robot_2r.model.simtime import step_ns

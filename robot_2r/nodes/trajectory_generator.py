@@ -5,12 +5,10 @@ from __future__ import annotations
 from functools import partial
 
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from robot_2r import config as cfg
-from robot_2r import wire
-from robot_2r import topics
+from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns
 from robot_2r.model.trajectory import target

@@ -7,9 +7,10 @@ count is the sum over its connections.
 """
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any
 
 from robot_2r.analysis.bag import bag_folder, config_from_custom, custom_data, first_error_line
 from robot_2r.errors import Robot2RError

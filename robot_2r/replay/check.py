@@ -21,9 +21,10 @@ import json
 import math
 import struct
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -327,7 +328,7 @@ def _feed(executor, checker: _Checker, steps: _Steps, outputs, step_timeout: flo
         if not all(t in msgs for t in _INPUTS):
             continue   # the controller cannot answer; neither could it when recording
         expect = [t for t in outputs if ns in steps.recorded[t]] or outputs
-        if spin_for(executor, lambda: all(ns in answers[t] for t in expect), step_timeout):
+        if spin_for(executor, lambda ns=ns, expect=expect: all(ns in answers[t] for t in expect), step_timeout):
             misses_in_a_row = 0
         else:
             misses_in_a_row += 1

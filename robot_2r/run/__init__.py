@@ -10,8 +10,8 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
 
 from robot_2r import config as cfg
 from robot_2r import topics

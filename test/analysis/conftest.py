@@ -27,7 +27,7 @@ def sim_bags(tmp_path_factory) -> dict[str, Path]:
 
 
 @pytest.fixture(scope='session')
-def sim_recordings() -> dict[str, 'synthetic.Recording']:
+def sim_recordings() -> dict[str, synthetic.Recording]:
     """Short closed-loop recordings (0.6 s) to compare a loaded bag with, value by value."""
     return {name: synthetic.simulate(synthetic.resolved_config(name), 0.6)
             for name in ('free', 'contact_wall')}

@@ -18,9 +18,10 @@ trailing junk bytes, as ``rclpy`` subscriptions may deliver.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -29,9 +30,8 @@ from robot_2r import config as cfg
 from robot_2r import topics
 from robot_2r.model import external_torque, impedance_control, rk4_step, target
 from robot_2r.model.contact import contact_force
-from robot_2r.msgtypes import typestore
 from robot_2r.model.simtime import NS_PER_S
-
+from robot_2r.msgtypes import typestore
 
 
 @dataclass

@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 import pytest
+import synthetic
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-import synthetic
 from robot_2r import topics
 from robot_2r.analysis import cdr
 from robot_2r.analysis.bag import load_run

@@ -7,9 +7,9 @@ import sys
 
 import numpy as np
 import pytest
-
 import synthetic
 from pngcheck import assert_report_pictures
+
 from robot_2r.analysis.cli import main
 
 

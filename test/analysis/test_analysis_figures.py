@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from pngcheck import assert_gif, assert_png
+
 from robot_2r.analysis import figures
 from robot_2r.analysis.bag import load_run
 from robot_2r.errors import Robot2RError

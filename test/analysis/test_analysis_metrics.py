@@ -5,8 +5,8 @@ import math
 
 import numpy as np
 import pytest
-
 import synthetic
+
 from robot_2r.analysis import metrics
 from robot_2r.analysis.bag import load_run
 from robot_2r.model import ArmParameters, forward_kinematics, jacobian

@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 
 import pytest
-
 from pngcheck import assert_report_pictures
+
 from robot_2r.analysis import metrics
 from robot_2r.analysis.bag import load_run
 from robot_2r.analysis.cli import main as analyze

@@ -16,10 +16,22 @@ import numpy as np
 import pytest
 
 from robot_2r.errors import Robot2RError
-from robot_2r.model import (ArmParameters, coriolis_matrix, coriolis_vector, external_torque,
-                            forward_dynamics, forward_kinematics, gravity_vector,
-                            inverse_dynamics, jacobian, kinetic_energy, link_mass_positions,
-                            mass_matrix, potential_energy, total_energy)
+from robot_2r.model import (
+    ArmParameters,
+    coriolis_matrix,
+    coriolis_vector,
+    external_torque,
+    forward_dynamics,
+    forward_kinematics,
+    gravity_vector,
+    inverse_dynamics,
+    jacobian,
+    kinetic_energy,
+    link_mass_positions,
+    mass_matrix,
+    potential_energy,
+    total_energy,
+)
 
 TABLE_31 = ArmParameters(m1=2.0, m2=2.0, l1=0.4, l2=0.4, g=9.80665)
 G = 9.80665

@@ -10,9 +10,17 @@ import numpy as np
 import pytest
 
 from robot_2r.errors import Robot2RError
-from robot_2r.model.contact import (Box, ContactParameters, ContactResult, Disk, HalfPlane,
-                                    contact_force, contact_potential_energy, shape_from_config,
-                                    signed_distance)
+from robot_2r.model.contact import (
+    Box,
+    ContactParameters,
+    ContactResult,
+    Disk,
+    HalfPlane,
+    contact_force,
+    contact_potential_energy,
+    shape_from_config,
+    signed_distance,
+)
 
 WALL = HalfPlane(point=(-0.2, 0.0), normal=(1.0, 0.0))   # the default scenario's wall
 BOX = Box(center=(0.1, 0.6), half_extents=(0.2, 0.05))

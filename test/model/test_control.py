@@ -4,10 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from robot_2r.model import (ArmParameters, Ellipse, ImpedanceGains, forward_dynamics,
-                            forward_kinematics, gravity_vector, impedance_control, jacobian,
-                            rk4_step, target)
-from robot_2r.model.integrate import rk4_step
+from robot_2r.model import (
+    ArmParameters,
+    Ellipse,
+    ImpedanceGains,
+    forward_dynamics,
+    forward_kinematics,
+    gravity_vector,
+    impedance_control,
+    jacobian,
+    rk4_step,
+    target,
+)
 
 TABLE_31 = ArmParameters()
 

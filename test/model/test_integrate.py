@@ -8,8 +8,7 @@ import functools
 import numpy as np
 import pytest
 
-from robot_2r.model import (ArmParameters, forward_dynamics, gravity_vector, rk4_step,
-                            total_energy)
+from robot_2r.model import ArmParameters, forward_dynamics, gravity_vector, rk4_step, total_energy
 
 TABLE_31 = ArmParameters()
 # Uniform rods of Table 3.1's masses and lengths: I = m l^2 / 12 about each link's centre.
@@ -58,7 +57,7 @@ def energy_scale(q0, params):
     return total_energy(q0, ZERO, params) - p_min
 
 
-@functools.lru_cache(maxsize=None)   # two tests share one 10 s run
+@functools.cache   # two tests share one 10 s run
 def max_energy_drift(q0, dt, seconds, params, substeps=1):
     q0 = np.asarray(q0, dtype=float)
     e0 = total_energy(q0, ZERO, params)

@@ -10,10 +10,10 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 
 from robot_2r import config as cfg  # noqa: E402
 from robot_2r import topics  # noqa: E402
-from robot_2r.run.plan import plan  # noqa: E402
+from robot_2r.model.simtime import NS_PER_S  # noqa: E402
 from robot_2r.nodes import NODE_CLASSES  # noqa: E402
 from robot_2r.nodes.trajectory_generator import TrajectoryGenerator  # noqa: E402
-from robot_2r.model.simtime import NS_PER_S  # noqa: E402
+from robot_2r.run.plan import plan  # noqa: E402
 
 STEPS = 25
 DT_NS = 1_000_000

@@ -17,9 +17,9 @@ from robot_2r import config as cfg  # noqa: E402
 from robot_2r import topics  # noqa: E402
 from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian  # noqa: E402
 from robot_2r.model.contact import contact_force, signed_distance  # noqa: E402
-from robot_2r.topics import LATCHED_QOS  # noqa: E402
-from robot_2r.nodes.contact_emulator import ContactEmulator  # noqa: E402
 from robot_2r.model.simtime import NS_PER_S  # noqa: E402
+from robot_2r.nodes.contact_emulator import ContactEmulator  # noqa: E402
+from robot_2r.topics import LATCHED_QOS  # noqa: E402
 
 MS = 1_000_000
 CONTACT = dict(stiffness=5e3, damping=20.0, friction=0.4, slip_velocity=2e-3, damping_depth=2e-3,

@@ -18,8 +18,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 
 from robot_2r import conversions as conv  # noqa: E402
 from robot_2r.errors import Robot2RError  # noqa: E402
-from robot_2r.topics import TERM_NAMES  # noqa: E402
 from robot_2r.model.simtime import NS_PER_S  # noqa: E402
+from robot_2r.topics import TERM_NAMES  # noqa: E402
 
 STAMPS = [0, 1, 999_999_999, NS_PER_S, 1_000_000_001, 12_345_678_901_234]
 # Inputs of every numeric kind a node might hand over.

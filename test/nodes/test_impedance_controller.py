@@ -15,8 +15,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from robot_2r import config as cfg  # noqa: E402
 from robot_2r import topics  # noqa: E402
 from robot_2r.model.control import impedance_control  # noqa: E402
-from robot_2r.nodes.impedance_controller import ImpedanceController  # noqa: E402
 from robot_2r.model.simtime import NS_PER_S  # noqa: E402
+from robot_2r.nodes.impedance_controller import ImpedanceController  # noqa: E402
 
 MS = 1_000_000
 # Not the defaults, so that the test sees the parameters reach the control law.

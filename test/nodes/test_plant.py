@@ -22,8 +22,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from robot_2r import topics  # noqa: E402
 from robot_2r.model.arm import ArmParameters, external_torque, gravity_vector, jacobian  # noqa: E402
 from robot_2r.model.closed_loop import PlantSettings, plant_step  # noqa: E402
-from robot_2r.nodes.plant import Plant  # noqa: E402
 from robot_2r.model.simtime import NS_PER_S  # noqa: E402
+from robot_2r.nodes.plant import Plant  # noqa: E402
 
 ARM = dict(m1=1.5, m2=1.2, l1=0.45, l2=0.35, g=9.7, I1=0.003, I2=0.002)
 Q0, QD0 = [0.3, -0.5], [0.4, 0.2]

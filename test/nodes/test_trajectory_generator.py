@@ -12,11 +12,13 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
 from robot_2r import topics  # noqa: E402
-from robot_2r.model.simtime import seconds_from_ns  # noqa: E402
+from robot_2r.model.simtime import (
+    NS_PER_S,  # noqa: E402
+    seconds_from_ns,  # noqa: E402
+)
 from robot_2r.model.trajectory import Ellipse, target  # noqa: E402
-from robot_2r.topics import READY_QOS, READY_TOPIC  # noqa: E402
 from robot_2r.nodes.trajectory_generator import TrajectoryGenerator  # noqa: E402
-from robot_2r.model.simtime import NS_PER_S  # noqa: E402
+from robot_2r.topics import READY_QOS, READY_TOPIC  # noqa: E402
 
 ELLIPSE = dict(ax=0.25, ay=0.08, f=2.5, bx=0.05, by=0.45)
 

@@ -17,7 +17,6 @@ from robot_2r.nodes.bag_recorder import stamp_from_cdr  # noqa: E402
 from robot_2r.replay import spin_for  # noqa: E402
 from robot_2r.testing import isolated_context, make_executor, message_fields, read_bag_messages  # noqa: E402
 
-
 # -- replay ------------------------------------------------------------------------------------
 
 def test_replay_delivers_every_message_with_identical_fields_in_order(short_wall_bag):
