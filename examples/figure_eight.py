@@ -7,7 +7,7 @@ Answers each /clock t_k with the target at t = sec + nanosec * 1e-9, stamped t_k
 
 Topics: subscribes /clock (rosgraph_msgs/Clock); publishes /target_pose
 (geometry_msgs/PoseStamped, z 0, identity orientation) and /target_twist
-(geometry_msgs/TwistStamped, linear x, y; angular zero). QoS: reliable, depth 10.
+(geometry_msgs/TwistStamped, linear x, y; angular zero). QoS: reliable, keep-all (see README.md).
 Parameters: bx, by (m, 0.0, 0.5), ax, ay (m, 0.15, 0.08), w (rad/s, pi / 2). The defaults
 stay within 0.42..0.6 m of the base, well inside the arm's reach (0..0.8 m).
 
@@ -21,7 +21,11 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
+
+# Every message must reach every reader, the recorder included, however far behind it runs.
+QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class FigureEight(Node):
@@ -30,9 +34,9 @@ class FigureEight(Node):
         super().__init__('figure_eight', context=context, parameter_overrides=parameter_overrides)
         for name, default in (('bx', 0.0), ('by', 0.5), ('ax', 0.15), ('ay', 0.08), ('w', math.pi / 2)):
             setattr(self, name, float(self.declare_parameter(name, default).value))
-        self.pub_pose = self.create_publisher(PoseStamped, '/target_pose', 10)
-        self.pub_twist = self.create_publisher(TwistStamped, '/target_twist', 10)
-        self.create_subscription(Clock, '/clock', self.on_clock, 10)
+        self.pub_pose = self.create_publisher(PoseStamped, '/target_pose', QOS)
+        self.pub_twist = self.create_publisher(TwistStamped, '/target_twist', QOS)
+        self.create_subscription(Clock, '/clock', self.on_clock, QOS)
 
     def on_clock(self, msg):
         stamp = msg.clock

@@ -9,7 +9,7 @@ N(q) is the gravity torque of the arm with point masses m1, m2 at mid-link:
 It ignores /target_pose: the arm is driven to the fixed joint position q_ref.
 
 Topics: subscribes /joint_states (sensor_msgs/JointState), publishes /effort_command
-(sensor_msgs/JointState, names joint1, joint2, effort in N m). QoS: reliable, depth 10.
+(sensor_msgs/JointState, names joint1, joint2, effort in N m). QoS: reliable, keep-all (see README.md).
 Parameters: q_ref (rad, [0.5, 1.0]), kp (N m/rad, 100.0), kd (N m s/rad, 10.0), and the
 arm's m1, m2 (kg, 2.0), l1, l2 (m, 0.4), g (m/s^2, 9.80665).
 
@@ -22,7 +22,11 @@ import math
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+
+# Every message must reach every reader, the recorder included, however far behind it runs.
+QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class PdController(Node):
@@ -35,8 +39,8 @@ class PdController(Node):
         self.q_ref = [float(v) for v in p['q_ref']]
         self.kp, self.kd = float(p['kp']), float(p['kd'])
         self.m1, self.m2, self.l1, self.l2, self.g = (float(p[n]) for n in ('m1', 'm2', 'l1', 'l2', 'g'))
-        self.pub = self.create_publisher(JointState, '/effort_command', 10)
-        self.create_subscription(JointState, '/joint_states', self.on_state, 10)
+        self.pub = self.create_publisher(JointState, '/effort_command', QOS)
+        self.create_subscription(JointState, '/joint_states', self.on_state, QOS)
 
     def gravity(self, q1, q2):
         n2 = 0.5 * self.m2 * self.g * self.l2 * math.cos(q1 + q2)

@@ -6,7 +6,7 @@ force of the floor on the arm's tip C = (l1 cos q1 + l2 cos(q1 + q2), l1 sin q1 
     F = (0, k (y0 - Cy))  when Cy < y0,   else exactly zero.
 
 Topics: subscribes /joint_states (sensor_msgs/JointState); publishes /contact/wrench
-(geometry_msgs/WrenchStamped, force x, y in N, torque zero). QoS: reliable, depth 10.
+(geometry_msgs/WrenchStamped, force x, y in N, torque zero). QoS: reliable, keep-all (see README.md).
 Parameters: y0 (m, 0.45), k (N/m, 2000.0), l1, l2 (m, 0.4).
 
 Run it against the suite (contact on), in another shell on the same ROS_DOMAIN_ID:
@@ -19,7 +19,11 @@ import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+
+# Every message must reach every reader, the recorder included, however far behind it runs.
+QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class SpringFloor(Node):
@@ -28,8 +32,8 @@ class SpringFloor(Node):
         super().__init__('spring_floor', context=context, parameter_overrides=parameter_overrides)
         for name, default in (('y0', 0.45), ('k', 2000.0), ('l1', 0.4), ('l2', 0.4)):
             setattr(self, name, float(self.declare_parameter(name, default).value))
-        self.pub = self.create_publisher(WrenchStamped, '/contact/wrench', 10)
-        self.create_subscription(JointState, '/joint_states', self.on_state, 10)
+        self.pub = self.create_publisher(WrenchStamped, '/contact/wrench', QOS)
+        self.create_subscription(JointState, '/joint_states', self.on_state, QOS)
 
     def on_state(self, state):
         q1, q2 = state.position[0], state.position[1]

@@ -380,6 +380,8 @@ def test_an_example_takes_its_role_in_lockstep(name, mode, tmp_path):
         assert result.ok and result.steps == STEPS, result.failure
         bags.append(bag)
     first, second = _payloads(bags[0]), _payloads(bags[1])
+    contract = ['/clock', '/joint_states', '/target_pose', '/target_twist', '/effort_command']
+    contract += ['/contact/wrench'] if name == 'spring_floor' else []
+    assert {t: len(first.get(t, ())) for t in contract} == {t: STEPS for t in contract}
     assert first == second
-    assert len(first['/effort_command']) >= STEPS
     assert _path_error(bags[0], CASES[name][5](), STEPS) < 1e-9
