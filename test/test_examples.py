@@ -103,8 +103,8 @@ def eight_reference(steps=STEPS):
 
 
 def floor_start():
-    """Joint angles (elbow up... the suite's convention, q2 > 0) putting C at the ellipse's
-    start (0.3, 0.5), above the floor, so the run does not begin inside it."""
+    """Joint angles (q2 > 0) putting C at the ellipse's start (0.3, 0.5), above the
+    floor, so that the run does not begin inside it."""
     x, y = 0.3, 0.5
     c2 = (x * x + y * y - ARM.l1 ** 2 - ARM.l2 ** 2) / (2 * ARM.l1 * ARM.l2)
     q2 = math.acos(c2)
@@ -252,14 +252,16 @@ def test_the_monolithic_loop_matches_a_suite_run(tmp_path):
     result = robot_2r.simulate('free', duration=0.2, bag=tmp_path / 'suite')
     assert result.ok, result.failure
     ellipse = Ellipse()
-    reference = monolithic(lambda t, q, qd: impedance_control(q, qd, *target(t, ellipse), ARM, GAINS).tau, 200)
+    reference = monolithic(
+        lambda t, q, qd: impedance_control(q, qd, *target(t, ellipse), ARM, GAINS).tau, 200)
     assert _path_error(result.bag, reference, 200) < 1e-9
 
 
 @pytest.mark.parametrize('name', ['pd_controller', 'figure_eight', 'spring_floor'])
 def test_an_example_process_exits_cleanly_on_ctrl_c(name):
     lock = DomainLock(use_env=False)
-    proc = subprocess.Popen([sys.executable, str(EXAMPLES / f'{name}.py')], env=ros_environment(lock.domain_id),
+    proc = subprocess.Popen([sys.executable, str(EXAMPLES / f'{name}.py')],
+                            env=ros_environment(lock.domain_id),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
         topic = {'pd_controller': '/effort_command', 'figure_eight': '/target_pose',
@@ -271,7 +273,7 @@ def test_an_example_process_exits_cleanly_on_ctrl_c(name):
             deadline = time.monotonic() + 20.0
             while node.count_publishers(topic) == 0 and time.monotonic() < deadline:
                 time.sleep(0.05)
-            assert node.count_publishers(topic) == 1, proc.communicate(timeout=1)[0] if proc.poll() else ''
+            assert node.count_publishers(topic) == 1, f'{name} never published {topic}'
             node.destroy_node()
         finally:
             rclpy.try_shutdown(context=context)
