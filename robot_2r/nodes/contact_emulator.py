@@ -14,12 +14,12 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from robot_2r import config as cfg
-from robot_2r import conversions as conv
+from robot_2r import wire
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian
 from robot_2r.model.contact import Box, Disk, HalfPlane, contact_force
-from robot_2r.nodes._common import LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.nodes._common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
@@ -74,13 +74,14 @@ class ContactEmulator(SuiteNode):
                           if p['publish_diagnostics'] else None)
         self.pub_markers = self.create_publisher(MarkerArray, topics.CONTACT_MARKERS, LATCHED_QOS)
         self.pub_markers.publish(MarkerArray(markers=[object_marker(self.shape)]))
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
+        source = self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
+        EndWithUpstream(self, source, lambda: self.answer.ns >= 0)
         self.ready = ReadyReporter(self, [pub for pub in (self.pub_wrench, self.pub_state) if pub],
                                    [topics.JOINT_STATES])
 
     def on_state(self, data: bytes) -> None:
         try:
-            ns, q, qd = conv.read_joint_state_raw(data)
+            ns, q, qd = wire.read_joint_state_raw(data)
         except Robot2RError as err:
             self.rejections.reject(topics.JOINT_STATES, str(err))
             return
@@ -93,9 +94,9 @@ class ContactEmulator(SuiteNode):
                                self.contact_params, mobility=end_effector_mobility(q, self.arm),
                                dt=self.dt)
         self.contact_steps += result.in_contact
-        answer = [(self.pub_wrench, conv.encode_wrench(ns, result.force))]
+        answer = [(self.pub_wrench, wire.encode_wrench(ns, result.force))]
         if self.pub_state is not None:
-            answer.append((self.pub_state, conv.encode_contact_state(
+            answer.append((self.pub_state, wire.encode_contact_state(
                 ns, result.penetration, result.distance, result.in_contact)))
         self.answer.send(*answer)
 

@@ -9,11 +9,11 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from robot_2r import config as cfg
-from robot_2r import conversions as conv
+from robot_2r import wire
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.control import impedance_control
-from robot_2r.nodes._common import LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.nodes._common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.topics import DATA_QOS
 
@@ -44,7 +44,8 @@ class ImpedanceController(SuiteNode):
             self.pub_terms = self.create_publisher(JointState, topics.CONTROLLER_TERMS, DATA_QOS)
             pubs += [self.pub_force, self.pub_terms]
         # Hot-path topics travel as raw CDR (see conversions): decoded and checked here.
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
+        source = self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
+        EndWithUpstream(self, source, lambda: self.answered_ns >= 0)
         self.create_subscription(PoseStamped, topics.TARGET_POSE, self.on_pose, DATA_QOS, raw=True)
         self.create_subscription(TwistStamped, topics.TARGET_TWIST, self.on_twist, DATA_QOS, raw=True)
         self.ready = ReadyReporter(self, pubs, [topics.JOINT_STATES, topics.TARGET_POSE,
@@ -67,20 +68,20 @@ class ImpedanceController(SuiteNode):
         return (ns, *values)
 
     def on_state(self, data: bytes) -> None:
-        state = self._read(topics.JOINT_STATES, conv.read_joint_state_raw, data)
+        state = self._read(topics.JOINT_STATES, wire.read_joint_state_raw, data)
         if state is not None:
             self.state = state
             self.step_clock.set(state[0])
             self.try_answer()
 
     def on_pose(self, data: bytes) -> None:
-        pose = self._read(topics.TARGET_POSE, conv.read_point_raw, data)
+        pose = self._read(topics.TARGET_POSE, wire.read_point_raw, data)
         if pose is not None:
             self.pose = pose
             self.try_answer()
 
     def on_twist(self, data: bytes) -> None:
-        twist = self._read(topics.TARGET_TWIST, conv.read_velocity_raw, data)
+        twist = self._read(topics.TARGET_TWIST, wire.read_velocity_raw, data)
         if twist is not None:
             self.twist = twist
             self.try_answer()
@@ -98,10 +99,10 @@ class ImpedanceController(SuiteNode):
         self.answered_ns = ns
         self.state = self.pose = self.twist = None
         self.commands += 1
-        answer = [(self.pub_cmd, conv.EFFORT.encode_effort(ns, terms.tau))]
+        answer = [(self.pub_cmd, wire.EFFORT.encode_effort(ns, terms.tau))]
         if self.pub_force is not None:
-            answer.append((self.pub_force, conv.encode_wrench(ns, terms.force)))
-            answer.append((self.pub_terms, conv.TORQUE_TERMS.encode_effort(
+            answer.append((self.pub_force, wire.encode_wrench(ns, terms.force)))
+            answer.append((self.pub_terms, wire.TORQUE_TERMS.encode_effort(
                 ns, (*terms.tau_g, *terms.tau_f, *terms.tau_i))))
         self.answer.send(*answer)
 

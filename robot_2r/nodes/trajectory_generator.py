@@ -9,12 +9,12 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from robot_2r import config as cfg
-from robot_2r import conversions as conv
+from robot_2r import wire
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns
 from robot_2r.model.trajectory import target
-from robot_2r.nodes._common import LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.nodes._common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.topics import DATA_QOS
 
@@ -32,7 +32,8 @@ class TrajectoryGenerator(SuiteNode):
         self.answer = LastAnswer()
         self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_QOS)
-        self.create_subscription(Clock, topics.CLOCK, self.on_clock, DATA_QOS, raw=True)
+        source = self.create_subscription(Clock, topics.CLOCK, self.on_clock, DATA_QOS, raw=True)
+        EndWithUpstream(self, source, lambda: self.answer.ns >= 0)
         self.ready = ReadyReporter(self, [self.pub_pose, self.pub_twist], [topics.CLOCK])
 
     @property
@@ -42,7 +43,7 @@ class TrajectoryGenerator(SuiteNode):
 
     def on_clock(self, data: bytes) -> None:
         try:
-            ns = conv.decode_clock(data)
+            ns = wire.decode_clock(data)
         except Robot2RError as err:
             self.rejections.reject(topics.CLOCK, str(err))
             return
@@ -51,8 +52,8 @@ class TrajectoryGenerator(SuiteNode):
         self.ready.stop()  # from the first step on; a no-op after it
         self.step_clock.set(ns)
         p, v = target(seconds_from_ns(ns), self.ellipse)
-        self.answer.send((self.pub_pose, conv.encode_pose(ns, p)),
-                         (self.pub_twist, conv.encode_twist(ns, v)))
+        self.answer.send((self.pub_pose, wire.encode_pose(ns, p)),
+                         (self.pub_twist, wire.encode_twist(ns, v)))
 
 
 def main(argv=None) -> int:

@@ -23,20 +23,20 @@ from robot_2r import topics  # noqa: E402
 from robot_2r.model.arm import ArmParameters, external_torque, gravity_vector, jacobian  # noqa: E402
 from robot_2r.model.closed_loop import PlantSettings, plant_step  # noqa: E402
 from robot_2r.nodes.plant import Plant  # noqa: E402
+from robot_2r.model.simtime import NS_PER_S  # noqa: E402
 
-NS = 1_000_000_000
 ARM = dict(m1=1.5, m2=1.2, l1=0.45, l2=0.35, g=9.7, I1=0.003, I2=0.002)
 Q0, QD0 = [0.3, -0.5], [0.4, 0.2]
 
 
 def ns_of(msg) -> int:
     stamp = msg.clock if isinstance(msg, Clock) else msg.header.stamp
-    return stamp.sec * NS + stamp.nanosec
+    return stamp.sec * NS_PER_S + stamp.nanosec
 
 
 def command(ns: int, effort, names=('joint1', 'joint2')) -> JointState:
     msg = JointState()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, NS)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, NS_PER_S)
     msg.name = list(names)
     msg.effort = [float(v) for v in effort]
     return msg
@@ -44,7 +44,7 @@ def command(ns: int, effort, names=('joint1', 'joint2')) -> JointState:
 
 def wrench(ns: int, force, frame='base') -> WrenchStamped:
     msg = WrenchStamped()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, NS)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, NS_PER_S)
     msg.header.frame_id = frame
     msg.wrench.force.x, msg.wrench.force.y = float(force[0]), float(force[1])
     return msg
@@ -54,7 +54,7 @@ def settings_for(params) -> PlantSettings:
     """The plant's settings built independently from the parameters given to the node."""
     return PlantSettings(arm=ArmParameters(**{k: params.get(k, v) for k, v in
                                               ArmParameters().__dict__.items()}),
-                         dt_ns=round(params.get('dt', 0.001) * NS),
+                         dt_ns=round(params.get('dt', 0.001) * NS_PER_S),
                          substeps=params.get('substeps', 1),
                          friction=np.array(params.get('friction', [0.0] * 4)).reshape(2, 2),
                          torque_limit=np.array(params.get('torque_limit', [1000.0, 1000.0])))
@@ -148,16 +148,21 @@ def test_publishes_clock_then_state_at_t0_and_waits_for_the_command(
     assert clock_info['source_timestamp'] <= state_info['source_timestamp']
     q, qd, effort = state_of(peer.states[0])
     assert q.tolist() == Q0 and qd.tolist() == QD0 and effort.tolist() == [0.0, 0.0]
-    for _ in range(30):      # no command: nothing more comes
+    for _ in range(30):      # no command: nothing new comes, t_0 at most announced again
         single_threaded.spin_once(timeout_sec=0.005)
-    assert len(peer.states) == len(peer.clocks) == 1 and plant.k == 0
+    assert plant.k == 0 and len(peer.states) == len(peer.clocks) == plant.resends + 1
+    assert all(m == peer.states[0] for m in peer.states) and all(m == peer.clocks[0] for m in peer.clocks)
+    first = len(peer.states) - 1         # the index of t_k is first + k from here on
     for k in range(3):
-        peer.cmd.publish(command(k * 1_000_000, policy(*state_of(peer.states[k])[:2], k)))
-        assert spin_until(single_threaded, lambda: len(peer.states) == k + 2
-                          and len(peer.clocks) == k + 2)
-        ci, si = peer.node.info[topics.CLOCK][k + 1], peer.node.info[topics.JOINT_STATES][k + 1]
+        peer.cmd.publish(command(k * 1_000_000, policy(*state_of(peer.states[first + k])[:2], k)))
+        assert spin_until(single_threaded, lambda: len(peer.states) == first + k + 2
+                          and len(peer.clocks) == first + k + 2)
+        ci = peer.node.info[topics.CLOCK][first + k + 1]
+        si = peer.node.info[topics.JOINT_STATES][first + k + 1]
         assert ci['source_timestamp'] <= si['source_timestamp']
-        assert ns_of(peer.clocks[k + 1]) == ns_of(peer.states[k + 1]) == (k + 1) * 1_000_000
+        assert ns_of(peer.clocks[first + k + 1]) == ns_of(peer.states[first + k + 1]) == (k + 1) * 1_000_000
+    assert plant.resends == first  # none once answered
+    del peer.states[:first]
     assert_states_match(peer.states, reference(PLANT, 3), 1_000_000)
 
 
@@ -388,7 +393,8 @@ def test_stall_timeout_sets_failure_when_no_command_comes(make_node, probe, spin
     peer = Peer(probe)                                  # never answers
     spin(lambda: plant.failure is not None, what='the stall timeout')
     assert 'stalled' in plant.failure and 'effort_command' in plant.failure
-    assert plant.finished and plant.k == 0 and len(peer.states) == 1
+    assert plant.finished and plant.k == 0 and len(peer.states) == plant.resends + 1
+    assert all(m == peer.states[0] for m in peer.states)  # t_0, announced again until answered
     assert plant.summary()['failure'] == plant.failure
 
 
@@ -401,10 +407,20 @@ def test_stall_timeout_names_the_missing_wrench(make_node, probe, spin):
     assert 'contact wrench' in plant.failure and plant.k == 0
 
 
-def test_start_timeout_names_the_silent_node(make_node, spin):
-    plant = make_node(Plant, start_timeout=0.2, **dict(PLANT, expect_nodes=['nobody']))
+def test_start_timeout_names_the_missing_publisher(make_node, spin):
+    """Nobody publishes /effort_command: after start_timeout the plant fails with one line
+    naming the topic, having published nothing."""
+    plant = make_node(Plant, start_timeout=0.2, **{k: v for k, v in PLANT.items() if k != 'expect_nodes'})
     spin(lambda: plant.failure is not None, what='the start timeout')
-    assert 'nobody' in plant.failure and not plant.started and plant.finished
+    assert plant.failure == 'start-up: still waiting for a publisher on /effort_command after 0.2 s'
+    assert not plant.started and plant.finished
+
+
+def test_start_timeout_names_the_silent_node(make_node, probe, spin):
+    plant = make_node(Plant, start_timeout=0.3, **dict(PLANT, expect_nodes=['nobody']))
+    Peer(probe)
+    spin(lambda: plant.failure is not None, what='the start timeout')
+    assert 'readiness report from nobody' in plant.failure and not plant.started and plant.finished
 
 
 def test_a_step_without_answer_is_announced_again_and_a_late_double_answer_is_ignored(
