@@ -47,9 +47,6 @@ PD = {'q_ref': [0.3, 1.2], 'kp': 80.0, 'kd': 8.0}
 EIGHT = {'bx': 0.0, 'by': 0.5, 'ax': 0.12, 'ay': 0.08, 'w': math.pi / 2}
 FLOOR = {'y0': 0.45, 'k': 2000.0}
 
-# XFAIL-UNTIL-OPEN-LOCKSTEP: remove this mark (its uses below) once `without=` works in
-# lockstep (the open-lockstep feature, being built on main).
-NEEDS_OPEN_LOCKSTEP = pytest.mark.xfail(reason='needs open lockstep', strict=False)
 
 
 def load_example(name: str):
@@ -368,7 +365,6 @@ def _run_processes(name, bag, tmp_path):
         lock.release()
 
 
-@NEEDS_OPEN_LOCKSTEP  # XFAIL-UNTIL-OPEN-LOCKSTEP
 @pytest.mark.parametrize('mode', ['in-process', 'processes'])
 @pytest.mark.parametrize('name', list(CASES))
 def test_an_example_takes_its_role_in_lockstep(name, mode, tmp_path):

@@ -208,8 +208,8 @@ BAD = [  # (arguments, with {name} a params file of _files; the one line robot-2
     ('--duration -1', '--duration: must be a positive number of seconds, got -1.0'),
     ('--real-time 0', '--real-time: must be a positive factor, got 0.0'),
     ('--duration abc', "argument --duration: invalid float value: 'abc'"),
-    ('--without impedance_controller', '--without: needs --real-time (in lockstep the plant would wait for '
-                                       'impedance_controller forever)'),
+    ('--without nope', "argument --without: invalid choice: 'nope' (choose from 'trajectory_generator', "
+                       "'impedance_controller', 'contact_emulator')"),
 ]
 BAD_IDS = ['mass', 'length', 'reach', 'K', 'D', 'dt', 'scenario', 'missing-file', 'yaml', 'contact-k',
            'param-name', 'node-section', 'type', 'array-length', 'duration', 'real-time', 'not-a-number', 'without']
