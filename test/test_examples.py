@@ -12,7 +12,6 @@ from __future__ import annotations
 import ast
 import importlib.util
 import math
-import os
 import signal
 import subprocess
 import sys
