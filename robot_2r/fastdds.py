@@ -6,6 +6,11 @@ published (nodes._common.flush_publishers) would wait out its whole 2 s limit at
 stop, and on a loaded machine pass robot_2r.sim.STOP_GRACE. Every 100 ms, the
 acknowledgements come within ~0.1 s (docs/performance.md), at the cost of a heartbeat and
 an ACKNACK per writer and reader pair ten times a second.
+
+Participants announce themselves ten times in their first second and then every 0.5 s
+(the defaults: five times, then every 3 s): two processes that missed each other's first
+announcements on a loaded machine otherwise found each other only seconds later, after a
+short run had ended without them.
 """
 from __future__ import annotations
 
@@ -17,6 +22,19 @@ from pathlib import Path
 FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <dds xmlns="http://www.eprosima.com">
   <profiles>
+    <participant profile_name="robot_2r_participant" is_default_profile="true">
+      <rtps>
+        <builtin>
+          <discovery_config>
+            <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+            <initialAnnouncements>
+              <count>10</count>
+              <period><sec>0</sec><nanosec>100000000</nanosec></period>
+            </initialAnnouncements>
+          </discovery_config>
+        </builtin>
+      </rtps>
+    </participant>
     <data_writer profile_name="robot_2r_writer" is_default_profile="true">
       <times>
         <heartbeat_period><sec>0</sec><nanosec>100000000</nanosec></heartbeat_period>

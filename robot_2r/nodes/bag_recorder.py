@@ -95,6 +95,7 @@ class BagRecorder(SuiteNode):
         self._store = store
         self._last_message = time.monotonic()
         self._clock_sub = None
+        self._saw_plant = False
         connections = {t: self._writer.add_connection(t, topics.TYPES[t], typestore=store)
                        for t in self.topics}
         for topic in self.topics:
@@ -154,13 +155,21 @@ class BagRecorder(SuiteNode):
             return False
 
     def _check_run_over(self) -> None:
-        """Standalone: once the /clock writer it recorded from has gone and nothing came
-        for RUN_OVER_QUIET s, the run is over: finish (the bag is closed on the way out)."""
-        if self.finished or self.last_clock_ns < 0 or self._clock_sub.get_publisher_count() > 0:
+        """Standalone: once the /clock writer it saw has gone and nothing came for
+        RUN_OVER_QUIET s, the run is over: finish (the bag is closed on the way out); a
+        failure if not one /clock reached the recorder."""
+        if self.finished:
             return
-        if time.monotonic() - self._last_message > RUN_OVER_QUIET:
+        if self._clock_sub.get_publisher_count() > 0:
+            self._saw_plant = True
+            return
+        if not self._saw_plant or time.monotonic() - self._last_message <= RUN_OVER_QUIET:
+            return
+        if self.last_clock_ns < 0:
+            self.failure = 'the plant came and went, but none of its /clock reached the recorder'
+        else:
             self.get_logger().info('the plant has gone: the run is over')
-            self.mark_finished()
+        self.mark_finished()
 
     def complete(self) -> bool:
         return all(self.counts[t] >= self.expected for t in self.step_topics)

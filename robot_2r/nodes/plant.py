@@ -37,6 +37,9 @@ PROGRESS_PERIOD = 2.0  # s of wall time between progress files (robot-2r-sim sho
 RESEND_FIRST = 0.05    # s of wall time without a first answer before t_0 is announced again
 RESEND_AFTER = 1.0     # s of wall time without an answer before a later step is announced again
 READY_HOLD = 0.03      # s of wall time the graph must look ready before the first step
+# Started on its own, told of no node to expect, the plant gives discovery longer to show
+# every reader (two announcement periods of the Fast DDS profile, robot_2r/fastdds.py).
+READY_HOLD_ALONE = 1.0
 # Contract inputs of the answering nodes: a reader of one of these with no writer would wait.
 _ANSWER_INPUTS = (topics.TARGET_POSE, topics.TARGET_TWIST)
 
@@ -129,10 +132,12 @@ class Plant(SuiteNode):
         for sub in self._inputs if lockstep else ():
             if sub.get_publisher_count() < 1:
                 return f'a publisher on {sub.topic_name}'
+        reported = self._reported_readers()
         for pub in self._own_publishers():
-            readers = max(self.count_subscribers(pub.topic_name), int(pub is self.pub_state))
+            topic = pub.topic_name
+            readers = max(self.count_subscribers(topic), reported.get(topic, 0), int(pub is self.pub_state))
             if pub.get_subscription_count() < readers:
-                return f'{pub.topic_name} to reach its {readers} readers'
+                return f'{topic} to reach its {readers} readers'
         for topic in _ANSWER_INPUTS if lockstep else ():
             if self.count_subscribers(topic) > 0 and self.count_publishers(topic) == 0:
                 return f'a publisher on {topic}'
@@ -145,10 +150,20 @@ class Plant(SuiteNode):
                 return f'{name}: {waits}'
         return None
 
+    def _reported_readers(self) -> dict[str, int]:
+        """Readers per topic as our own nodes' reports tell (each lists what it reads) and
+        the plant's inputs: a reader this process has not discovered yet still counts."""
+        readers = {sub.topic_name: 1 for sub in self._inputs}
+        for name in self.expect_nodes:
+            for topic in self.reports.get(name, {}).get('subscribes', ()):
+                readers[topic] = readers.get(topic, 0) + 1
+        return readers
+
     def _report_waits(self, report: dict) -> str | None:
         """What one of our nodes' reports shows unmatched against the graph, or None."""
+        reported = self._reported_readers()
         for topic, matched in report.get('matched', {}).items():
-            if matched < self.count_subscribers(topic):
+            if matched < max(self.count_subscribers(topic), reported.get(topic, 0)):
                 return f'{topic} to reach its readers'
         for topic, heard in report.get('heard', {}).items():
             if heard < self.count_publishers(topic):
@@ -181,7 +196,8 @@ class Plant(SuiteNode):
             self._ready_since = now if waiting is None else None
             if waiting is not None:
                 self.get_logger().info(f'waiting for {waiting}')
-        if waiting is None and now - self._ready_since >= READY_HOLD:
+        hold = READY_HOLD if self.expect_nodes else READY_HOLD_ALONE
+        if waiting is None and now - self._ready_since >= hold:
             self.start()
         elif now > self._start_deadline:
             self.fail(f'start-up: still waiting for {waiting or "the ROS graph"} after '

@@ -139,7 +139,19 @@ def _summarise(result: RunResult, config: cfg.Config) -> RunResult:
         result.failure = result.failure or f'bag {result.bag} was not closed'
     if result.failure is None and expected and result.steps != expected:
         result.failure = f'ran {result.steps} steps, expected {expected}'
+    if result.failure is None and expected and result.rms_tracking_error is not None:
+        result.failure = _short_topic(result.bag, config, expected)
     return result
+
+
+def _short_topic(bag: Path, config: cfg.Config, expected: int) -> str | None:
+    """A per-step topic of the run that the bag holds fewer than ``expected`` messages of
+    (a recorder that matched a writer late), as a failure line; None if every one is whole."""
+    counts = _bag_counts(bag)
+    for topic in config['bag_recorder']['topics']:
+        if topic not in topics.LATCHED_TOPICS and counts.get(topic, 0) != expected:
+            return f'the bag holds {counts.get(topic, 0)} of {expected} messages on {topic}'
+    return None
 
 
 def _bag_counts(bag: Path) -> dict[str, int]:
