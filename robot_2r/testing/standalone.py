@@ -20,8 +20,8 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
 __all__ = ['REPO', 'START_ORDER', 'Run', 'TwoHosts', 'bag_differences', 'node_command',
            'run_by_hand', 'run_two_hosts', 'two_hosts_environment', 'two_hosts_skip_reason']
@@ -47,7 +47,7 @@ def _script(name: str) -> str:
 
 def node_command(name: str, scenario: str = 'free', *, duration: float | None = None,
                  bag: Path | str | None = None) -> list[str]:
-    """argv of node ``name`` started by hand: only the shipped parameter file(s), and the
+    """Argv of node ``name`` started by hand: only the shipped parameter file(s), and the
     node-specific overrides ``-p plant:duration:=D`` and ``-p bag_recorder:bag_path:=DIR``."""
     argv = [_script(name), '--ros-args', '--params-file', str(REPO / 'config' / 'robot_2r.yaml')]
     for extra in SCENARIO_FILES[scenario]:
