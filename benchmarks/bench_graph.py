@@ -907,6 +907,17 @@ def report(res: dict) -> None:
         print(f"  load {a['load_s']:.2f} s + metrics {a['metrics_s']:.3f} s = {a['total_s']:.2f} s; "
               f"peak RSS {a['max_rss_mb']:.0f} MB ({a['rss_before_mb']:.0f} MB after imports)")
 
+    hosts = res.get('two_hosts')
+    if hosts:
+        if 'skipped' in hosts:
+            print(f"\ntwo hosts (network namespaces, UDPv4): skipped: {hosts['skipped']}")
+        elif hosts.get('real_time_factor'):
+            print(f"\ntwo hosts (network namespaces, UDPv4), started by hand, free, {hosts['duration']:g} s: "
+                  f"real-time factor {hosts['real_time_factor']:.2f} (first step to last; "
+                  f"{hosts['real_time_factor_process']:.2f} counting the plant's start-up)")
+        else:
+            print(f"\ntwo hosts: run failed: exit codes {hosts.get('returncodes')}")
+
     print('\ntargets (issue 6)')
     for label, (value, ok) in res['targets'].items():
         print(f"  {label:56s} {value:>16s}  {'ok' if ok else ('MISS' if ok is False else 'n/a')}")
@@ -1021,6 +1032,10 @@ def main(argv: list[str] | None = None) -> int:
         res['graph'] = run_graph_variants(variants, duration=args.duration, repeat=args.repeat,
                                           workdir=Path(tmp), stage=stage)
     res['recording_cost'] = recording_cost(res['graph'])
+    if not args.skip_processes:
+        stage('two hosts (network namespaces)')
+        from bench_hosts import run_two_hosts
+        res['two_hosts'] = run_two_hosts(args.duration)
     if not args.skip_analysis:
         stage(f'analysis of a {args.analysis_duration:g} s bag (writing it first, not timed)')
         res['analysis'] = run_analysis(args.analysis_duration, args.keep)

@@ -7,10 +7,9 @@ namespace code is test/test_hosts.py's: robot_2r.testing.standalone).
     sudo .venv/bin/python benchmarks/bench_hosts.py --duration 5 --json out.json
 
 Needs root (network namespaces). The real-time factor is simulated s / wall s from the
-plant process's start to its exit (the plant started on its own writes no timing of its
-steps: its summary file is only written with ``summary_path``, which makes it linger until
-stopped), so it includes the plant's start-up (rclpy import, discovery across the veth,
-the 30 ms ready hold) and its flush on the way out: a lower bound of the stepping rate.
+plant's first step to its last (the plant's ``done:`` log line); ``real_time_factor_process``
+also counts the plant process's start-up (rclpy import, discovery across the veth, the 1 s
+ready hold of a plant started alone) and its flush on the way out.
 """
 from __future__ import annotations
 
@@ -38,16 +37,28 @@ def run_two_hosts(duration: float) -> dict:
                             domain_id=lock.domain_id, hosts=hosts, timeout=60.0 + 20.0 * duration)
         wall = run.wall.get('plant')
         ok = not run.timed_out and all(rc == 0 for rc in run.returncodes.values())
+        stepping = _stepping_wall(tmp / 'cwd' / 'plant.log')
         return {
             'scenario': 'free', 'duration': duration, 'ok': ok,
             'returncodes': run.returncodes, 'timed_out': run.timed_out,
             'plant_wall_s': wall,
-            'real_time_factor': (duration / wall) if ok and wall else None,
-            'real_time_factor_measured': 'plant process start to plant exit (includes start-up '
-                                         'and the flush on exit)',
+            'real_time_factor': (duration / stepping) if ok and stepping else None,
+            'real_time_factor_measured': "the plant's first step to its last (its 'done:' log line)",
+            'stepping_wall_s': stepping,
+            'real_time_factor_process': (duration / wall) if ok and wall else None,
             'wall_s': run.wall,
             'shared_memory_used_by': run.shm_mapped,
         }
+
+
+def _stepping_wall(log: Path) -> float | None:
+    """Wall seconds from the plant's first step to its last, from its 'done:' log line."""
+    import re
+    try:
+        found = re.search(r'done: \d+ steps \([0-9.]+ s simulated\) in ([0-9.]+) s of wall time', log.read_text())
+    except OSError:
+        return None
+    return float(found.group(1)) if found else None
 
 
 def main(argv=None) -> int:

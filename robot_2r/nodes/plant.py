@@ -224,6 +224,9 @@ class Plant(SuiteNode):
         if self.finished:
             return
         self._finished_wall = time.monotonic()
+        summary = self.summary()
+        self.get_logger().info(f'done: {summary["steps"]} steps ({summary["sim_time"]:.3f} s simulated) in '
+                               f'{summary["wall_time"]:.3f} s of wall time from the first step')
         self.mark_finished()
         if self.params['summary_path']:
             tmp = self.params['summary_path'] + '.tmp'
