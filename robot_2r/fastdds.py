@@ -2,7 +2,7 @@
 
 Fast DDS acknowledges reliable samples only when the writer's periodic heartbeat asks,
 every 3 s by default, so a node that waits on its way out until its readers hold all it
-published (nodes._common.flush_publishers) would wait out its whole 2 s limit at every
+published (nodes.common.flush_publishers) would wait out its whole 2 s limit at every
 stop, and on a loaded machine pass robot_2r.sim.STOP_GRACE. Every 100 ms, the
 acknowledgements come within ~0.1 s (docs/performance.md), at the cost of a heartbeat and
 an ACKNACK per writer and reader pair ten times a second.

@@ -119,7 +119,7 @@ def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -
     try:
         return _spin(node, executor, context, stop)
     finally:
-        from robot_2r.nodes._common import flush_publishers
+        from robot_2r.nodes.common import flush_publishers
         flush_publishers(node)
         node.close()
         executor.shutdown(timeout_sec=1.0)
@@ -128,7 +128,7 @@ def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -
 
 
 def _spin(node: SuiteNode, executor, context, stop: dict) -> int:
-    from robot_2r.nodes._common import lean_garbage_collection
+    from robot_2r.nodes.common import lean_garbage_collection
     # Spin in C++ until the node finishes (or every 0.1 s, to see a signal): returning to a
     # Python loop after each callback costs a good part of a lockstep step.
     finished = Future()

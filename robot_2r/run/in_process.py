@@ -99,7 +99,7 @@ def _spin_run(executor, context, plant, recorder, config, *, domain_id, quiet, s
     from rclpy.clock import Clock, ClockType
     from rclpy.task import Future
 
-    from robot_2r.nodes._common import lean_garbage_collection
+    from robot_2r.nodes.common import lean_garbage_collection
     duration = config['plant']['duration']
     wall0 = time.monotonic()
     # The executor spins in C++ until this future completes, rather than returning to a

@@ -76,7 +76,7 @@ def plan(config: cfg.Config, *, bag: str | None, record: bool, scenario: str,
              and (n != 'bag_recorder' or record) and n not in without]
     config = cfg.merge(config)
     # The suite's nodes, and any of the user's own that plant.expect_nodes names (each must
-    # publish a readiness report on /robot_2r/ready, see nodes/_common.py).
+    # publish a readiness report on /robot_2r/ready, see nodes/common.py).
     suite = [n for n in nodes if n != 'plant']
     config['plant']['expect_nodes'] = suite + [n for n in config['plant']['expect_nodes'] if n not in suite]
     if record:

@@ -62,7 +62,7 @@ def _probe_class():
 
         def report_ready(self, subscribes: list[str], name: str | None = None,
                          publishers: list | None = None) -> None:
-            """Publish, every 20 ms, a readiness report in the format of _common.ReadyReporter:
+            """Publish, every 20 ms, a readiness report in the format of common.ReadyReporter:
             the matched reader count of each of this node's publishers."""
             pubs = list(self.publishers_by_topic.values()) if publishers is None else publishers
             ready_pub = self.create_publisher(String, READY_TOPIC, READY_QOS)

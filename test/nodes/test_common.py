@@ -1,4 +1,4 @@
-"""nodes/_common: StepClock, each node's ROS clock following the steps it handles."""
+"""nodes/common: StepClock, each node's ROS clock following the steps it handles."""
 from __future__ import annotations
 
 import pytest
@@ -68,7 +68,7 @@ def test_without_rclpys_time_source_the_clock_falls_back_with_a_warning(make_nod
     """An rclpy without Node._time_source: StepClock says so in a warning and leaves the
     clock to rclpy's own time source (not the fast path), instead of failing or going
     slower in silence."""
-    from robot_2r.nodes._common import StepClock
+    from robot_2r.nodes.common import StepClock
     gen = make_node(TrajectoryGenerator, use_sim_time=True)
     source = gen._time_source
     del gen._time_source

@@ -1,11 +1,9 @@
-"""Plumbing every node of the suite shares: QoS, parameters from the schema, the readiness
-handshake, rejected-message accounting and the ``main()`` runner.
-
-Lockstep needs every data message delivered exactly once, so data topics are reliable,
-keep-all and volatile. Before the plant's first step each node reports, on the latched
-topic ``/robot_2r/ready``, how many subscribers each of its publishers has matched; the
-plant starts only when every expected reader is matched on every topic, so no first message
-can be published into the void.
+"""What the suite's nodes share besides their base class (robot_2r.nodes.base): parameters
+declared from the schema (:func:`declare_parameters`), the readiness report our nodes give
+the plant (:class:`ReadyReporter`), rejected-message accounting (:class:`Rejections`), the
+node's clock set from the steps it handles (:class:`StepClock`), the answer kept for a
+repeated step (:class:`LastAnswer`), the end of a node started on its own
+(:class:`EndWithUpstream`) and the flush of a node's writers on its way out.
 """
 from __future__ import annotations
 
