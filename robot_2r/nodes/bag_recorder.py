@@ -21,8 +21,8 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import NS_PER_S
 from robot_2r.msgtypes import message_class, typestore
-from robot_2r.nodes.common import ReadyReporter, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run, spin_until_quiet
+from robot_2r.nodes.common import ReadyReporter, StepClock, declare_parameters
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
 NODE_NAME = 'bag_recorder'

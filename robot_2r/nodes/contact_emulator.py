@@ -17,8 +17,8 @@ from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian
 from robot_2r.model.contact import Box, Disk, HalfPlane, contact_force
-from robot_2r.nodes.common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
+from robot_2r.nodes.common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
 NODE_NAME = 'contact_emulator'

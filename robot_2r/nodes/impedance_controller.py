@@ -11,8 +11,8 @@ from robot_2r import config as cfg
 from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.control import impedance_control
-from robot_2r.nodes.common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
+from robot_2r.nodes.common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.topics import DATA_QOS
 
 NODE_NAME = 'impedance_controller'

@@ -28,8 +28,8 @@ from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.closed_loop import PlantSettings, plant_step, safe_torque
 from robot_2r.model.simtime import step_ns
-from robot_2r.nodes.common import Rejections, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
+from robot_2r.nodes.common import Rejections, StepClock, declare_parameters
 from robot_2r.topics import DATA_QOS, READY_QOS, READY_TOPIC
 
 NODE_NAME = 'plant'

@@ -12,8 +12,8 @@ from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns
 from robot_2r.model.trajectory import target
-from robot_2r.nodes.common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
+from robot_2r.nodes.common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.topics import DATA_QOS
 
 NODE_NAME = 'trajectory_generator'
