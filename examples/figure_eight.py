@@ -7,7 +7,7 @@ Answers each /clock t_k with the target at t = sec + nanosec * 1e-9, stamped t_k
 
 Topics: subscribes /clock (rosgraph_msgs/Clock); publishes /target_pose
 (geometry_msgs/PoseStamped, z 0, identity orientation) and /target_twist
-(geometry_msgs/TwistStamped, linear x, y; angular zero). QoS: reliable, keep-all (see README.md).
+(geometry_msgs/TwistStamped, linear x, y; angular zero). QoS: rclpy's default (10: reliable, volatile, depth 10).
 Parameters: bx, by (m, 0.0, 0.5), ax, ay (m, 0.15, 0.08), w (rad/s, pi / 2). The defaults
 stay within 0.42..0.6 m of the base, well inside the arm's reach (0..0.8 m).
 
@@ -21,11 +21,11 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-# Every message must reach every reader, the recorder included, however far behind it runs.
-QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+# rclpy's default QoS: reliable, volatile, keep last 10 (the plant keeps the run within a few
+# steps of its recorder, so a depth of 10 loses nothing).
+QOS = 10
 
 
 class FigureEight(Node):

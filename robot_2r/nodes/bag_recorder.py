@@ -16,8 +16,9 @@ from pathlib import Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosgraph_msgs.msg import Clock
 
-from robot_2r import topics
+from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import NS_PER_S
 from robot_2r.msgtypes import message_class, typestore
@@ -27,6 +28,8 @@ from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
 NODE_NAME = 'bag_recorder'
 RUN_OVER_QUIET = 0.3  # s of wall time without a message, after the plant has gone, before stopping
+PROGRESS_EVERY = 4    # steps (/clock messages) between two reports of the recorder's progress
+PROGRESS_STALE = 0.2  # s of wall time after which a silent topic no longer holds the progress back
 _STAMP = struct.Struct('<iI')
 _STAMP_BE = struct.Struct('>iI')
 
@@ -96,6 +99,11 @@ class BagRecorder(SuiteNode):
         self._last_message = time.monotonic()
         self._clock_sub = None
         self._saw_plant = False
+        self._last_ns: dict[str, int] = {}    # per stamped topic, the latest stamp written
+        self._last_wall: dict[str, float] = {}  # and when it came (wall clock)
+        self._clocks = 0
+        self.pub_progress = self.create_publisher(Clock, topics.RECORDED_TOPIC, DATA_QOS)
+        self.create_timer(0.05, self.report_progress, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         connections = {t: self._writer.add_connection(t, topics.TYPES[t], typestore=store)
                        for t in self.topics}
         for topic in self.topics:
@@ -117,6 +125,7 @@ class BagRecorder(SuiteNode):
 
         recent: collections.deque = collections.deque(maxlen=4)
         last = [-1, b'']  # stamp and bytes of the topic's last message written
+        last_ns, last_wall = self._last_ns, self._last_wall
         msgtype = topics.TYPES[topic]
 
         def on_message(data: bytes) -> None:
@@ -141,10 +150,28 @@ class BagRecorder(SuiteNode):
                 ns = stamp_of_marker_array(data)
             if not write(connection, ns, data):
                 return   # not in the bag: not counted
+            if has_stamp:
+                if ns > last_ns.get(topic, -1):
+                    last_ns[topic] = ns
+                last_wall[topic] = self._last_message
+                if is_clock:
+                    self._clocks += 1
+                    if self._clocks % PROGRESS_EVERY == 0:
+                        self.report_progress()
             counts[topic] += 1
             if check and not self.finished and counts[topic] >= self.expected and self.complete():
                 self.mark_finished()
         return on_message
+
+    def report_progress(self) -> None:
+        """Publish how far the bag has got: the latest stamp every topic still flowing has
+        reached (a topic silent for PROGRESS_STALE s, a stray's say, holds nothing back).
+        Sent every PROGRESS_EVERY steps and every 50 ms of wall time; the plant keeps within
+        a window of it."""
+        now = time.monotonic()
+        live = [ns for topic, ns in self._last_ns.items() if now - self._last_wall[topic] <= PROGRESS_STALE]
+        if live:
+            self.pub_progress.publish(wire.encode_clock(min(live)))
 
     def _same_message(self, msgtype: str, a: bytes, b: bytes) -> bool:
         """Whether two serialised messages hold the same field values (CDR padding may

@@ -37,6 +37,7 @@ PROGRESS_PERIOD = 2.0  # s of wall time between progress files (robot-2r-sim sho
 RESEND_FIRST = 0.05    # s of wall time without a first answer before t_0 is announced again
 RESEND_AFTER = 1.0     # s of wall time without an answer before a later step is announced again
 READY_HOLD = 0.03      # s of wall time the graph must look ready before the first step
+RECORDER_WINDOW = 8    # steps the plant may run ahead of the recorder's reported progress
 # Started on its own, told of no node to expect, the plant gives discovery longer to show
 # every reader (two announcement periods of the Fast DDS profile, robot_2r/fastdds.py).
 READY_HOLD_ALONE = 1.0
@@ -104,6 +105,11 @@ class Plant(SuiteNode):
             self._inputs.append(self.create_subscription(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench,
                                                          DATA_QOS, raw=True))
         self.create_subscription(String, READY_TOPIC, self.on_ready, READY_QOS)
+        # The recorder's progress: from its first report on, a lockstep step waits while the
+        # recorder is more than RECORDER_WINDOW steps behind (none without a recorder).
+        self._recorded_ns = -1
+        self._held = False
+        self.create_subscription(Clock, topics.RECORDED_TOPIC, self.on_recorded, DATA_QOS, raw=True)
         self._start_deadline = time.monotonic() + p['start_timeout']
         self._poll = self.create_timer(0.01, self.poll, clock=self._steady)
 
@@ -179,12 +185,12 @@ class Plant(SuiteNode):
             self.try_start(now)
             return
         wait = RESEND_AFTER if self._answered else RESEND_FIRST
-        if self.rtf == 0.0 and not self.finished and now - self._last_progress > wait \
+        if self.rtf == 0.0 and not self.finished and not self._held and now - self._last_progress > wait \
                 and now - self._last_resend > wait:
             self.resend_state(wait)
         if self.rtf == 0.0 and self.params['stall_timeout'] > 0 and not self.finished \
                 and now - self._last_progress > self.params['stall_timeout']:
-            waiting = 'effort_command' if self.command is None else 'contact wrench'
+            waiting = 'the recorder' if self._held else 'effort_command' if self.command is None else 'contact wrench'
             self.fail(f'stalled at t = {self.k * self.settings.dt:.3f} s waiting for {waiting} '
                       f'for {self.params["stall_timeout"]:g} s')
 
@@ -320,8 +326,21 @@ class Plant(SuiteNode):
         if self.rtf == 0.0:
             self.try_step()
 
+    def on_recorded(self, data: bytes) -> None:
+        try:
+            self._recorded_ns = wire.decode_clock(data)
+        except Robot2RError as err:
+            self.rejections.reject(topics.RECORDED_TOPIC, str(err))
+            return
+        if self._held:
+            self._held = False
+            self.try_step()
+
     def try_step(self) -> None:
         if self.command is None or (self.use_contact and self.force is None):
+            return
+        if self._recorded_ns >= 0 and self.stamp_ns - self._recorded_ns > RECORDER_WINDOW * self.settings.dt_ns:
+            self._held = True  # the recorder's next report steps it
             return
         self.advance(self.command, self.force)
         self.command = None

@@ -79,12 +79,12 @@ class _Supervisor:
     """Watches the node processes of one run until it is over; ``failure`` says why it
     ended early, ``late_failure`` names a death the watchdog covered for."""
 
-    def __init__(self, procs, config, summary_path: Path, *, quiet: bool, stop_event):
-        self.procs = procs
+    def __init__(self, procs, nodes, config, summary_path: Path, *, quiet: bool, stop_event):
+        self.procs = procs  # filled as the nodes start
         self.summary_path = summary_path
         self.duration = config['plant']['duration']
         self.free_running = config['plant']['real_time_factor'] > 0
-        self.recording = 'bag_recorder' in procs and config['bag_recorder']['expected_steps'] > 0
+        self.recording = 'bag_recorder' in nodes and config['bag_recorder']['expected_steps'] > 0
         self.quiet = quiet
         self.stop_event = stop_event
         self.failure: str | None = None
@@ -157,7 +157,7 @@ def run_processes(config: cfg.Config, nodes: list[str], *, domain_id: int, quiet
     params_file = workdir / 'params.yaml'
     params_file.write_text(cfg.to_params_yaml(config))
     procs: dict[str, subprocess.Popen] = {}
-    supervisor = _Supervisor(procs, config, summary_path, quiet=quiet, stop_event=stop_event)
+    supervisor = _Supervisor(procs, nodes, config, summary_path, quiet=quiet, stop_event=stop_event)
     recorder_path = Path(config['bag_recorder']['bag_path']) if 'bag_recorder' in nodes else None
     wall0 = time.monotonic()
     recovered = None
