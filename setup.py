@@ -10,6 +10,7 @@ NODES = {
     'trajectory_generator': 'robot_2r.nodes.trajectory_generator:main',
     'impedance_controller': 'robot_2r.nodes.impedance_controller:main',
     'contact_emulator': 'robot_2r.nodes.contact_emulator:main',
+    'arm_display': 'robot_2r.nodes.arm_display:main',
     'bag_recorder': 'robot_2r.nodes.bag_recorder:main',
 }
 TOOLS = {

@@ -26,7 +26,7 @@ from robot_2r.errors import Robot2RError
 
 SHARED = '/**'
 NODES = ('plant', 'trajectory_generator', 'impedance_controller', 'contact_emulator',
-         'bag_recorder')
+         'arm_display', 'bag_recorder')
 
 
 @dataclass(frozen=True)
@@ -42,10 +42,11 @@ class ParamSpec:
     length: int | None = None      # arrays of a fixed length
     choices: tuple[str, ...] | None = None
     positive: bool = False         # strictly > low (low is then 0)
+    live: bool = False             # settable during a run (applied at a step); else read-only
 
 
-def _d(name, default, description, low=None, high=None, positive=False):
-    return ParamSpec(name, 'double', float(default), description, low, high, positive=positive)
+def _d(name, default, description, low=None, high=None, positive=False, live=False):
+    return ParamSpec(name, 'double', float(default), description, low, high, positive=positive, live=live)
 
 
 INF = math.inf
@@ -69,15 +70,16 @@ SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
         ParamSpec('initial_position', 'double_array', [0.0, 0.0], 'rad, initial q', length=2),
         ParamSpec('initial_velocity', 'double_array', [0.0, 0.0], 'rad/s, initial qd', length=2),
         ParamSpec('friction', 'double_array', [0.0] * 4,
-                  'N m s/rad, viscous friction b, 2x2 row-major; joints suffer -b qd', length=4),
+                  'N m s/rad, viscous friction b, 2x2 row-major; joints suffer -b qd', length=4, live=True),
         ParamSpec('torque_limit', 'double_array', [1000.0, 1000.0],
-                  'N m, actuator limit per joint; commands beyond it are saturated', length=2),
+                  'N m, actuator limit per joint; commands beyond it are saturated', length=2, live=True),
         ParamSpec('use_contact', 'bool', False, 'wait for /contact/wrench every step and apply it'),
         ParamSpec('publish_diagnostics', 'bool', True,
                   'with contact: publish J^T F applied over each step on /plant/external_effort'),
         _d('real_time_factor', 0.0, '0: lockstep; > 0: free-running paced by the wall clock at this factor', 0.0, 1000.0),
-        _d('watchdog_timeout', 0.05, 's of wall time without a fresh command before the watchdog trips (free-running)', 0.0, 60.0, positive=True),
-        _d('watchdog_damping', 2.0, 'N m s/rad, joint damping of the watchdog safe mode (gravity held, joints braked)', 0.0, INF),
+        _d('watchdog_timeout', 0.05, 's of wall time without a fresh command before the watchdog trips (free-running)', 0.0, 60.0, positive=True, live=True),
+        _d('watchdog_damping', 2.0, 'N m s/rad, joint damping of the watchdog safe mode (gravity held, joints braked)', 0.0, INF,
+           live=True),
         ParamSpec('expect_nodes', 'string_array', [],
                   'nodes of the suite whose readiness reports the first step also waits for '
                   '(robot-2r-sim names those it runs); empty: the ROS graph alone decides'),
@@ -86,36 +88,43 @@ SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
         _d('stall_timeout', 10.0, 's of wall time to wait for an answer in lockstep before giving up; 0 waits forever', 0.0, 1e6),
     ),
     'trajectory_generator': (
-        _d('ax', 0.3, 'm, amplitude of the target ellipse along x (eq. 3.12)'),
-        _d('ay', 0.1, 'm, amplitude along y'),
-        _d('f', math.pi, 'rad/s, angular frequency'),
-        _d('bx', 0.0, 'm, centre x'),
-        _d('by', 0.5, 'm, centre y'),
+        _d('ax', 0.3, 'm, amplitude of the target ellipse along x (eq. 3.12)', live=True),
+        _d('ay', 0.1, 'm, amplitude along y', live=True),
+        _d('f', math.pi, 'rad/s, angular frequency', live=True),
+        _d('bx', 0.0, 'm, centre x', live=True),
+        _d('by', 0.5, 'm, centre y', live=True),
     ),
     'impedance_controller': (
         ParamSpec('stiffness', 'double_array', [600.0, 0.0, 0.0, 600.0],
-                  'N/m, stiffness K of eq. 3.11, 2x2 row-major, symmetric positive definite', length=4),
+                  'N/m, stiffness K of eq. 3.11, 2x2 row-major, symmetric positive definite, or zero '
+                  '(pure damping)', length=4,
+                  live=True),
         ParamSpec('damping', 'double_array', [100.0, 0.0, 0.0, 100.0],
-                  'N s/m, damping D of eq. 3.11, 2x2 row-major, symmetric positive definite', length=4),
+                  'N s/m, damping D of eq. 3.11, 2x2 row-major, symmetric positive definite', length=4, live=True),
         ParamSpec('friction_estimate', 'double_array', [0.0] * 4,
-                  'N m s/rad, b_hat of the friction compensation +b_hat qd, 2x2 row-major', length=4),
+                  'N m s/rad, b_hat of the friction compensation +b_hat qd, 2x2 row-major', length=4, live=True),
         ParamSpec('publish_diagnostics', 'bool', True, 'publish F and the three torque terms each step'),
     ),
     'contact_emulator': (
         ParamSpec('shape', 'string', 'half_plane', 'the object: half_plane, box or disk',
                   choices=('half_plane', 'box', 'disk')),
-        ParamSpec('point', 'double_array', [-0.2, 0.0], 'm, a point on the half-plane face', length=2),
-        ParamSpec('normal', 'double_array', [1.0, 0.0], 'outward normal of the half-plane', length=2),
-        ParamSpec('center', 'double_array', [-0.3, 0.5], 'm, centre of the box or disk', length=2),
-        ParamSpec('half_extents', 'double_array', [0.1, 0.1], 'm, half sizes of the box', length=2),
-        _d('radius', 0.1, 'm, radius of the disk', 0.0, INF, positive=True),
-        _d('stiffness', 1e4, 'N/m, penalty stiffness k', 0.0, INF),
-        _d('damping', 30.0, 'N s/m, penalty damping d', 0.0, INF),
-        _d('friction', 0.3, 'Coulomb friction coefficient mu', 0.0, 10.0),
-        _d('slip_velocity', 1e-3, 'm/s, regularisation of Coulomb friction', 0.0, INF, positive=True),
-        _d('damping_depth', 1e-3, 'm, depth over which the damping term is ramped in', 0.0, INF, positive=True),
+        ParamSpec('point', 'double_array', [-0.2, 0.0], 'm, a point on the half-plane face', length=2, live=True),
+        ParamSpec('normal', 'double_array', [1.0, 0.0], 'outward normal of the half-plane', length=2, live=True),
+        ParamSpec('center', 'double_array', [-0.3, 0.5], 'm, centre of the box or disk', length=2, live=True),
+        ParamSpec('half_extents', 'double_array', [0.1, 0.1], 'm, half sizes of the box', length=2, live=True),
+        _d('radius', 0.1, 'm, radius of the disk', 0.0, INF, positive=True, live=True),
+        _d('stiffness', 1e4, 'N/m, penalty stiffness k', 0.0, INF, live=True),
+        _d('damping', 30.0, 'N s/m, penalty damping d', 0.0, INF, live=True),
+        _d('friction', 0.3, 'Coulomb friction coefficient mu', 0.0, 10.0, live=True),
+        _d('slip_velocity', 1e-3, 'm/s, regularisation of Coulomb friction', 0.0, INF, positive=True, live=True),
+        _d('damping_depth', 1e-3, 'm, depth over which the damping term is ramped in', 0.0, INF, positive=True,
+           live=True),
         ParamSpec('publish_diagnostics', 'bool', True,
                   'publish penetration, signed distance and the contact flag on /contact/state each step'),
+    ),
+    'arm_display': (
+        _d('display_rate', 30.0, 'Hz of simulation time: how often the arm markers are published '
+           '(every round(1 / (display_rate dt)) steps)', 0.0, 1e6, positive=True, live=True),
     ),
     'bag_recorder': (
         ParamSpec('bag_path', 'string', '', "folder of the bag to write; '' picks bags/run-<wall time>"),
@@ -127,8 +136,9 @@ SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
     ),
 }
 # Nodes that use the arm model get the shared /** parameters declared too.
-NODE_USES_SHARED = {'plant': True, 'trajectory_generator': False, 'impedance_controller': True,
-                    'contact_emulator': True, 'bag_recorder': False}
+# The trajectory generator needs l1, l2 to check its ellipse against the reachable annulus.
+NODE_USES_SHARED = {'plant': True, 'trajectory_generator': True, 'impedance_controller': True,
+                    'contact_emulator': True, 'arm_display': True, 'bag_recorder': False}
 
 Config = dict[str, dict[str, Any]]
 
@@ -315,8 +325,38 @@ def validate(config: Config) -> Config:
     return clean
 
 
-def _check_spd(field: str, flat: list[float]) -> None:
+def validate_node(node: str, values: dict[str, Any]) -> dict[str, Any]:
+    """Check one node's flat parameters (the shared ones it declares and its own) as a
+    node does at start, and return them coerced; Robot2RError naming the first bad field."""
+    shared_names = {s.name for s in SHARED_SPECS}
+    config = {SHARED: {k: v for k, v in values.items() if k in shared_names},
+              node: {k: v for k, v in values.items() if k not in shared_names}}
+    checked = validate(config)
+    return node_parameters(checked, node) | {'use_sim_time': values.get('use_sim_time', True)}
+
+
+def live_names(node: str) -> frozenset[str]:
+    """The parameters of ``node`` that may be set during a run (``ParamSpec.live``)."""
+    return frozenset(s.name for s in specs_for(node) if s.live)
+
+
+def check_change(node: str, values: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
+    """The node's flat parameters ``values`` with ``changes`` applied, checked as at start
+    (range, length, finite, cross-field rules); Robot2RError naming the field if a change
+    is to a read-only parameter or the result is invalid."""
+    live = live_names(node)
+    for name in changes:
+        if name not in live:
+            raise Robot2RError(f'{node}.{name}: read-only during a run (the run\'s structure rests '
+                               f'on it); live: {", ".join(sorted(live)) or "none"}')
+    return validate_node(node, {**values, **changes})
+
+
+def _check_spd(field: str, flat: list[float], *, zero_ok: bool = False) -> None:
+    """Symmetric positive definite (or, with ``zero_ok``, exactly zero), else Robot2RError."""
     m = np.array(flat).reshape(2, 2)
+    if zero_ok and not m.any():
+        return
     if not np.allclose(m, m.T, rtol=0.0, atol=1e-12 * max(1.0, float(np.abs(m).max()))):
         raise Robot2RError(f'{field}: must be symmetric, got {flat}')
     if np.linalg.eigvalsh(m).min() <= 0.0:
@@ -331,7 +371,7 @@ def _check_cross_fields(cfg: Config) -> None:
     except ValueError as err:
         raise Robot2RError(f'/**.dt: {err}') from err
     ctl = cfg['impedance_controller']
-    _check_spd('impedance_controller.stiffness', ctl['stiffness'])
+    _check_spd('impedance_controller.stiffness', ctl['stiffness'], zero_ok=True)  # 0: pure damping
     _check_spd('impedance_controller.damping', ctl['damping'])
     arm = arm_parameters(cfg[SHARED])
     inner, outer = arm.reach
@@ -444,37 +484,9 @@ def contact_parameters(values: dict[str, Any]):
 
 # The parameter table of docs/design.md ---------------------------------------------------
 
-def _cell(text: str) -> str:
-    return text.replace('|', '\\|').replace('<', '&lt;')
-
-
-def _number_text(value: float) -> str:
-    return f'{value:g}'.replace('e+0', 'e').replace('e+', 'e')
-
-
-def _range_text(spec: ParamSpec) -> str:
-    """The values a parameter accepts, as the table shows them."""
-    if spec.choices:
-        return 'one of ' + ', '.join(spec.choices)
-    if spec.length is not None:
-        return f'{spec.length} numbers'
-    if spec.low is None and spec.high is None:
-        return 'any' if spec.type in ('double', 'integer') else ''
-    low = '-inf' if spec.low is None else _number_text(spec.low)
-    high = 'inf' if spec.high is None or spec.high == INF else _number_text(spec.high)
-    opening = '(' if spec.positive or spec.low is None else '['
-    closing = ')' if high == 'inf' else ']'
-    return f'{opening}{low}, {high}{closing}'
-
-
 def parameter_table() -> str:
     """Every parameter of :data:`SCHEMA` as the Markdown table of docs/design.md (section,
-    name, type, default as JSON, accepted range, description); test/test_docs.py checks
-    that the document holds exactly this table."""
-    lines = ['| section | name | type | default | range | description |',
-             '|---|---|---|---|---|---|']
-    for section, specs in SCHEMA.items():
-        for spec in specs:
-            lines.append(f'| `{section}` | `{spec.name}` | {spec.type} | `{json.dumps(spec.default)}` '
-                         f'| {_cell(_range_text(spec))} | {_cell(spec.description)} |')
-    return '\n'.join(lines) + '\n'
+    name, type, default as JSON, accepted range, live or read-only, description);
+    test/test_docs.py checks that the document holds exactly this table."""
+    from robot_2r.paramtable import markdown_table
+    return markdown_table(SCHEMA)

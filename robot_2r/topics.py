@@ -21,6 +21,9 @@ CONTACT_WRENCH = '/contact/wrench'               # force of the object on point 
 CONTACT_STATE = '/contact/state'                 # vector.x = penetration (m), .y = signed distance (m), .z = 1 in contact else 0
 CONTACT_MARKERS = '/contact/markers'             # the object, for RViz / Foxglove (latched)
 EXTERNAL_EFFORT = '/plant/external_effort'       # J(q_k)^T F_k (N m) the plant applied over the step ending at t_k
+TARGET_MARKERS = '/target_markers'               # the target ellipse, for RViz / Foxglove (latched)
+ARM_MARKERS = '/robot_2r/arm_markers'            # the arm, target, object and contact force at display rate
+PARAMETER_CHANGES = '/robot_2r/parameter_changes'  # JSON {node, name, old, new, step, stamp_ns}: a live change taking effect
 
 JOINT_NAMES = ('joint1', 'joint2')
 BASE_FRAME = 'base'
@@ -39,6 +42,9 @@ TYPES = {
     CONTACT_STATE: 'geometry_msgs/msg/Vector3Stamped',
     CONTACT_MARKERS: 'visualization_msgs/msg/MarkerArray',
     EXTERNAL_EFFORT: 'sensor_msgs/msg/JointState',
+    TARGET_MARKERS: 'visualization_msgs/msg/MarkerArray',
+    ARM_MARKERS: 'visualization_msgs/msg/MarkerArray',
+    PARAMETER_CHANGES: 'std_msgs/msg/String',
 }
 
 # The lockstep contract proper: what a node of the user's must publish to take a role.
@@ -50,7 +56,10 @@ STEP_TOPICS_DIAGNOSTICS = (CONTROLLER_FORCE, CONTROLLER_TERMS)
 STEP_TOPICS_CONTACT = (CONTACT_WRENCH, CONTACT_STATE, EXTERNAL_EFFORT)
 # The per-step extras beyond the core contract, each behind its node's publish_diagnostics.
 STEP_TOPICS_EXTRAS = STEP_TOPICS_DIAGNOSTICS + (CONTACT_STATE, EXTERNAL_EFFORT)
-LATCHED_TOPICS = (CONTACT_MARKERS,)
+LATCHED_TOPICS = (CONTACT_MARKERS, TARGET_MARKERS)
+# Topics carrying a message now and then, not one a step (stamped in simulation time: the
+# arm markers by their first marker's stamp, a parameter change by its JSON stamp_ns).
+EVENT_TOPICS = (ARM_MARKERS, PARAMETER_CHANGES)
 
 # Key of the bag's metadata custom_data entry holding the run's resolved parameters (JSON:
 # {node_name: {parameter: value}}), so a bag carries the configuration that produced it.
@@ -59,9 +68,10 @@ BAG_CONFIG_KEY = 'robot_2r.config'
 # Who publishes what (the readiness handshake and the recorder derive their lists from it).
 PUBLISHES = {
     'plant': (CLOCK, JOINT_STATES, EXTERNAL_EFFORT),
-    'trajectory_generator': (TARGET_POSE, TARGET_TWIST),
+    'trajectory_generator': (TARGET_POSE, TARGET_TWIST, TARGET_MARKERS),
     'impedance_controller': (EFFORT_COMMAND, CONTROLLER_FORCE, CONTROLLER_TERMS),
     'contact_emulator': (CONTACT_WRENCH, CONTACT_STATE, CONTACT_MARKERS),
+    'arm_display': (ARM_MARKERS,),
 }
 
 # Readiness reports of the suite's own nodes (std_msgs/String, JSON), latched.

@@ -107,6 +107,12 @@ def forward_kinematics(q: ArrayLike, params: ArmParameters) -> Vector:
                      params.l1 * math.sin(q1) + params.l2 * math.sin(q12)))
 
 
+def elbow_position(q: ArrayLike, params: ArmParameters) -> Vector:
+    """Position of joint B (the elbow) in the base frame, m: l1 (cos q1, sin q1)."""
+    q1, _ = _q(q)
+    return np.array((params.l1 * math.cos(q1), params.l1 * math.sin(q1)))
+
+
 def jacobian(q: ArrayLike, params: ArmParameters) -> Matrix:
     """Analytical Jacobian J(q) = dp/dq of point C, m/rad (eq. 3.3); v = J(q) qd (eq. 3.2)."""
     q1, q2 = _q(q)

@@ -44,7 +44,8 @@ _PARAM_TYPES = {
 
 
 def _descriptor(spec: cfg.ParamSpec) -> ParameterDescriptor:
-    desc = ParameterDescriptor(type=_ROS_TYPES[spec.type], description=spec.description)
+    desc = ParameterDescriptor(type=_ROS_TYPES[spec.type], description=spec.description,
+                               read_only=not spec.live)
     finite = spec.low is not None and spec.high is not None \
         and abs(spec.low) < 1e300 and abs(spec.high) < 1e300
     if finite and spec.type == 'double':
@@ -71,11 +72,7 @@ def declare_parameters(node: Node, node_name: str) -> dict[str, Any]:
         except Exception as err:  # rclpy raises several types for a bad override
             raise Robot2RError(f'{node_name}.{spec.name}: {err}') from err
         values[spec.name] = spec.default if param.value is None else param.value
-    config = {cfg.SHARED: {k: v for k, v in values.items() if k in {s.name for s in cfg.SHARED_SPECS}},
-              node_name: {k: v for k, v in values.items()
-                          if k not in {s.name for s in cfg.SHARED_SPECS}}}
-    checked = cfg.validate(config)
-    return cfg.node_parameters(checked, node_name) | {'use_sim_time': values['use_sim_time']}
+    return cfg.validate_node(node_name, values)
 
 
 class Rejections:

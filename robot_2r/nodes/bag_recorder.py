@@ -49,6 +49,16 @@ def stamp_of_marker_array(data: bytes) -> int:
     return sec * NS_PER_S + nanosec
 
 
+def stamp_of_change(data: bytes) -> int:
+    """Simulation time (ns) of a serialised /robot_2r/parameter_changes String: the
+    ``stamp_ns`` of its JSON, the t_k from which the change applies (0 if it has none)."""
+    (length,) = struct.unpack_from('<I' if data[1] & 1 else '>I', data, 4)
+    try:
+        return int(json.loads(bytes(data[8:8 + length]).rstrip(b'\0'))['stamp_ns'])
+    except (ValueError, KeyError, TypeError):
+        return 0
+
+
 def _same_values(a, b) -> bool:
     """Field-by-field equality of two deserialised messages (numpy arrays by value)."""
     import numpy as np
@@ -76,7 +86,8 @@ class BagRecorder(SuiteNode):
         # /clock, rclpy's time source keeps its own subscription.
         self.step_clock = StepClock(self) if topics.CLOCK in self.topics else None
         self.expected = p['expected_steps']
-        self.step_topics = [t for t in self.topics if t not in topics.LATCHED_TOPICS]
+        self.step_topics = [t for t in self.topics
+                            if t not in topics.LATCHED_TOPICS and t not in topics.EVENT_TOPICS]
         path = Path(p['bag_path'] or f'bags/run-{time.strftime("%Y%m%d-%H%M%S")}')
         if path.exists():
             raise Robot2RError(f'bag_recorder.bag_path: {path} exists already')
@@ -110,7 +121,8 @@ class BagRecorder(SuiteNode):
 
     def _callback(self, topic: str, connection):
         counts, write = self.counts, self._write
-        has_stamp = topic not in topics.LATCHED_TOPICS
+        has_stamp = topic not in topics.LATCHED_TOPICS and topic not in topics.EVENT_TOPICS
+        stamp_of = stamp_of_change if topic == topics.PARAMETER_CHANGES else stamp_of_marker_array
         is_clock = topic == topics.CLOCK
         check = self.expected > 0
 
@@ -137,7 +149,7 @@ class BagRecorder(SuiteNode):
                     self.last_clock_ns = ns
                     self.step_clock.set(ns)
             else:
-                ns = stamp_of_marker_array(data)
+                ns = stamp_of(data)
             if not write(connection, ns, data):
                 return   # not in the bag: not counted
             counts[topic] += 1

@@ -5,52 +5,24 @@ contact) unless publish_diagnostics is false. The object is published once, latc
 MarkerArray on /contact/markers."""
 from __future__ import annotations
 
-import math
 from functools import partial
 
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from sensor_msgs.msg import JointState
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 from robot_2r import config as cfg
 from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian
-from robot_2r.model.contact import Box, Disk, HalfPlane, contact_force
+from robot_2r.model.contact import contact_force
 from robot_2r.nodes._common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
+from robot_2r.nodes.live import LiveParameters
+from robot_2r.nodes.markers import object_marker
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
 NODE_NAME = 'contact_emulator'
-WALL_SIZE = 2.0  # m, how much of a half-plane the marker shows
-
-
-def object_marker(shape) -> Marker:
-    """A marker of the object in frame base (a thin slab 5 cm deep in z)."""
-    m = Marker()
-    m.header.frame_id = topics.BASE_FRAME
-    m.ns = 'contact_object'
-    m.action = Marker.ADD
-    m.pose.orientation.w = 1.0
-    m.scale.z = 0.05
-    m.color.r, m.color.g, m.color.b, m.color.a = 0.55, 0.55, 0.6, 0.8
-    if isinstance(shape, HalfPlane):
-        nx, ny = shape.normal
-        m.type = Marker.CUBE
-        m.scale.x, m.scale.y = WALL_SIZE, WALL_SIZE
-        m.pose.position.x = float(shape.point[0] - nx * WALL_SIZE / 2)
-        m.pose.position.y = float(shape.point[1] - ny * WALL_SIZE / 2)
-        yaw = math.atan2(ny, nx)
-        m.pose.orientation.z, m.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
-    elif isinstance(shape, Box):
-        m.type = Marker.CUBE
-        m.pose.position.x, m.pose.position.y = float(shape.center[0]), float(shape.center[1])
-        m.scale.x, m.scale.y = 2.0 * float(shape.half_extents[0]), 2.0 * float(shape.half_extents[1])
-    elif isinstance(shape, Disk):
-        m.type = Marker.CYLINDER
-        m.pose.position.x, m.pose.position.y = float(shape.center[0]), float(shape.center[1])
-        m.scale.x = m.scale.y = 2.0 * float(shape.radius)
-    return m
 
 
 class ContactEmulator(SuiteNode):
@@ -60,8 +32,8 @@ class ContactEmulator(SuiteNode):
         super().__init__(context=context, parameter_overrides=parameter_overrides)
         p = declare_parameters(self, NODE_NAME)
         self.arm = cfg.arm_parameters(p)
-        self.shape = cfg.contact_shape(p)
-        self.contact_params = cfg.contact_parameters(p)
+        self.shape, self.contact_params = self._physics(p)
+        self.live = LiveParameters(self, NODE_NAME, p, self._physics)
         self.dt = p['dt']
         self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
@@ -77,6 +49,18 @@ class ContactEmulator(SuiteNode):
         self.ready = ReadyReporter(self, [pub for pub in (self.pub_wrench, self.pub_state) if pub],
                                    [topics.JOINT_STATES])
 
+    @staticmethod
+    def _physics(p: dict) -> tuple:
+        """The object and the penalty law of flat parameters (Robot2RError if invalid)."""
+        return cfg.contact_shape(p), cfg.contact_parameters(p)
+
+    def _apply_live(self, ns: int) -> None:
+        """A live change from step ``ns`` on; the object's marker is published again."""
+        physics = self.live.take(ns)
+        if physics is not None:
+            self.shape, self.contact_params = physics
+            self.pub_markers.publish(MarkerArray(markers=[object_marker(self.shape, ns)]))
+
     def on_state(self, data: bytes) -> None:
         try:
             ns, q, qd = wire.read_joint_state_raw(data)
@@ -87,6 +71,8 @@ class ContactEmulator(SuiteNode):
             return
         self.ready.stop()  # from the first step on; a no-op after it
         self.step_clock.set(ns)
+        if self.live.armed:
+            self._apply_live(ns)
         jac = jacobian(q, self.arm)
         result = contact_force(forward_kinematics(q, self.arm), jac @ qd, self.shape,
                                self.contact_params, mobility=end_effector_mobility(q, self.arm),

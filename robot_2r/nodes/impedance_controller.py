@@ -13,6 +13,7 @@ from robot_2r.errors import Robot2RError
 from robot_2r.model.control import impedance_control
 from robot_2r.nodes._common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
+from robot_2r.nodes.live import LiveParameters
 from robot_2r.topics import DATA_QOS
 
 NODE_NAME = 'impedance_controller'
@@ -26,6 +27,7 @@ class ImpedanceController(SuiteNode):
         p = declare_parameters(self, NODE_NAME)
         self.arm = cfg.arm_parameters(p)
         self.gains = cfg.gains(p)
+        self.live = LiveParameters(self, NODE_NAME, p, cfg.gains)
         self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
         self.answered_ns = -1
@@ -92,6 +94,9 @@ class ImpedanceController(SuiteNode):
             return
         if self.answered_ns < 0:
             self.ready.stop()
+        if self.live.armed:
+            gains = self.live.take(ns)
+            self.gains = self.gains if gains is None else gains
         terms = impedance_control(self.state[1], self.state[2], self.pose[1], self.twist[1],
                                   self.arm, self.gains)
         self.answered_ns = ns

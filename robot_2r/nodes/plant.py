@@ -30,6 +30,7 @@ from robot_2r.model.closed_loop import PlantSettings, plant_step, safe_torque
 from robot_2r.model.simtime import step_ns
 from robot_2r.nodes._common import Rejections, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
+from robot_2r.nodes.live import LiveParameters
 from robot_2r.topics import DATA_QOS, READY_QOS, READY_TOPIC
 
 NODE_NAME = 'plant'
@@ -39,6 +40,14 @@ RESEND_AFTER = 1.0     # s of wall time without an answer before a later step is
 READY_HOLD = 0.03      # s of wall time the graph must look ready before the first step
 # Contract inputs of the answering nodes: a reader of one of these with no writer would wait.
 _ANSWER_INPUTS = (topics.TARGET_POSE, topics.TARGET_TWIST)
+
+
+def plant_settings(p: dict) -> PlantSettings:
+    """The model's PlantSettings of the plant's flat parameters."""
+    return PlantSettings(
+        arm=cfg.arm_parameters(p), dt_ns=step_ns(p['dt']), substeps=p['substeps'],
+        friction=np.array(p['friction'], dtype=float).reshape(2, 2),
+        torque_limit=np.array(p['torque_limit'], dtype=float))
 
 
 class Plant(SuiteNode):
@@ -53,10 +62,8 @@ class Plant(SuiteNode):
         p = declare_parameters(self, NODE_NAME)
         self.params = p
         self.step_clock = StepClock(self)
-        self.settings = PlantSettings(
-            arm=cfg.arm_parameters(p), dt_ns=step_ns(p['dt']), substeps=p['substeps'],
-            friction=np.array(p['friction'], dtype=float).reshape(2, 2),
-            torque_limit=np.array(p['torque_limit'], dtype=float))
+        self.settings = plant_settings(p)
+        self.live = LiveParameters(self, NODE_NAME, p, plant_settings)
         self.use_contact = p['use_contact']
         self.rtf = p['real_time_factor']
         self.steps_total = round(p['duration'] * 1e9) // self.settings.dt_ns if p['duration'] > 0 else None
@@ -308,7 +315,16 @@ class Plant(SuiteNode):
         self.command = None
         self.force = None
 
+    def _take_live(self) -> None:
+        """A live change (torque_limit, friction, watchdog_*) from this step (t_k) on."""
+        settings = self.live.take(self.stamp_ns)
+        if settings is not None:
+            self.settings = settings
+            self.params = {**self.params, **self.live.values}
+
     def advance(self, tau: np.ndarray, force: np.ndarray | None) -> None:
+        if self.live.armed:
+            self._take_live()
         last = self.steps_total is not None and self.k + 1 >= self.steps_total
         if not last:
             # The target at t_k+1 does not depend on the state: announcing the time before
@@ -337,6 +353,8 @@ class Plant(SuiteNode):
     def free_step(self) -> None:
         if self.finished:
             return
+        if self.live.armed:
+            self._take_live()
         stale = self._last_command_wall is None or \
             time.monotonic() - self._last_command_wall > self.params['watchdog_timeout']
         if stale or self.command is None:

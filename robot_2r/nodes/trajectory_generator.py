@@ -1,11 +1,13 @@
 """trajectory_generator: answers each /clock t_k with the target p~(t_k), v~(t_k) of
-eq. 3.12 on /target_pose and /target_twist (frame base, stamped t_k)."""
+eq. 3.12 on /target_pose and /target_twist (frame base, stamped t_k); the ellipse, latched,
+on /target_markers (again after a live change)."""
 from __future__ import annotations
 
 from functools import partial
 
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rosgraph_msgs.msg import Clock
+from visualization_msgs.msg import MarkerArray
 
 from robot_2r import config as cfg
 from robot_2r import topics, wire
@@ -14,7 +16,9 @@ from robot_2r.model.simtime import seconds_from_ns
 from robot_2r.model.trajectory import target
 from robot_2r.nodes._common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
-from robot_2r.topics import DATA_QOS
+from robot_2r.nodes.live import LiveParameters
+from robot_2r.nodes.markers import ellipse_marker
+from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
 NODE_NAME = 'trajectory_generator'
 
@@ -24,12 +28,16 @@ class TrajectoryGenerator(SuiteNode):
 
     def __init__(self, *, context=None, parameter_overrides=None):
         super().__init__(context=context, parameter_overrides=parameter_overrides)
-        self.ellipse = cfg.ellipse(declare_parameters(self, NODE_NAME))
+        p = declare_parameters(self, NODE_NAME)
+        self.ellipse = cfg.ellipse(p)
+        self.live = LiveParameters(self, NODE_NAME, p, cfg.ellipse)
         self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
         self.answer = LastAnswer()
         self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_QOS)
+        self.pub_markers = self.create_publisher(MarkerArray, topics.TARGET_MARKERS, LATCHED_QOS)
+        self.pub_markers.publish(MarkerArray(markers=[ellipse_marker(self.ellipse)]))
         source = self.create_subscription(Clock, topics.CLOCK, self.on_clock, DATA_QOS, raw=True)
         EndWithUpstream(self, source, lambda: self.answer.ns >= 0)
         self.ready = ReadyReporter(self, [self.pub_pose, self.pub_twist], [topics.CLOCK])
@@ -49,9 +57,19 @@ class TrajectoryGenerator(SuiteNode):
             return
         self.ready.stop()  # from the first step on; a no-op after it
         self.step_clock.set(ns)
+        if self.live.armed:
+            self._apply_live(ns)
         p, v = target(seconds_from_ns(ns), self.ellipse)
         self.answer.send((self.pub_pose, wire.encode_pose(ns, p)),
                          (self.pub_twist, wire.encode_twist(ns, v)))
+
+
+    def _apply_live(self, ns: int) -> None:
+        """A live change from step ``ns`` on; the ellipse's marker is published again."""
+        ellipse = self.live.take(ns)
+        if ellipse is not None:
+            self.ellipse = ellipse
+            self.pub_markers.publish(MarkerArray(markers=[ellipse_marker(ellipse, ns)]))
 
 
 def main(argv=None) -> int:

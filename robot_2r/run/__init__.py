@@ -32,7 +32,8 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
              params_files: Sequence[str] = (), without: Sequence[str] = (),
              node_classes: Mapping[str, Callable] | None = None,
              executables: Mapping[str, Sequence[str]] | None = None,
-             stop_event: StopRequest | None = None, run_file: str | None = None) -> RunResult:
+             stop_event: StopRequest | None = None, run_file: str | None = None,
+             parameter_schedule: Mapping[float, Mapping[str, Mapping]] | None = None) -> RunResult:
     """Run the node suite once and return what happened.
 
     Args:
@@ -56,6 +57,9 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
         executables: in processes, a node's command replaced (argv before ``--ros-args``).
         stop_event: set it (from a signal handler, say) to stop the run between steps.
         run_file: write the run's pids and domain to this JSON file.
+        parameter_schedule: in-process, scripted live changes ``{t_s: {node: {name: value}}}``,
+            each applied from the step whose t_k == t_s (a time off the step grid or outside
+            the run, a read-only parameter or a bad value is refused before the run).
 
     Returns:
         The run's :class:`RunResult`; ``result.failure`` says why, when it failed.
@@ -73,6 +77,13 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
     scenario = scenario_or_config if isinstance(scenario_or_config, str) else 'run'
     nodes, config = plan(config, bag=None if bag is None else str(bag), record=record,
                          scenario=scenario, without=without)
+    schedule = None
+    if parameter_schedule:
+        if mode != 'in-process':
+            raise Robot2RError("parameter_schedule: needs mode='in-process' (in processes, use each "
+                               "node's set_parameters service)")
+        from robot_2r.run.schedule import check_schedule
+        schedule = check_schedule(config, nodes, parameter_schedule)
     if record:
         prepare_bag(config['bag_recorder']['bag_path'])
     lock = DomainLock() if domain_id is None else None
@@ -93,7 +104,7 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
                       f'{" and ".join(without)} on ROS_DOMAIN_ID={domain}', file=sys.stderr, flush=True)
         result = _run(config, nodes, mode, domain=domain, quiet=quiet, stop_event=stop_event,
                       run_file=run_file, node_classes=node_classes, executables=executables,
-                      extra_nodes=extra_nodes)
+                      extra_nodes=extra_nodes, **({'schedule': schedule} if schedule else {}))
     finally:
         if lock is not None:
             lock.release()

@@ -67,10 +67,12 @@ def _destroy(instances: dict, executor, context) -> None:
 
 def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quiet: bool = False,
                    stop_event=None, run_file: str | None = None,
-                   node_classes: Mapping[str, Callable] | None = None, extra_nodes=()) -> RunResult:
+                   node_classes: Mapping[str, Callable] | None = None, extra_nodes=(),
+                   schedule: Mapping[str, Mapping[int, dict]] | None = None) -> RunResult:
     """Run the planned ``nodes`` (and the user's ``extra_nodes``) in one executor on ROS
     domain ``domain_id`` until the plant is done and the recorder holds every step, or
-    ``stop_event`` is set."""
+    ``stop_event`` is set. ``schedule``: {node: {t_k ns: {name: value}}}, sets each node
+    makes when it reaches that step (robot_2r.run.schedule)."""
     import rclpy
 
     from robot_2r.nodes.base import make_executor
@@ -83,6 +85,8 @@ def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quie
     executor = None
     try:
         instances = build_nodes(config, nodes, context, node_classes, extra_nodes)
+        for name, at_ns in (schedule or {}).items():
+            instances[name].live.schedule(at_ns)
         executor = make_executor(context)
         for node in instances.values():
             executor.add_node(node)

@@ -19,7 +19,8 @@ __all__ = ['DIAGNOSTIC_NODES', 'NODE_ORDER', 'OPTIONAL_NODES', 'WATCHDOG_COVERS'
            'prepare_bag', 'resolve', 'step_count']
 
 # Start order: the recorder first (it must hear everything), the plant last.
-NODE_ORDER = ('bag_recorder', 'trajectory_generator', 'impedance_controller', 'contact_emulator', 'plant')
+NODE_ORDER = ('bag_recorder', 'trajectory_generator', 'impedance_controller', 'contact_emulator', 'arm_display',
+              'plant')
 # The nodes a run may leave out so that the user's own take their role.
 OPTIONAL_NODES = ('trajectory_generator', 'impedance_controller', 'contact_emulator')
 # In free-running mode the plant's watchdog covers for these nodes going silent.
@@ -72,8 +73,10 @@ def plan(config: cfg.Config, *, bag: str | None, record: bool, scenario: str,
          without: tuple[str, ...] | list[str] = ()) -> tuple[list[str], cfg.Config]:
     """Which nodes run (in start order), and the parameters that wire them together."""
     use_contact = config['plant']['use_contact']
+    # A lean run (--no-diagnostics: no node publishes diagnostics) leaves the display out too.
+    display = any(config[n]['publish_diagnostics'] for n in DIAGNOSTIC_NODES)
     nodes = [n for n in NODE_ORDER if (n != 'contact_emulator' or use_contact)
-             and (n != 'bag_recorder' or record) and n not in without]
+             and (n != 'bag_recorder' or record) and (n != 'arm_display' or display) and n not in without]
     config = cfg.merge(config)
     # The suite's nodes, and any of the user's own that plant.expect_nodes names (each must
     # publish a readiness report on /robot_2r/ready, see nodes/_common.py).
@@ -104,7 +107,10 @@ def _plan_recorder(config: cfg.Config, nodes: list[str], *, bag: str | None, sce
         if config['plant']['publish_diagnostics']:
             recorded.append(topics.EXTERNAL_EFFORT)
         if 'contact_emulator' in nodes:
-            recorded += topics.LATCHED_TOPICS
+            recorded.append(topics.CONTACT_MARKERS)
+    if 'arm_display' in nodes:
+        recorded.append(topics.ARM_MARKERS)
+    recorded.append(topics.PARAMETER_CHANGES)   # live changes, when there are any
     rec = config['bag_recorder']
     rec['topics'] = recorded
     free_running = config['plant']['real_time_factor'] > 0

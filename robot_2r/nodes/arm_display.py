@@ -1,0 +1,132 @@
+"""arm_display: the arm for RViz / Foxglove. Every ``1 / (display_rate dt)`` steps of
+simulation time it publishes, on /robot_2r/arm_markers, a MarkerArray in frame base
+stamped t_k: the links A-B-C (one LINE_STRIP), the joints (SPHERE_LIST), the target p~,
+the target ellipse (from the latched /target_markers), the contact object (from the
+latched /contact/markers) and the contact force as an ARROW at C.
+
+It only listens: no node waits for it, so it never holds up the lockstep. A display step
+is published once its state, target and (when a contact emulator runs) wrench are in; a
+step left incomplete when the next display step's state comes is skipped. The other
+steps cost a stamp read (no decoding)."""
+from __future__ import annotations
+
+import struct
+
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
+
+from robot_2r import config as cfg
+from robot_2r import topics, wire
+from robot_2r.errors import Robot2RError
+from robot_2r.model.simtime import NS_PER_S, step_ns
+from robot_2r.nodes._common import EndWithUpstream, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.nodes.base import SuiteNode, run
+from robot_2r.nodes.live import LiveParameters
+from robot_2r.nodes.markers import arm_markers, stamp
+from robot_2r.topics import DATA_QOS, LATCHED_QOS
+
+NODE_NAME = 'arm_display'
+_STAMP = struct.Struct('<iI')
+
+
+def display_period_ns(p: dict) -> int:
+    """Ns of simulation time between two displays: a whole number of steps, at least one."""
+    dt_ns = step_ns(p['dt'])
+    return dt_ns * max(1, round(NS_PER_S / (p['display_rate'] * dt_ns)))
+
+
+def _stamp_ns(data: bytes) -> int:
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    return sec * NS_PER_S + nanosec
+
+
+class ArmDisplay(SuiteNode):
+    NODE_NAME = NODE_NAME
+
+    def __init__(self, *, context=None, parameter_overrides=None):
+        super().__init__(context=context, parameter_overrides=parameter_overrides)
+        p = declare_parameters(self, NODE_NAME)
+        self.arm = cfg.arm_parameters(p)
+        self.period_ns = display_period_ns(p)
+        self.live = LiveParameters(self, NODE_NAME, p, display_period_ns)
+        self.step_clock = StepClock(self)
+        self.rejections = Rejections(self)
+        self.frame: dict | None = None      # the display step being gathered
+        self.target = self.force = None     # latest raw /target_pose, /contact/wrench
+        self.latched: dict[str, list] = {}  # topic -> markers of the ellipse / the object
+        self.published = 0
+        self.last_ns = -1
+        self.pub = self.create_publisher(MarkerArray, topics.ARM_MARKERS, DATA_QOS)
+        source = self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
+        self.create_subscription(PoseStamped, topics.TARGET_POSE, self.on_target, DATA_QOS, raw=True)
+        self.wrench_sub = self.create_subscription(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench,
+                                                   DATA_QOS, raw=True)
+        for topic in (topics.TARGET_MARKERS, topics.CONTACT_MARKERS):
+            self.create_subscription(MarkerArray, topic, lambda msg, t=topic: self.latched.__setitem__(
+                t, list(msg.markers)), LATCHED_QOS)
+        EndWithUpstream(self, source, lambda: self.last_ns >= 0)
+        self.ready = ReadyReporter(self, [self.pub], [topics.JOINT_STATES, topics.TARGET_POSE])
+
+    def on_state(self, data: bytes) -> None:
+        ns = _stamp_ns(data)
+        if ns <= self.last_ns:
+            return  # a repeat of a step already seen
+        self.last_ns = ns
+        self.ready.stop()
+        if self.live.armed:
+            period = self.live.take(ns)
+            self.period_ns = self.period_ns if period is None else period
+        if ns % self.period_ns:
+            return
+        try:
+            _, q, _ = wire.read_joint_state_raw(data)
+        except Robot2RError as err:
+            self.rejections.reject(topics.JOINT_STATES, str(err))
+            return
+        self.step_clock.set(ns)
+        self.frame = {'ns': ns, 'q': q, 'target': None, 'force': None}
+        self.on_target(self.target)
+        self.on_wrench(self.force)
+
+    def _fill(self, key: str, read, data: bytes | None) -> None:
+        frame = self.frame
+        if data is None or frame is None or _stamp_ns(data) != frame['ns']:
+            return
+        try:
+            frame[key] = read(data)[1]
+        except Robot2RError as err:
+            self.rejections.reject(key, str(err))
+            return
+        self.try_publish()
+
+    def on_target(self, data: bytes | None) -> None:
+        self.target = data
+        self._fill('target', wire.read_point_raw, data)
+
+    def on_wrench(self, data: bytes | None) -> None:
+        self.force = data
+        self._fill('force', wire.read_force_raw, data)
+
+    def try_publish(self) -> None:
+        """Publish the gathered display step once all it waits for is in."""
+        f = self.frame
+        if f is None or f['target'] is None or (f['force'] is None and self.wrench_sub.get_publisher_count()):
+            return
+        self.frame = None
+        ns = f['ns']
+        markers = arm_markers(ns, f['q'], self.arm, f['target'], f['force'])
+        for latched in self.latched.values():
+            for m in latched:
+                m.header.stamp = stamp(ns)
+            markers += latched
+        self.pub.publish(MarkerArray(markers=markers))
+        self.published += 1
+
+
+def main(argv=None) -> int:
+    return run(ArmDisplay, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
