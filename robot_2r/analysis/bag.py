@@ -80,6 +80,8 @@ class Run:
     topics: dict[str, TopicInfo] = field(default_factory=dict)
     clock_ns: np.ndarray | None = None        # (m,) int64 /clock values
     recomputed: tuple[str, ...] = ()          # fields derived from q, not read from the bag
+    # live changes, in order: {node, name, old, new, step, stamp_ns, t (s)} (nodes/live.py)
+    parameter_changes: list[dict[str, Any]] = field(default_factory=list)
 
     # -- derived views -------------------------------------------------------------------
     @property
@@ -281,6 +283,21 @@ def _read_decoded(path: Path) -> tuple[dict[str, str], dict[str, cdr.Decoded], d
         raise Robot2RError(f'{path}: cannot read bag: {type(err).__name__}: {first_error_line(err)}') from err
 
 
+def read_parameter_changes(path: Path) -> list[dict[str, Any]]:
+    """The live parameter changes recorded on /robot_2r/parameter_changes (JSON records,
+    nodes/live.py), ordered by the step they applied from."""
+    from rosbags.highlevel import AnyReader
+    out = []
+    with AnyReader([path], default_typestore=typestore()) as reader:
+        conns = [c for c in reader.connections if c.topic == topics.PARAMETER_CHANGES]
+        for conn, _ts, raw in reader.messages(connections=conns):
+            try:
+                out.append(json.loads(reader.deserialize(raw, conn.msgtype).data))
+            except (ValueError, AttributeError):
+                continue   # not one of ours
+    return sorted(out, key=lambda c: (c.get('stamp_ns', 0), c.get('node', ''), c.get('name', '')))
+
+
 def first_error_line(err: BaseException) -> str:
     """An exception's first line, for one-line error messages."""
     lines = str(err).strip().splitlines()
@@ -398,6 +415,8 @@ def load_run(path: str | Path) -> Run:
                external_effort=arrays.get('external_effort'),
                config=config, config_source=source,
                topics=dict(sorted(info.items())), clock_ns=clock_ns)
+    if topics.PARAMETER_CHANGES in msgtypes:
+        run.parameter_changes = read_parameter_changes(folder)
     if run.contact_state is None and run.contact_force is not None:
         # a lean run (robot-2r-sim --no-diagnostics) did not record /contact/state
         run.contact_state = contact_state_from_q(run.q, run.arm, run.shape)

@@ -34,6 +34,7 @@ from robot_2r.model.contact import Box, Disk, HalfPlane
 DPI = 120
 TARGET_COLOR = '#1f5fbf'
 FREE_COLOR = '#d62728'
+CHANGE_COLOR = '#9467bd'   # live parameter changes
 CONTACT_COLOR = '#f5a800'
 OBJECT_FACE = '#d9d9d9'
 OBJECT_EDGE = '#6b6b6b'
@@ -198,6 +199,19 @@ def _shade_contact(ax, run: Run) -> None:
                    label='in contact' if i == 0 else None)
 
 
+def _mark_changes(ax, run: Run) -> None:
+    """A vertical line at each live parameter change, at the t_k it applied from."""
+    for i, change in enumerate(run.parameter_changes):
+        ax.axvline(change['t'], color=CHANGE_COLOR, linestyle='--', linewidth=1.0,
+                   label='parameter change' if i == 0 else None)
+
+
+def _background(ax, run: Run) -> None:
+    """What every time plot shows behind its curves: contact intervals, parameter changes."""
+    _shade_contact(ax, run)
+    _mark_changes(ax, run)
+
+
 def tracking_error(run: Run, path: str | Path, *, settle: float = metrics.SETTLE,
                    threshold: float = metrics.THRESHOLD) -> Path:
     """|p~ - p| over time (log scale) and the error components after the transient."""
@@ -208,7 +222,7 @@ def tracking_error(run: Run, path: str | Path, *, settle: float = metrics.SETTLE
     converge = metrics.time_to_converge(t, p, metrics.target_period(run))
     fig = _figure(8.0, 5.6)
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
-    _shade_contact(top, run)
+    _background(top, run)
     top.semilogy(t, np.maximum(err, 1e-6), color='black', linewidth=1.0, label=r'$|\tilde{p} - p|$')
     top.axhline(threshold * 1e3, color='#7f7f7f', linestyle=':', linewidth=1.2,
                 label=f'{threshold * 1e3:g} mm')
@@ -224,7 +238,7 @@ def tracking_error(run: Run, path: str | Path, *, settle: float = metrics.SETTLE
     fig.suptitle(f'Tracking error, {run.name}' + (f'  ({info})' if info else ''), fontsize=11)
     top.grid(True, which='both', color='#eeeeee', linewidth=0.6)
 
-    _shade_contact(bottom, run)
+    _background(bottom, run)
     bottom.plot(t[after], comp[after, 0], color='#1f77b4', linewidth=1.0, label=r'$\tilde{x} - x$')
     bottom.plot(t[after], comp[after, 1], color='#ff7f0e', linewidth=1.0, label=r'$\tilde{y} - y$')
     bottom.axhline(0.0, color='#999999', linewidth=0.6)
@@ -258,7 +272,7 @@ def torques(run: Run, path: str | Path) -> Path:
     for j in range(2):
         for col, sel in enumerate((slice(None), window)):
             ax = axes[j, col]
-            _shade_contact(ax, run)
+            _background(ax, run)
             for key, label, values, style, width in series:
                 if values is None:
                     continue
@@ -320,14 +334,14 @@ def contact(run: Run, path: str | Path) -> Path:
             (run.t >= zoom[0]) & (run.t <= zoom[1])
         t = run.t[sel]
         ax = axes[0, col]
-        _shade_contact(ax, run)
+        _background(ax, run)
         ax.plot(t, mag[sel], color='black', linewidth=1.3, label=r'$|F_c|$')
         ax.plot(t, fc[sel, 0], color='#1f77b4', linewidth=1.0, label=r'$F_{c,x}$')
         ax.plot(t, fc[sel, 1], color='#ff7f0e', linewidth=1.0, label=r'$F_{c,y}$')
         ax.axhline(0.0, color='#999999', linewidth=0.6)
         ax.grid(True, color='#eeeeee', linewidth=0.6)
         ax = axes[1, col]
-        _shade_contact(ax, run)
+        _background(ax, run)
         ax.plot(t, pen[sel], color='#8c564b', linewidth=1.2, label='penetration')
         ax.grid(True, color='#eeeeee', linewidth=0.6)
         ax.set_xlabel('t [s]')

@@ -282,6 +282,8 @@ def compute(run: Run, *, settle: float = SETTLE, threshold: float = THRESHOLD,
         'torques': torques,
         'power_balance': power_balance(run),
         'consistency': consistency(run, p),
+        'parameter_changes': [{k: c.get(k) for k in ('node', 'name', 'old', 'new', 'step', 't')}
+                              for c in run.parameter_changes],
         'topics': {name: {'type': info.msgtype, 'count': info.count, 'decoded': info.decoded,
                           'missing': info.missing, 'off_grid': info.off_grid,
                           'duplicates': info.duplicates, 'stamp_mismatch': info.stamp_mismatch}

@@ -6,7 +6,9 @@ stored in the bag (``custom_data`` key ``topics.BAG_CONFIG_KEY``, layered on the
 ``/target_pose`` and ``/target_twist`` in lockstep (no ``/clock``: the controller's clock
 follows the stamp of the state it handles): the three messages of step k, then a bounded
 spin until the controller has answered stamp k on ``/effort_command`` (and its
-diagnostics), then step k+1.
+diagnostics), then step k+1. A live change of the controller recorded on
+``/robot_2r/parameter_changes`` is set (``set_parameters``) just before the inputs of the
+step it applied from, so it takes effect at that same step.
 
 Every answer is compared with the recorded message of the same stamp, field by field,
 floats bit for bit (:func:`compare_messages`; identical CDR bytes count as equal without
@@ -189,6 +191,7 @@ class _Steps:
     inputs: dict[int, dict[str, bytes]]            # stamp -> topic -> raw
     recorded: dict[str, dict[int, bytes]]          # output topic -> stamp -> raw (first one)
     duplicates: dict[str, int]
+    changes: dict[int, dict[str, Any]] = field(default_factory=dict)  # stamp -> the controller's live changes
 
 
 def _read_steps(bag: RecordedBag) -> _Steps:
@@ -208,7 +211,20 @@ def _read_steps(bag: RecordedBag) -> _Steps:
             continue
         slot[key] = raw
     stamps = sorted(ns for ns, msgs in inputs.items() if topics.JOINT_STATES in msgs)
-    return _Steps(stamps, inputs, recorded, duplicates)
+    return _Steps(stamps, inputs, recorded, duplicates, _controller_changes(bag))
+
+
+def _controller_changes(bag: RecordedBag) -> dict[int, dict[str, Any]]:
+    """The recorded live changes of the controller: {t_k ns: {name: new value}}."""
+    changes: dict[int, dict[str, Any]] = {}
+    if topics.PARAMETER_CHANGES not in bag.msgtypes:
+        return changes
+    cls = message_class(topics.TYPES[topics.PARAMETER_CHANGES])
+    for _topic, _ts, raw in bag.messages([topics.PARAMETER_CHANGES]):
+        record = json.loads(deserialize_message(raw, cls).data)
+        if record.get('node') == 'impedance_controller':
+            changes.setdefault(int(record['stamp_ns']), {})[record['name']] = record['new']
+    return changes
 
 
 class _Checker(Node):
@@ -290,7 +306,8 @@ def _run_check(bag, steps: _Steps, source, overrides, outputs, context, executor
                 (e.get_subscription_count() if hasattr(e, 'get_subscription_count')
                  else e.get_publisher_count()) >= 1 for e in endpoints), 10.0):
             raise Robot2RError('the controller never matched the replay topics')
-        fed, failure = _feed(executor, checker, steps, outputs, step_timeout, stop, progress)
+        fed, failure = _feed(executor, checker, steps, outputs, step_timeout, stop, progress,
+                             apply=lambda ns: _apply_changes(controller, steps.changes.get(ns)))
         # Answers to nothing recorded arrive only after their step: give them a moment.
         spin_for(executor, lambda: False, 0.03)
     except Robot2RError as err:
@@ -307,8 +324,18 @@ def _run_check(bag, steps: _Steps, source, overrides, outputs, context, executor
                     time.monotonic() - wall0, failure)
 
 
+def _apply_changes(controller, changes: dict[str, Any] | None) -> None:
+    """Set the controller's recorded live changes before the step they apply from."""
+    if not changes:
+        return
+    results = controller.set_parameters([Parameter(k, value=v) for k, v in changes.items()])
+    refused = [r.reason for r in results if not r.successful]
+    if refused:
+        raise Robot2RError(f'a recorded parameter change was refused: {refused[0]}')
+
+
 def _feed(executor, checker: _Checker, steps: _Steps, outputs, step_timeout: float, stop,
-          progress) -> tuple[int, str | None]:
+          progress, apply: Callable[[int], None] = lambda ns: None) -> tuple[int, str | None]:
     """Publish the inputs of each step and spin until the controller answered its stamp
     (at most ``step_timeout`` s per step). Returns (steps fed, why it stopped early or None):
     stopped by ``stop()``, or no answer for three steps in a row."""
@@ -321,6 +348,7 @@ def _feed(executor, checker: _Checker, steps: _Steps, outputs, step_timeout: flo
             failure = f'stopped at step {k} of {len(steps.stamps)}'
             break
         msgs = steps.inputs[ns]
+        apply(ns)   # a recorded live change applies from this step on
         for topic in _INPUTS:
             if topic in msgs:
                 checker.pubs[topic].publish(msgs[topic])
