@@ -60,6 +60,10 @@ contact_emulator:
     damping_depth: 0.001          # m, depth over which damping is ramped in
     publish_diagnostics: true     # penetration, distance, flag on /contact/state each step
 
+arm_display:
+  ros__parameters:
+    display_rate: 30.0            # Hz of simulation time between arm markers (live)
+
 bag_recorder:
   ros__parameters:
     bag_path: ''                  # folder of the bag; '' picks bags/run-<time>

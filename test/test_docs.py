@@ -72,6 +72,7 @@ def test_topic_table_is_the_contract(design):
         f'missing: {sorted(set(topics.TYPES) - set(documented))}, '
         f'not in topics.TYPES: {sorted(set(documented) - set(topics.TYPES))}')
     publisher_of = {t: node for node, published in topics.PUBLISHES.items() for t in published}
+    publisher_of[topics.PARAMETER_CHANGES] = 'any node of the suite'   # each node its own changes
     for row in rows:
         topic = code(row['topic'])
         assert code(row['type']) == topics.TYPES[topic], topic
@@ -99,6 +100,7 @@ def test_parameter_table_is_the_schema(design):
         default = json.loads(code(row['default']))
         assert default == spec.default and type(default) is type(spec.default), key
         assert row['description'].replace('&lt;', '<') == spec.description, key
+        assert row['at run time'] == ('live' if spec.live else 'read-only'), key
 
 
 def test_parameter_table_renders_ranges():

@@ -74,6 +74,7 @@ class ArmDisplay(SuiteNode):
             return  # a repeat of a step already seen
         self.last_ns = ns
         self.ready.stop()
+        self.step_clock.set(ns)
         if self.live.armed:
             period = self.live.take(ns)
             self.period_ns = self.period_ns if period is None else period
@@ -84,7 +85,6 @@ class ArmDisplay(SuiteNode):
         except Robot2RError as err:
             self.rejections.reject(topics.JOINT_STATES, str(err))
             return
-        self.step_clock.set(ns)
         self.frame = {'ns': ns, 'q': q, 'target': None, 'force': None}
         self.on_target(self.target)
         self.on_wrench(self.force)

@@ -46,7 +46,7 @@ def test_every_node_clock_reads_the_step_it_handles_without_a_clock_subscription
     assert all(node.step_clock.fast for node in built.values())  # rclpy's time source detached
     assert {name: _clock_subscriptions(node) for name, node in built.items()} == {
         'plant': 0, 'trajectory_generator': 1, 'impedance_controller': 0, 'contact_emulator': 0,
-        'bag_recorder': 1}
+        'arm_display': 0, 'bag_recorder': 1}
     assert plant.pub_clock.get_subscription_count() == 2
 
 
