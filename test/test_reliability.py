@@ -33,7 +33,7 @@ from robot_2r.testing import message_fields, read_bag_messages
 SIM = str(Path(sys.executable).parent / 'robot-2r-sim')
 DT_NS = 1_000_000
 CHUNK = 1 << 20                      # rosbags flushes mcap chunks of 1 MiB
-STEP_TOPICS = [t for t in topics.TYPES if t not in topics.LATCHED_TOPICS]
+STEP_TOPICS = [t for t in topics.TYPES if t not in topics.LATCHED_TOPICS + topics.EVENT_TOPICS]
 PUBLISHER = {t: node for node, pubs in topics.PUBLISHES.items() for t in pubs}
 PUBLISHER.update({topics.CONTROLLER_FORCE: 'impedance_controller', topics.CONTROLLER_TERMS: 'impedance_controller'})
 STOP_WITHIN = 10.0                   # s of wall time from a fault to robot-2r-sim's exit
