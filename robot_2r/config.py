@@ -125,6 +125,9 @@ SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
     'arm_display': (
         _d('display_rate', 30.0, 'Hz of simulation time: how often the arm markers are published '
            '(every round(1 / (display_rate dt)) steps)', 0.0, 1e6, positive=True, live=True),
+        ParamSpec('show_contact_force', 'bool', False,
+                  'wait for /contact/wrench at each display step and draw it (robot-2r-sim sets it '
+                  'with contact)'),
     ),
     'bag_recorder': (
         ParamSpec('bag_path', 'string', '', "folder of the bag to write; '' picks bags/run-<wall time>"),

@@ -1,8 +1,10 @@
 """arm_display: the arm for RViz / Foxglove. Every ``1 / (display_rate dt)`` steps of
 simulation time it publishes, on /robot_2r/arm_markers, a MarkerArray in frame base
 stamped t_k: the links A-B-C (one LINE_STRIP), the joints (SPHERE_LIST), the target p~,
-the target ellipse (from the latched /target_markers), the contact object (from the
-latched /contact/markers) and the contact force as an ARROW at C.
+and, with ``show_contact_force``, the contact force as an ARROW at C. The target ellipse
+and the contact object are on their own latched topics (/target_markers,
+/contact/markers): show all three in RViz or Foxglove. Every frame is built from messages
+stamped with its step alone, so the recorded frames are the same in every run.
 
 It only listens: no node waits for it, so it never holds up the lockstep. A display step
 is published once its state, target and (when a contact emulator runs) wrench are in; a
@@ -23,8 +25,8 @@ from robot_2r.model.simtime import NS_PER_S, step_ns
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.nodes.common import EndWithUpstream, ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.nodes.live import LiveParameters
-from robot_2r.nodes.markers import arm_markers, stamp
-from robot_2r.topics import DATA_QOS, LATCHED_QOS
+from robot_2r.nodes.markers import arm_markers
+from robot_2r.topics import DATA_QOS
 
 NODE_NAME = 'arm_display'
 _STAMP = struct.Struct('<iI')
@@ -54,17 +56,14 @@ class ArmDisplay(SuiteNode):
         self.rejections = Rejections(self)
         self.frame: dict | None = None      # the display step being gathered
         self.target = self.force = None     # latest raw /target_pose, /contact/wrench
-        self.latched: dict[str, list] = {}  # topic -> markers of the ellipse / the object
+        self.show_force = p['show_contact_force']
         self.published = 0
         self.last_ns = -1
         self.pub = self.create_publisher(MarkerArray, topics.ARM_MARKERS, DATA_QOS)
         source = self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
         self.create_subscription(PoseStamped, topics.TARGET_POSE, self.on_target, DATA_QOS, raw=True)
-        self.wrench_sub = self.create_subscription(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench,
-                                                   DATA_QOS, raw=True)
-        for topic in (topics.TARGET_MARKERS, topics.CONTACT_MARKERS):
-            self.create_subscription(MarkerArray, topic, lambda msg, t=topic: self.latched.__setitem__(
-                t, list(msg.markers)), LATCHED_QOS)
+        if self.show_force:
+            self.create_subscription(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench, DATA_QOS, raw=True)
         EndWithUpstream(self, source, lambda: self.last_ns >= 0)
         self.ready = ReadyReporter(self, [self.pub], [topics.JOINT_STATES, topics.TARGET_POSE])
 
@@ -111,15 +110,11 @@ class ArmDisplay(SuiteNode):
     def try_publish(self) -> None:
         """Publish the gathered display step once all it waits for is in."""
         f = self.frame
-        if f is None or f['target'] is None or (f['force'] is None and self.wrench_sub.get_publisher_count()):
+        if f is None or f['target'] is None or (f['force'] is None and self.show_force):
             return
         self.frame = None
         ns = f['ns']
-        markers = arm_markers(ns, f['q'], self.arm, f['target'], f['force'])
-        for latched in self.latched.values():
-            for m in latched:
-                m.header.stamp = stamp(ns)
-            markers += latched
+        markers = arm_markers(ns, f['q'], self.arm, f['target'], f['force'] if self.show_force else None)
         self.pub.publish(MarkerArray(markers=markers))
         self.published += 1
 

@@ -30,6 +30,7 @@ NODE_NAME = 'bag_recorder'
 RUN_OVER_QUIET = 0.3  # s of wall time without a message, after the plant has gone, before stopping
 PROGRESS_EVERY = 4    # steps (/clock messages) between two reports of the recorder's progress
 PROGRESS_STALE = 0.2  # s of wall time after which a silent topic no longer holds the progress back
+SETTLE = 0.1          # s of wall time without a message, once every step is in, before finishing
 _STAMP = struct.Struct('<iI')
 _STAMP_BE = struct.Struct('>iI')
 
@@ -113,10 +114,12 @@ class BagRecorder(SuiteNode):
         self._last_ns: dict[str, int] = {}    # per stamped topic, the latest stamp written
         self._last_wall: dict[str, float] = {}  # and when it came (wall clock)
         self._clocks = 0
+        self._settle_since: float | None = None
         self.pub_progress = self.create_publisher(Clock, topics.RECORDED_TOPIC, DATA_QOS)
         self.create_timer(0.05, self.report_progress, clock=RosClock(clock_type=ClockType.STEADY_TIME))
-        connections = {t: self._writer.add_connection(t, topics.TYPES[t], typestore=store)
-                       for t in self.topics}
+        # A parameter-change connection only once there is a change: no empty topic in a bag.
+        connections = {t: None if t == topics.PARAMETER_CHANGES else
+                       self._writer.add_connection(t, topics.TYPES[t], typestore=store) for t in self.topics}
         for topic in self.topics:
             qos = LATCHED_QOS if topic in topics.LATCHED_TOPICS else DATA_QOS
             sub = self.create_subscription(message_class(topics.TYPES[topic]), topic,
@@ -139,6 +142,7 @@ class BagRecorder(SuiteNode):
         last = [-1, b'']  # stamp and bytes of the topic's last message written
         last_ns, last_wall = self._last_ns, self._last_wall
         msgtype = topics.TYPES[topic]
+        conn = [connection]
 
         def on_message(data: bytes) -> None:
             self._last_message = time.monotonic()
@@ -160,7 +164,9 @@ class BagRecorder(SuiteNode):
                     self.step_clock.set(ns)
             else:
                 ns = stamp_of(data)
-            if not write(connection, ns, data):
+            if conn[0] is None:
+                conn[0] = self._writer.add_connection(topic, msgtype, typestore=self._store)
+            if not write(conn[0], ns, data):
                 return   # not in the bag: not counted
             if has_stamp:
                 if ns > last_ns.get(topic, -1):
@@ -172,8 +178,23 @@ class BagRecorder(SuiteNode):
                         self.report_progress()
             counts[topic] += 1
             if check and not self.finished and counts[topic] >= self.expected and self.complete():
-                self.mark_finished()
+                self._settle()
         return on_message
+
+    def _settle(self) -> None:
+        """Every per-step topic is complete: finish now, or, with occasional topics (the arm
+        display's frames, parameter changes) recorded, once nothing came for SETTLE s (the
+        last display frame may still be on its way)."""
+        if not any(t in topics.EVENT_TOPICS for t in self.topics):
+            self.mark_finished()
+        elif self._settle_since is None:
+            self._settle_since = time.monotonic()
+            self.create_timer(0.02, self._check_settled, clock=RosClock(clock_type=ClockType.STEADY_TIME))
+
+    def _check_settled(self) -> None:
+        now = time.monotonic()
+        if not self.finished and (now - self._last_message > SETTLE or now - self._settle_since > 10 * SETTLE):
+            self.mark_finished()
 
     def report_progress(self) -> None:
         """Publish how far the bag has got: the latest stamp every topic still flowing has

@@ -80,6 +80,8 @@ def plan(config: cfg.Config, *, bag: str | None, record: bool, scenario: str,
     config = cfg.merge(config)
     # The suite's nodes, and any of the user's own that plant.expect_nodes names (each must
     # publish a readiness report on /robot_2r/ready, see nodes/common.py).
+    if 'arm_display' in nodes:
+        config['arm_display']['show_contact_force'] = bool(use_contact)
     suite = [n for n in nodes if n != 'plant']
     config['plant']['expect_nodes'] = suite + [n for n in config['plant']['expect_nodes'] if n not in suite]
     if record:

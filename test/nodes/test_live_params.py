@@ -202,7 +202,9 @@ def test_set_over_the_service_in_processes_mode(tmp_path):
 def test_arm_markers_match_forward_kinematics_of_the_recorded_states(tmp_path):
     bag = tmp_path / 'bag'
     assert robot_2r.simulate('contact_wall', duration=0.5, bag=bag).ok
-    msgs = read_bag_messages(bag, topics=[topics.JOINT_STATES, topics.ARM_MARKERS])
+    msgs = read_bag_messages(bag, topics=[topics.JOINT_STATES, topics.ARM_MARKERS, topics.CONTACT_MARKERS])
+    # the object is on its latched topic, recorded too (the ellipse, /target_markers, is live only)
+    assert [m.ns for m in msgs[topics.CONTACT_MARKERS][0][1].markers] == ['contact_object']
     states = {ns: m for ns, m in msgs[topics.JOINT_STATES]}
     arm = ArmParameters(**{k: v for k, v in load_run(bag).config['/**'].items()
                            if k in ('m1', 'm2', 'l1', 'l2', 'g', 'I1', 'I2')})
@@ -211,7 +213,7 @@ def test_arm_markers_match_forward_kinematics_of_the_recorded_states(tmp_path):
     assert len(frames) == 16
     for ns, array in frames:
         by_ns = {m.ns: m for m in array.markers}
-        assert {'links', 'joints', 'target', 'contact_force', 'contact_object', 'target_ellipse'} <= set(by_ns)
+        assert {'links', 'joints', 'target', 'contact_force'} == set(by_ns)
         links = by_ns['links']
         assert links.header.frame_id == 'base' and links.type == 4  # LINE_STRIP
         assert all(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == ns for m in array.markers)
