@@ -480,7 +480,7 @@ def _step_topics(config: dict, record: bool) -> int:
     from robot_2r import topics
     if not record:
         return 0
-    return len([t for t in config['bag_recorder']['topics'] if t not in topics.LATCHED_TOPICS])
+    return len([t for t in config['bag_recorder']['topics'] if t not in topics.LATCHED_TOPICS + topics.EVENT_TOPICS])
 
 
 def _bag_messages(bag: Path) -> int | None:

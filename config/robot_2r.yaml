@@ -63,6 +63,7 @@ contact_emulator:
 arm_display:
   ros__parameters:
     display_rate: 30.0            # Hz of simulation time between arm markers (live)
+    show_contact_force: false     # robot-2r-sim sets it with contact
 
 bag_recorder:
   ros__parameters:

@@ -26,10 +26,11 @@ def test_bench_graph_runs_every_stage_and_writes_its_json(tmp_path):
         assert run['failure'] is None and run['steps'] == 300, key
         assert run['recorded_step_topics'] == topics_per_step[key], key
         if topics_per_step[key]:
-            assert run['bag_messages'] == 300 * topics_per_step[key] + 1, key  # + the latched object
+            frames = 0 if key.endswith('_lean') else 10  # the arm display: steps 0, 33, ..., 297
+            assert run['bag_messages'] == 300 * topics_per_step[key] + 1 + frames, key  # + the latched object
     cpu = res['graph']['processes']['cpu_per_step_us']
     assert set(cpu) == {'bag_recorder', 'trajectory_generator', 'impedance_controller',
-                        'contact_emulator', 'plant', 'total'}, res['graph']['processes']['cpu_sampling']
+                        'contact_emulator', 'arm_display', 'plant', 'total'}, res['graph']['processes']['cpu_sampling']
     assert set(res['floor']['processes']['cpu_per_round_trip_us']) == {'A', 'B', 'total'}
     assert 'processes RTF >= 1' in res['targets'] and res['model']['rk4_step']['us'] > 0
     assert 'targets (issue 6)' in proc.stdout

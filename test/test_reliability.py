@@ -202,7 +202,7 @@ BAD = [  # (arguments, with {name} a params file of _files; the one line robot-2
     ('--scenario contact_wall --params-file {contact}', 'contact_emulator.stiffness: must be >= 0, got -1.0'),
     ('--params-file {param}', 'plant.dureation: unknown parameter'),
     ('--params-file {node}', "--params-file: unknown node section 'planet' (known: /**, plant, trajectory_generator, "
-                             'impedance_controller, contact_emulator, bag_recorder)'),
+                             'impedance_controller, contact_emulator, arm_display, bag_recorder)'),
     ('--params-file {type}', "/**.m1: expected a number, got '2.0'"),
     ('--params-file {length2}', 'plant.initial_position: expected 2 numbers, got 1'),
     ('--duration -1', '--duration: must be a positive number of seconds, got -1.0'),
@@ -447,7 +447,7 @@ def test_two_simulations_at_once_do_not_cross_talk(tmp_path, clean_run):
     assert a.summary['domain_id'] != b.summary['domain_id']
     for run in (a, b):
         assert run.summary['rejected'] == {}
-        assert step_counts(check_bag(run.bag)) == {t: 2000 for t in clean}
+        assert step_counts(check_bag(run.bag)) == {t: 2000 for t in clean if t in STEP_TOPICS}
         assert payloads(run.bag) == clean
 
 

@@ -146,11 +146,13 @@ def bag_differences(by_hand: Path, reference: Path, *, limit: int = 20) -> tuple
     """Compare two bags, topic by topic, message by message (bag timestamp and every field);
     return (differences, the topics compared: those holding messages in either bag). A topic
     the by-hand recorder subscribed to that nobody published is empty there: it is not
-    compared unless the reference holds messages on it."""
+    compared unless the reference holds messages on it. The display's topics are not compared
+    (no arm_display is started by hand; a by-hand recorder also keeps the latched ellipse)."""
     from robot_2r.testing import message_fields, read_bag_messages
     a, b = read_bag_messages(by_hand), read_bag_messages(reference)
     diffs: list[str] = []
-    topics = sorted(set(a) | set(b))
+    from robot_2r.topics import ARM_MARKERS, TARGET_MARKERS
+    topics = sorted((set(a) | set(b)) - {ARM_MARKERS, TARGET_MARKERS})
     for topic in topics:
         ma, mb = a.get(topic, []), b.get(topic, [])
         if len(ma) != len(mb):

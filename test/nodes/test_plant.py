@@ -150,7 +150,9 @@ def test_publishes_clock_then_state_at_t0_and_waits_for_the_command(
     assert q.tolist() == Q0 and qd.tolist() == QD0 and effort.tolist() == [0.0, 0.0]
     for _ in range(30):      # no command: nothing new comes, t_0 at most announced again
         single_threaded.spin_once(timeout_sec=0.005)
-    assert plant.k == 0 and len(peer.states) == len(peer.clocks) == plant.resends + 1
+    assert spin_until(single_threaded, lambda: len(peer.states) == len(peer.clocks) == plant.resends + 1,
+                      max_spins=100)  # a re-announcement's clock can come a spin before its state
+    assert plant.k == 0
     assert all(m == peer.states[0] for m in peer.states) and all(m == peer.clocks[0] for m in peer.clocks)
     first = len(peer.states) - 1         # the index of t_k is first + k from here on
     for k in range(3):
