@@ -338,6 +338,27 @@ def _on_grid(grid: np.ndarray, stamps: np.ndarray,
                  'missing': int(len(grid) - rows.size)}
 
 
+def _vector2(block: str):
+    return lambda d, path: d.blocks[block][:, :2]
+
+
+def _efforts(topic: str, names):
+    return lambda d, path: _columns(d, 'effort', names, topic, path)
+
+
+# Each decoded topic's arrays on the run's grid: (topic, Run field, the values of a decoded topic).
+_PLACED = (
+    (topics.TARGET_POSE, 'p_target', _vector2('position')),
+    (topics.TARGET_TWIST, 'v_target', _vector2('linear')),
+    (topics.EFFORT_COMMAND, 'tau_command', _efforts(topics.EFFORT_COMMAND, topics.JOINT_NAMES)),
+    (topics.CONTROLLER_FORCE, 'force', _vector2('force')),
+    (topics.CONTROLLER_TERMS, 'terms', _efforts(topics.CONTROLLER_TERMS, topics.TERM_NAMES)),
+    (topics.CONTACT_WRENCH, 'contact_force', _vector2('force')),
+    (topics.CONTACT_STATE, 'contact_state', lambda d, path: d.blocks['vector']),
+    (topics.EXTERNAL_EFFORT, 'external_effort', _efforts(topics.EXTERNAL_EFFORT, topics.JOINT_NAMES)),
+)
+
+
 def load_run(path: str | Path) -> Run:
     """Read the bag at ``path`` (a rosbag2 folder or its .mcap file) into a :class:`Run`.
 
@@ -350,71 +371,25 @@ def load_run(path: str | Path) -> Run:
     if topics.JOINT_STATES not in decoded:
         raise Robot2RError(f'{path}: no {topics.JOINT_STATES} messages: not a robot_2r run')
     config, source = config_from_custom(custom)
-
-    js = decoded[topics.JOINT_STATES]
-    grid = np.unique(js.stamp_ns)
+    grid = np.unique(decoded[topics.JOINT_STATES].stamp_ns)
     info: dict[str, TopicInfo] = {}
-    arrays: dict[str, np.ndarray] = {}
-
-    def place(topic: str, key: str, values: np.ndarray) -> None:
-        d = decoded.pop(topic)   # let go of a topic's decoded arrays once they are on the grid
-        arrays[key], stats = _on_grid(grid, d.stamp_ns, values)
-        ts = np.asarray(bag_ts.pop(topic), dtype=np.int64)
-        info[topic] = TopicInfo(msgtypes[topic], counts[topic],
-                                'vectorised' if d.fast else 'typestore',
-                                stamp_mismatch=int((ts != d.stamp_ns).sum()), **stats)
-
-    joints = topics.JOINT_NAMES
-    state = np.concatenate([_columns(js, b, joints, topics.JOINT_STATES, path)
-                            for b in ('position', 'velocity', 'effort')], axis=1)
-    place(topics.JOINT_STATES, 'state', state)
-    del js, state
-    if topics.TARGET_POSE in decoded:
-        place(topics.TARGET_POSE, 'p_target', decoded[topics.TARGET_POSE].blocks['position'][:, :2])
-    if topics.TARGET_TWIST in decoded:
-        place(topics.TARGET_TWIST, 'v_target', decoded[topics.TARGET_TWIST].blocks['linear'][:, :2])
-    if topics.EFFORT_COMMAND in decoded:
-        place(topics.EFFORT_COMMAND, 'tau_command',
-              _columns(decoded[topics.EFFORT_COMMAND], 'effort', joints, topics.EFFORT_COMMAND, path))
-    if topics.CONTROLLER_FORCE in decoded:
-        place(topics.CONTROLLER_FORCE, 'force', decoded[topics.CONTROLLER_FORCE].blocks['force'][:, :2])
-    if topics.CONTROLLER_TERMS in decoded:
-        place(topics.CONTROLLER_TERMS, 'terms',
-              _columns(decoded[topics.CONTROLLER_TERMS], 'effort', topics.TERM_NAMES,
-                       topics.CONTROLLER_TERMS, path))
-    if topics.CONTACT_WRENCH in decoded:
-        place(topics.CONTACT_WRENCH, 'contact_force',
-              decoded[topics.CONTACT_WRENCH].blocks['force'][:, :2])
-    if topics.CONTACT_STATE in decoded:
-        place(topics.CONTACT_STATE, 'contact_state', decoded[topics.CONTACT_STATE].blocks['vector'])
-    if topics.EXTERNAL_EFFORT in decoded:
-        place(topics.EXTERNAL_EFFORT, 'external_effort',
-              _columns(decoded[topics.EXTERNAL_EFFORT], 'effort', joints, topics.EXTERNAL_EFFORT, path))
-    clock_ns = None
-    if topics.CLOCK in decoded:
-        clock = decoded[topics.CLOCK]
-        clock_ns = clock.stamp_ns
-        ts = np.asarray(bag_ts[topics.CLOCK], dtype=np.int64)
-        info[topics.CLOCK] = TopicInfo(msgtypes[topics.CLOCK], counts[topics.CLOCK],
-                                       'vectorised' if clock.fast else 'typestore',
-                                       missing=int(np.setdiff1d(grid, clock_ns).size),
-                                       stamp_mismatch=int((ts != clock_ns).sum()))
+    arrays = _place_topics(path, grid, decoded, bag_ts, counts, msgtypes, info)
+    clock_ns = _clock_info(grid, decoded, bag_ts, counts, msgtypes, info)
     for topic, msgtype in msgtypes.items():
         info.setdefault(topic, TopicInfo(msgtype, counts.get(topic, 0)))
-
     nan2 = np.full((len(grid), 2), np.nan)
     t = (grid // NS_PER_S).astype(np.float64) + (grid % NS_PER_S) * 1e-9
     st = arrays['state']
     run = Run(path=path, stamp_ns=grid, t=t, q=st[:, 0:2], qd=st[:, 2:4],
-               effort_applied=st[:, 4:6],
-               p_target=arrays.get('p_target', nan2), v_target=arrays.get('v_target', nan2.copy()),
-               tau_command=arrays.get('tau_command', nan2.copy()),
-               force=arrays.get('force'), terms=arrays.get('terms'),
-               contact_force=arrays.get('contact_force'),
-               contact_state=arrays.get('contact_state'),
-               external_effort=arrays.get('external_effort'),
-               config=config, config_source=source,
-               topics=dict(sorted(info.items())), clock_ns=clock_ns)
+              effort_applied=st[:, 4:6],
+              p_target=arrays.get('p_target', nan2), v_target=arrays.get('v_target', nan2.copy()),
+              tau_command=arrays.get('tau_command', nan2.copy()),
+              force=arrays.get('force'), terms=arrays.get('terms'),
+              contact_force=arrays.get('contact_force'),
+              contact_state=arrays.get('contact_state'),
+              external_effort=arrays.get('external_effort'),
+              config=config, config_source=source,
+              topics=dict(sorted(info.items())), clock_ns=clock_ns)
     if topics.PARAMETER_CHANGES in msgtypes:
         run.parameter_changes = read_parameter_changes(folder)
     if run.contact_state is None and run.contact_force is not None:
@@ -422,6 +397,43 @@ def load_run(path: str | Path) -> Run:
         run.contact_state = contact_state_from_q(run.q, run.arm, run.shape)
         run.recomputed += ('contact_state',)
     return run
+
+
+def _place_topics(path, grid, decoded, bag_ts, counts, msgtypes, info) -> dict[str, np.ndarray]:
+    """The decoded topics' arrays on the grid of /joint_states stamps (each topic's decoded
+    arrays let go once placed), with each topic's TopicInfo filled in ``info``."""
+    arrays: dict[str, np.ndarray] = {}
+
+    def place(topic: str, key: str, values: np.ndarray) -> None:
+        d = decoded.pop(topic)
+        arrays[key], stats = _on_grid(grid, d.stamp_ns, values)
+        ts = np.asarray(bag_ts.pop(topic), dtype=np.int64)
+        info[topic] = TopicInfo(msgtypes[topic], counts[topic],
+                                'vectorised' if d.fast else 'typestore',
+                                stamp_mismatch=int((ts != d.stamp_ns).sum()), **stats)
+
+    js = decoded[topics.JOINT_STATES]
+    place(topics.JOINT_STATES, 'state', np.concatenate(
+        [_columns(js, b, topics.JOINT_NAMES, topics.JOINT_STATES, path) for b in ('position', 'velocity', 'effort')],
+        axis=1))
+    del js
+    for topic, key, values in _PLACED:
+        if topic in decoded:
+            place(topic, key, values(decoded[topic], path))
+    return arrays
+
+
+def _clock_info(grid, decoded, bag_ts, counts, msgtypes, info):
+    """/clock's stamps (None without it) and its TopicInfo: how many grid steps it lacks."""
+    if topics.CLOCK not in decoded:
+        return None
+    clock = decoded[topics.CLOCK]
+    ts = np.asarray(bag_ts[topics.CLOCK], dtype=np.int64)
+    info[topics.CLOCK] = TopicInfo(msgtypes[topics.CLOCK], counts[topics.CLOCK],
+                                   'vectorised' if clock.fast else 'typestore',
+                                   missing=int(np.setdiff1d(grid, clock.stamp_ns).size),
+                                   stamp_mismatch=int((ts != clock.stamp_ns).sum()))
+    return clock.stamp_ns
 
 
 def contact_state_from_q(q: np.ndarray, arm, shape) -> np.ndarray:

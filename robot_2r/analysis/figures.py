@@ -373,8 +373,6 @@ def animate(run: Run, path: str | Path, *, fps: float = 25.0, seconds: float | N
     ``seconds`` of simulated time from the start (None: the whole run), shown at ``speed``
     x real time, ``fps`` frames per second of the GIF.
     """
-    from PIL import Image
-
     arm = run.arm
     p = metrics.positions(run)
     q = run.q
@@ -386,15 +384,24 @@ def animate(run: Run, path: str | Path, *, fps: float = 25.0, seconds: float | N
         raise Robot2RError(f'{run.path}: nothing to animate')
     shape = _shape_or_none(run)
     upto = int(frames[-1]) + 1
-    view = _view([p[:upto], elbow[:upto], run.p_target[:upto], np.zeros((1, 2))], shape,
-                 margin=0.08)
-    # Pad the height to at least 0.8 x the width so the GIF is not a sliver.
+    view = _gif_view(_view([p[:upto], elbow[:upto], run.p_target[:upto], np.zeros((1, 2))], shape,
+                           margin=0.08))
+    fig, ax, artists = _animation_figure(run, view, shape, size_px)
+    draw = _frame_drawer(run, p, elbow, artists)
+    return _write_gif(fig, ax, draw, tuple(artists.values()), frames, Path(path), fps)
+
+
+def _gif_view(view):
+    """The view padded to a height of at least 0.8 x its width, so the GIF is no sliver."""
     cx, cy = 0.5 * (view[0] + view[1]), 0.5 * (view[2] + view[3])
     half = 0.5 * max(view[1] - view[0], view[3] - view[2])
-    view = (cx - half, cx + half, cy - half * 0.8, cy + half * 0.8) \
+    return (cx - half, cx + half, cy - half * 0.8, cy + half * 0.8) \
         if (view[3] - view[2]) < 0.8 * (view[1] - view[0]) else view
-    force_scale = 2e-3   # m of arrow per N of contact force
 
+
+def _animation_figure(run: Run, view, shape, size_px: int):
+    """The figure with its static part (object, target ellipse, base) and the moving
+    artists: trail, links, goal, push (the contact force) and label."""
     height_px = int(round(size_px * (view[3] - view[2]) / (view[1] - view[0]))) + 40
     fig = Figure(figsize=(size_px / 80, height_px / 80), dpi=80, layout='constrained')
     FigureCanvasAgg(fig)
@@ -403,13 +410,15 @@ def animate(run: Run, path: str | Path, *, fps: float = 25.0, seconds: float | N
         _draw_object(ax, shape, view)
     target = _ellipse_curve(run)
     ax.plot(target[:, 0], target[:, 1], linestyle=(0, (5, 4)), color=TARGET_COLOR, linewidth=1.0)
-    trail, = ax.plot([], [], color=CONTACT_COLOR if run.has_contact else FREE_COLOR, linewidth=1.6)
-    links, = ax.plot([], [], color='#333333', linewidth=4.0, solid_capstyle='round',
-                     marker='o', markersize=7, markerfacecolor='white', markeredgecolor='#333333')
-    goal, = ax.plot([], [], marker='x', markersize=9, color=TARGET_COLOR, mew=2, linestyle='none')
-    push, = ax.plot([], [], color=TERM_COLORS['external'], linewidth=2.5)
-    label = ax.text(0.98, 0.03, '', transform=ax.transAxes, va='bottom', ha='right',
-                    fontsize=10, family='monospace')
+    artists = {
+        'trail': ax.plot([], [], color=CONTACT_COLOR if run.has_contact else FREE_COLOR, linewidth=1.6)[0],
+        'links': ax.plot([], [], color='#333333', linewidth=4.0, solid_capstyle='round', marker='o',
+                         markersize=7, markerfacecolor='white', markeredgecolor='#333333')[0],
+        'push': ax.plot([], [], color=TERM_COLORS['external'], linewidth=2.5)[0],
+        'goal': ax.plot([], [], marker='x', markersize=9, color=TARGET_COLOR, mew=2, linestyle='none')[0],
+        'label': ax.text(0.98, 0.03, '', transform=ax.transAxes, va='bottom', ha='right',
+                         fontsize=10, family='monospace'),
+    }
     ax.plot(0, 0, marker='^', markersize=10, color='black')
     ax.set_xlim(view[0], view[1])
     ax.set_ylim(view[2], view[3])
@@ -417,10 +426,18 @@ def animate(run: Run, path: str | Path, *, fps: float = 25.0, seconds: float | N
     ax.set_xlabel('x [m]')
     ax.set_ylabel('y [m]')
     ax.set_title(run.name, fontsize=10)
+    return fig, ax, artists
+
+
+def _frame_drawer(run: Run, p, elbow, artists: dict):
+    """draw(k): set the moving artists to step k (the last second of path as the trail,
+    the contact force as an arrow of 2 mm per N while in contact)."""
+    force_scale = 2e-3   # m of arrow per N of contact force
     trail_len = int(round(1.0 / run.dt))
     flag = run.in_contact
+    trail, links, push, goal, label = (artists[k] for k in ('trail', 'links', 'push', 'goal', 'label'))
 
-    def draw(k: int):
+    def draw(k: int) -> None:
         links.set_data([0.0, elbow[k, 0], p[k, 0]], [0.0, elbow[k, 1], p[k, 1]])
         a = max(0, k - trail_len)
         trail.set_data(p[a:k + 1, 0], p[a:k + 1, 1])
@@ -433,11 +450,14 @@ def animate(run: Run, path: str | Path, *, fps: float = 25.0, seconds: float | N
         else:
             push.set_data([], [])
             label.set_text(f't = {run.t[k]:5.2f} s')
-        return trail, links, push, goal, label
+    return draw
 
-    # Lay the figure out and draw the static part once, then blit the moving artists on a
-    # copy of it for every frame (a full draw with layout costs ~150 ms a frame).
-    moving = (trail, links, push, goal, label)
+
+def _write_gif(fig, ax, draw, moving, frames, path: Path, fps: float) -> Path:
+    """Lay the figure out and draw its static part once, then blit the moving artists on a
+    copy of it for every frame (a full draw with layout costs ~150 ms a frame), quantised to
+    one palette, into the GIF at ``path``."""
+    from PIL import Image
     for artist in moving:
         artist.set_animated(True)
     canvas = fig.canvas
@@ -447,19 +467,20 @@ def animate(run: Run, path: str | Path, *, fps: float = 25.0, seconds: float | N
 
     def render(k: int) -> Image.Image:
         canvas.restore_region(background)
-        for artist in draw(k):
+        draw(k)
+        for artist in moving:
             ax.draw_artist(artist)
         return Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy())
 
     # One palette for all frames, from a frame showing every colour (the trail is long).
     palette = render(int(frames[len(frames) // 2])).quantize(colors=96, method=Image.Quantize.MEDIANCUT)
+
     def quantized(ks):   # a generator: frames are rendered while the GIF is written
         for k in ks:
             yield render(int(k)).quantize(palette=palette, dither=Image.Dither.NONE)
 
-    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     first = next(quantized(frames[:1]))
     first.save(path, save_all=True, append_images=quantized(frames[1:]), loop=0,
-                   duration=max(20, int(round(1000.0 / fps))), optimize=False, disposal=1)
+               duration=max(20, int(round(1000.0 / fps))), optimize=False, disposal=1)
     return path
