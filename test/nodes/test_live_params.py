@@ -121,6 +121,28 @@ def test_set_parameters_in_process_applies_from_the_next_step(suite, executor, t
     np.testing.assert_array_equal(ctl.gains.K, np.zeros((2, 2)))
 
 
+def test_free_running_a_set_applies_from_the_plants_next_step(suite, executor, tmp_path):
+    """Free-running (paced by the wall clock): a live torque limit set on the plant between
+    two steps is recorded at the plant's next step and holds from it: every torque applied
+    over a step from there on is within the new limit, while before it some were not."""
+    run = suite('free', duration=0.6, real_time_factor=1.0, record=True, bag=tmp_path / 'bag')
+    plant = run.plant
+    assert spin_until(executor, lambda: plant.k >= 200, max_spins=100_000)
+    k_set = plant.k
+    [res] = plant.set_parameters([Parameter('torque_limit', value=[2.0, 2.0])])
+    assert res.successful, res.reason
+    assert spin_until(executor, lambda: plant.k >= 500, max_spins=200_000)
+    run.nodes['bag_recorder'].drain(executor)
+    run.nodes['bag_recorder'].close()
+    bag = load_run(tmp_path / 'bag')
+    [change] = [c for c in bag.parameter_changes if c['name'] == 'torque_limit']
+    k = change['step']
+    assert change['node'] == 'plant' and change['new'] == [2.0, 2.0] and k in (k_set, k_set + 1)
+    efforts = bag.effort_applied      # row j: the torque applied over the step ending at t_j
+    assert np.abs(efforts[1:k + 1]).max() > 2.0
+    assert np.abs(efforts[k + 1:]).max() <= 2.0
+
+
 @pytest.mark.parametrize('node, name, value, reason', [
     ('plant', 'm1', 3.0, 'read-only'),
     ('plant', 'dt', 0.002, 'read-only'),
