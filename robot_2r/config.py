@@ -126,9 +126,11 @@ SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
         ParamSpec('run_config', 'string', '', 'JSON of the run configuration, stored in the bag metadata'),
     ),
 }
-# Nodes that use the arm model get the shared /** parameters declared too.
+# Nodes that use the arm model get the shared /** parameters declared too; the others get
+# use_sim_time and dt (the step grid their input gating checks stamps against).
 NODE_USES_SHARED = {'plant': True, 'trajectory_generator': False, 'impedance_controller': True,
                     'contact_emulator': True, 'bag_recorder': False}
+_GRID_ONLY = ('use_sim_time', 'dt')
 
 Config = dict[str, dict[str, Any]]
 
@@ -136,7 +138,7 @@ Config = dict[str, dict[str, Any]]
 def specs_for(node: str) -> tuple[ParamSpec, ...]:
     """Every parameter a node declares: its own and, for model users, the shared arm."""
     own = SCHEMA[node]
-    shared = SHARED_SPECS if NODE_USES_SHARED[node] else SHARED_SPECS[:1]
+    shared = SHARED_SPECS if NODE_USES_SHARED[node] else tuple(s for s in SHARED_SPECS if s.name in _GRID_ONLY)
     return shared + own
 
 
@@ -376,7 +378,7 @@ def load(*, scenario: str | None = None, params_files: tuple[str, ...] | list[st
 
 def node_parameters(config: Config, node: str) -> dict[str, Any]:
     """The flat parameters one node receives: the shared section and its own."""
-    shared = config[SHARED] if NODE_USES_SHARED[node] else {'use_sim_time': config[SHARED]['use_sim_time']}
+    shared = config[SHARED] if NODE_USES_SHARED[node] else {k: config[SHARED][k] for k in _GRID_ONLY}
     return {**shared, **config[node]}
 
 

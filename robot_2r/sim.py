@@ -178,6 +178,8 @@ def _print_summary(result: RunResult, summary: dict) -> None:
         print(f'saturated steps   {summary["saturated_steps"]}')
     if summary['watchdog_steps']:
         print(f'watchdog steps    {summary["watchdog_steps"]}')
+    if summary['strangers']:
+        print(f'strangers         {summary["strangers"]} publishers joined the run\'s inputs mid-run')
     sys.stdout.flush()
 
 

@@ -209,28 +209,64 @@ def lean_garbage_collection():
         gc.unfreeze()
 
 
+class StepGate:
+    """Which stamps a node takes as the next step of the run on one input: only stamps on
+    the step grid (whole multiples of ``dt_ns``), the first t_0 = 0, then the last taken
+    + dt. A repeat of the last is a :data:`REPEAT`; anything else (off the grid, skipping
+    ahead, from the past) is refused, ``reject`` getting the reason, and never moves the
+    gate: a stranger's far-future stamp cannot make the run's own next step look old.
+    With ``dt_ns`` None any later stamp is taken (no grid known)."""
+
+    REPEAT = 'repeat'
+    NEXT = 'next'
+
+    def __init__(self, dt_ns: int | None):
+        self.dt_ns = dt_ns
+        self.ns = -1  # the last stamp taken; -1 before the first
+
+    def take(self, ns: int, reject: Callable[[str], None], *, noun: str = 'stamp') -> str | None:
+        """NEXT (and ``ns`` becomes the last taken), REPEAT, or None (refused, counted)."""
+        if ns == self.ns:
+            return self.REPEAT
+        if self.dt_ns is None:
+            if ns < self.ns:
+                reject(f'{noun} {ns} ns not after {self.ns} ns')
+                return None
+        elif ns % self.dt_ns:
+            reject(f'{noun} {ns} ns is off the step grid (dt = {self.dt_ns} ns)')
+            return None
+        elif ns != (0 if self.ns < 0 else self.ns + self.dt_ns):
+            expected = 0 if self.ns < 0 else self.ns + self.dt_ns
+            when = 'from the past' if ns < expected else 'ahead of the run'
+            reject(f'{noun} {ns} ns {when}, the next step is {expected} ns')
+            return None
+        self.ns = ns
+        return self.NEXT
+
+
 class LastAnswer:
     """The serialised messages a node last answered a step with, kept so that a repeat of
     that step (the plant announcing it again) gets the very same bytes; nothing before the
-    first answer."""
+    first answer. Which steps it answers is a :class:`StepGate` on ``dt_ns``."""
 
-    def __init__(self):
+    def __init__(self, dt_ns: int | None = None):
         self._messages: list = []
-        self.ns = -1  # stamp of the step being (or last) answered; -1 before the first
+        self._gate = StepGate(dt_ns)
+
+    @property
+    def ns(self) -> int:
+        """Stamp of the step being (or last) answered; -1 before the first."""
+        return self._gate.ns
 
     def admit(self, ns: int, reject: Callable[[str], None], *, noun: str = 'stamp') -> bool:
         """Whether the announcement of step ``ns`` is one to answer; if so it becomes the
         step being answered. A repeat of that step gets its answer again (the plant
-        re-announced a step whose answer went missing); an older one is refused, ``reject``
-        getting the reason."""
-        if ns == self.ns:
+        re-announced a step whose answer went missing); anything but the next step on
+        the grid is refused, ``reject`` getting the reason."""
+        verdict = self._gate.take(ns, reject, noun=noun)
+        if verdict == StepGate.REPEAT:
             self.resend()
-            return False
-        if ns < self.ns:
-            reject(f'{noun} {ns} ns not after {self.ns} ns')
-            return False
-        self.ns = ns
-        return True
+        return verdict == StepGate.NEXT
 
     def send(self, *messages) -> None:
         """Publish (publisher, bytes) pairs and keep them as the latest answer."""
@@ -240,6 +276,56 @@ class LastAnswer:
     def resend(self) -> None:
         for publisher, data in self._messages:
             publisher.publish(data)
+
+
+class Strangers:
+    """Publishers that join a run's input topics after its first step.
+
+    rclpy 9.1.2's events executor cannot pass a message's MessageInfo (its publisher GID)
+    to a callback (``SystemError: null argument to internal routine``), so messages are not
+    bound to a publisher one by one; the binding is the graph's. :meth:`bind` (the node's
+    first step) records the publisher GIDs on ``topics``; from then on a 0.5 s wall-clock
+    timer logs each new one once and counts it (:attr:`count`). Their messages go through
+    the same checks as any other (:class:`StepGate`, the wire readers)."""
+
+    PERIOD = 0.5  # s of wall time between looks at the graph
+
+    def __init__(self, node: Node, topics: list[str]):
+        self._node = node
+        self._topics = list(topics)
+        self._known: set[bytes] | None = None
+        self.count = 0
+        self._timer = None
+
+    def _gids(self, topic: str) -> dict[bytes, str]:
+        own = self._node.get_fully_qualified_name()
+        found = {}
+        for info in self._node.get_publishers_info_by_topic(topic):
+            name = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+            if name != own:
+                found[bytes(info.endpoint_gid)] = name
+        return found
+
+    def bind(self) -> None:
+        """At the first step: these are the run's publishers. A no-op after the first call."""
+        if self._known is not None:
+            return
+        self._known = set()
+        for topic in self._topics:
+            self._known.update(self._gids(topic))
+        self._timer = self._node.create_timer(self.PERIOD, self.check,
+                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def check(self) -> None:
+        for topic in self._topics:
+            for gid, name in self._gids(topic).items():
+                if gid in self._known:
+                    continue
+                self._known.add(gid)
+                self.count += 1
+                self._node.get_logger().warning(
+                    f'a new publisher on {topic} (gid {gid.hex()[:32]}, node {name}) joined mid-run: '
+                    'its messages are checked like any other')
 
 
 class EndWithUpstream:

@@ -17,11 +17,11 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from robot_2r import topics
+from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
-from robot_2r.model.simtime import NS_PER_S
+from robot_2r.model.simtime import NS_PER_S, step_ns
 from robot_2r.msgtypes import message_class, typestore
-from robot_2r.nodes._common import ReadyReporter, StepClock, declare_parameters
+from robot_2r.nodes._common import ReadyReporter, Rejections, StepClock, StepGate, Strangers, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run, spin_until_quiet
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
@@ -29,6 +29,11 @@ NODE_NAME = 'bag_recorder'
 RUN_OVER_QUIET = 0.3  # s of wall time without a message, after the plant has gone, before stopping
 _STAMP = struct.Struct('<iI')
 _STAMP_BE = struct.Struct('>iI')
+# The contract topics' wire readers: a message they refuse would be refused by every node
+# (and by robot-2r-analyze), so it is not written.
+_READERS = {topics.CLOCK: wire.decode_clock, topics.JOINT_STATES: wire.read_joint_state_raw,
+            topics.TARGET_POSE: wire.read_point_raw, topics.TARGET_TWIST: wire.read_velocity_raw,
+            topics.EFFORT_COMMAND: wire.read_effort_raw, topics.CONTACT_WRENCH: wire.read_force_raw}
 
 
 def stamp_from_cdr(data: bytes) -> int:
@@ -62,6 +67,10 @@ def _same_values(a, b) -> bool:
     return bool(a == b)
 
 
+def _ignore(_reason: str) -> None:
+    """A stranger's well-formed message the recorder writes anyway: no rejection."""
+
+
 class BagRecorder(SuiteNode):
     NODE_NAME = NODE_NAME
 
@@ -88,7 +97,11 @@ class BagRecorder(SuiteNode):
         self._writer.open()
         if p['run_config']:
             self._writer.set_custom_data(topics.BAG_CONFIG_KEY, p['run_config'])
-        self.counts = {t: 0 for t in self.topics}
+        self.counts = {t: 0 for t in self.topics}  # the run's own messages (next step, each once)
+        self.others = 0  # well-formed messages on the grid that are not the run's next step: written
+        self.rejections = Rejections(self)
+        self._dt_ns = step_ns(p['dt'])
+        self.strangers = Strangers(self, self.step_topics)
         self.repeats = 0
         self.last_clock_ns = -1
         self._closed = False
@@ -116,8 +129,11 @@ class BagRecorder(SuiteNode):
         check = self.expected > 0
 
         recent: collections.deque = collections.deque(maxlen=4)
-        last = [-1, b'']  # stamp and bytes of the topic's last message written
+        last = [-1, b'']  # stamp and bytes of the topic's last step taken
         msgtype = topics.TYPES[topic]
+        gate = StepGate(self._dt_ns)
+        read = _READERS.get(topic)
+        reject = self.rejections.reject
 
         def on_message(data: bytes) -> None:
             self._last_message = time.monotonic()
@@ -126,21 +142,40 @@ class BagRecorder(SuiteNode):
                 self.repeats += 1
                 return
             recent.append(data)
+            step = True
             if has_stamp:
-                ns = stamp_from_cdr(data)
+                # Gated like the nodes' inputs: malformed or off the step grid is not written;
+                # a well-formed message on the grid that is not the topic's next step (a
+                # stranger's) is written but is not one of the run's steps.
+                try:
+                    ns = stamp_from_cdr(data)
+                    if read is not None:
+                        read(data)
+                except (Robot2RError, struct.error, IndexError) as err:
+                    reject(topic, str(err) or 'malformed')
+                    return
+                if ns % self._dt_ns:
+                    reject(topic, f'stamp {ns} ns is off the step grid')
+                    return
                 if ns == last[0] and self._same_message(msgtype, last[1], data):
                     self.repeats += 1  # the same answer again, serialised with other padding
                     return
-                last[0], last[1] = ns, data
-                if is_clock:
+                step = gate.take(ns, _ignore) == StepGate.NEXT
+                if step:
+                    last[0], last[1] = ns, data
+                if step and is_clock:
                     if self.last_clock_ns < 0:
                         self.ready.stop()
                     self.last_clock_ns = ns
                     self.step_clock.set(ns)
+                    self.strangers.bind()
             else:
                 ns = stamp_of_marker_array(data)
             if not write(connection, ns, data):
                 return   # not in the bag: not counted
+            if not step:
+                self.others += 1
+                return
             counts[topic] += 1
             if check and not self.finished and counts[topic] >= self.expected and self.complete():
                 self.mark_finished()

@@ -17,7 +17,16 @@ from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian
 from robot_2r.model.contact import Box, Disk, HalfPlane, contact_force
-from robot_2r.nodes._common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.model.simtime import step_ns
+from robot_2r.nodes._common import (
+    EndWithUpstream,
+    LastAnswer,
+    ReadyReporter,
+    Rejections,
+    StepClock,
+    Strangers,
+    declare_parameters,
+)
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
@@ -65,7 +74,8 @@ class ContactEmulator(SuiteNode):
         self.dt = p['dt']
         self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
-        self.answer = LastAnswer()
+        self.answer = LastAnswer(step_ns(p['dt']))  # only the next step on the grid
+        self.strangers = Strangers(self, [topics.JOINT_STATES])
         self.contact_steps = 0
         self.pub_wrench = self.create_publisher(WrenchStamped, topics.CONTACT_WRENCH, DATA_QOS)
         self.pub_state = (self.create_publisher(Vector3Stamped, topics.CONTACT_STATE, DATA_QOS)
@@ -86,6 +96,7 @@ class ContactEmulator(SuiteNode):
         if not self.answer.admit(ns, partial(self.rejections.reject, topics.JOINT_STATES)):
             return
         self.ready.stop()  # from the first step on; a no-op after it
+        self.strangers.bind()
         self.step_clock.set(ns)
         jac = jacobian(q, self.arm)
         result = contact_force(forward_kinematics(q, self.arm), jac @ qd, self.shape,

@@ -4,6 +4,8 @@
 terms on /impedance_controller/torque_terms."""
 from __future__ import annotations
 
+from functools import partial
+
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from sensor_msgs.msg import JointState
 
@@ -11,7 +13,17 @@ from robot_2r import config as cfg
 from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.control import impedance_control
-from robot_2r.nodes._common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.model.simtime import step_ns
+from robot_2r.nodes._common import (
+    EndWithUpstream,
+    LastAnswer,
+    ReadyReporter,
+    Rejections,
+    StepClock,
+    StepGate,
+    Strangers,
+    declare_parameters,
+)
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.topics import DATA_QOS
 
@@ -30,6 +42,12 @@ class ImpedanceController(SuiteNode):
         self.rejections = Rejections(self)
         self.answered_ns = -1
         self.answer = LastAnswer()
+        # Each input takes only the next step on the grid (or a repeat), on its own gate:
+        # each input's stream runs 0, dt, 2 dt... even when free-running skips an answer.
+        inputs = (topics.JOINT_STATES, topics.TARGET_POSE, topics.TARGET_TWIST)
+        self.gates = {topic: StepGate(step_ns(p['dt'])) for topic in inputs}
+        self._rejecters = {topic: partial(self.rejections.reject, topic) for topic in inputs}
+        self.strangers = Strangers(self, list(inputs))
         self.state = None     # (ns, q, qd)
         self.pose = None      # (ns, p~)
         self.twist = None     # (ns, v~)
@@ -50,20 +68,19 @@ class ImpedanceController(SuiteNode):
                                                 topics.TARGET_TWIST])
 
     def _read(self, topic: str, read, data: bytes):
-        """Decode and check a message; None (counted) if malformed or already answered."""
+        """Decode and check a message; None if malformed or not the input's next step
+        (counted), or a repeat."""
         try:
             ns, *values = read(data)
         except Robot2RError as err:
             self.rejections.reject(topic, str(err))
             return None
-        if ns == self.answered_ns and topic == topics.JOINT_STATES:
-            self.answer.resend()  # the plant re-announced a step whose answer went missing
-            return None
-        if ns <= self.answered_ns:
-            if ns < self.answered_ns:
-                self.rejections.reject(topic, f'stamp {ns} ns already answered')
+        verdict = self.gates[topic].take(ns, self._rejecters[topic])
+        if verdict == StepGate.REPEAT:
+            if topic == topics.JOINT_STATES and ns == self.answered_ns:
+                self.answer.resend()  # the plant re-announced a step whose answer went missing
             return None  # a target repeated with its clock: answered with the state above
-        return (ns, *values)
+        return None if verdict is None else (ns, *values)
 
     def on_state(self, data: bytes) -> None:
         state = self._read(topics.JOINT_STATES, wire.read_joint_state_raw, data)
@@ -92,6 +109,7 @@ class ImpedanceController(SuiteNode):
             return
         if self.answered_ns < 0:
             self.ready.stop()
+            self.strangers.bind()
         terms = impedance_control(self.state[1], self.state[2], self.pose[1], self.twist[1],
                                   self.arm, self.gains)
         self.answered_ns = ns

@@ -28,7 +28,7 @@ from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.closed_loop import PlantSettings, plant_step, safe_torque
 from robot_2r.model.simtime import step_ns
-from robot_2r.nodes._common import Rejections, StepClock, declare_parameters
+from robot_2r.nodes._common import Rejections, StepClock, Strangers, declare_parameters
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.topics import DATA_QOS, READY_QOS, READY_TOPIC
 
@@ -103,6 +103,7 @@ class Plant(SuiteNode):
         if self.use_contact:
             self._inputs.append(self.create_subscription(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench,
                                                          DATA_QOS, raw=True))
+        self.strangers = Strangers(self, [sub.topic_name for sub in self._inputs])
         self.create_subscription(String, READY_TOPIC, self.on_ready, READY_QOS)
         self._start_deadline = time.monotonic() + p['start_timeout']
         self._poll = self.create_timer(0.01, self.poll, clock=self._steady)
@@ -236,6 +237,7 @@ class Plant(SuiteNode):
         self.waiting_for = None
         self._started_wall = time.monotonic()
         self.reports.clear()
+        self.strangers.bind()  # the publishers on its inputs now are the run's
         self._last_progress = time.monotonic()
         if self.rtf > 0.0:
             self._last_command_wall = time.monotonic()
@@ -375,6 +377,7 @@ class Plant(SuiteNode):
         return {'steps': self.k, 'sim_time': self.k * self.settings.dt, 'wall_time': wall,
                 'rejected': dict(self.rejections.counts), 'saturated_steps': self.saturated_steps,
                 'watchdog_steps': self.watchdog_steps, 'resends': self.resends, 'failure': self.failure,
+                'strangers': self.strangers.count,
                 'q': self.q.tolist(), 'qd': self.qd.tolist()}
 
     def close(self) -> None:

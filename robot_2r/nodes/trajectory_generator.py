@@ -10,9 +10,17 @@ from rosgraph_msgs.msg import Clock
 from robot_2r import config as cfg
 from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
-from robot_2r.model.simtime import seconds_from_ns
+from robot_2r.model.simtime import seconds_from_ns, step_ns
 from robot_2r.model.trajectory import target
-from robot_2r.nodes._common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.nodes._common import (
+    EndWithUpstream,
+    LastAnswer,
+    ReadyReporter,
+    Rejections,
+    StepClock,
+    Strangers,
+    declare_parameters,
+)
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.topics import DATA_QOS
 
@@ -24,10 +32,12 @@ class TrajectoryGenerator(SuiteNode):
 
     def __init__(self, *, context=None, parameter_overrides=None):
         super().__init__(context=context, parameter_overrides=parameter_overrides)
-        self.ellipse = cfg.ellipse(declare_parameters(self, NODE_NAME))
+        p = declare_parameters(self, NODE_NAME)
+        self.ellipse = cfg.ellipse(p)
         self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
-        self.answer = LastAnswer()
+        self.answer = LastAnswer(step_ns(p['dt']))  # only the next step on the grid
+        self.strangers = Strangers(self, [topics.CLOCK])
         self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_QOS)
         source = self.create_subscription(Clock, topics.CLOCK, self.on_clock, DATA_QOS, raw=True)
@@ -48,6 +58,7 @@ class TrajectoryGenerator(SuiteNode):
         if not self.answer.admit(ns, partial(self.rejections.reject, topics.CLOCK), noun='time'):
             return
         self.ready.stop()  # from the first step on; a no-op after it
+        self.strangers.bind()
         self.step_clock.set(ns)
         p, v = target(seconds_from_ns(ns), self.ellipse)
         self.answer.send((self.pub_pose, wire.encode_pose(ns, p)),

@@ -149,7 +149,7 @@ def _short_topic(bag: Path, config: cfg.Config, expected: int) -> str | None:
     (a recorder that matched a writer late), as a failure line; None if every one is whole."""
     counts = _bag_counts(bag)
     for topic in config['bag_recorder']['topics']:
-        if topic not in topics.LATCHED_TOPICS and counts.get(topic, 0) != expected:
+        if topic not in topics.LATCHED_TOPICS and counts.get(topic, 0) < expected:
             return f'the bag holds {counts.get(topic, 0)} of {expected} messages on {topic}'
     return None
 
