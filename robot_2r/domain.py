@@ -5,6 +5,11 @@ Unless ``ROS_DOMAIN_ID`` is set, each run (and each test Context of
 held by an exclusive ``flock`` on ``robot_2r-domain-<N>.lock`` in the temp folder for the
 run's life, so two runs at once on one machine never hear each other. A lock file that
 cannot be opened (another user's, say) counts as taken.
+
+Whatever the domain (``ROS_DOMAIN_ID`` too), a run also holds ``robot_2r-run-<N>.lock``
+(:class:`RunLock`, holding its pid), and before a run on a domain the user chose
+:func:`check_no_run` looks at the ROS graph: a second run on a domain that has one is
+refused before any node starts, naming the other run.
 """
 from __future__ import annotations
 
@@ -15,7 +20,7 @@ from pathlib import Path
 
 from robot_2r.errors import Robot2RError
 
-__all__ = ['DOMAIN_RANGE', 'DomainLock', 'lock_dir', 'ros_environment']
+__all__ = ['DOMAIN_RANGE', 'DomainLock', 'RunLock', 'check_no_run', 'lock_dir', 'ros_environment']
 
 DOMAIN_RANGE = range(100, 0, -1)
 
@@ -35,6 +40,7 @@ class DomainLock:
     def __init__(self, *, use_env: bool = True, domains=DOMAIN_RANGE):
         self._file = None
         env = os.environ.get('ROS_DOMAIN_ID') if use_env else None
+        self.chosen = bool(env)  # the user's ROS_DOMAIN_ID, not a free domain of our own
         if env:
             if not (env.strip().isdigit() and 0 <= int(env) <= 232):
                 raise Robot2RError(f'ROS_DOMAIN_ID: must be a whole number 0..232, got {env!r}')
@@ -67,6 +73,88 @@ class DomainLock:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+class RunLock:
+    """The one run on ROS domain ``domain_id`` on this machine: a non-blocking exclusive
+    ``flock`` on ``robot_2r-run-<N>.lock``, holding the run's pid. Robot2RError naming the
+    other run if another holds it."""
+
+    def __init__(self, domain_id: int):
+        path = lock_dir() / f'robot_2r-run-{domain_id}.lock'
+        try:
+            f = open(path, 'a+')
+        except OSError as err:
+            raise Robot2RError(f'ROS_DOMAIN_ID={domain_id} already has a run (its lock file {path} is '
+                               f'not ours: {err.strerror}); set another ROS_DOMAIN_ID') from err
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as err:
+            f.seek(0)
+            pid = f.read().strip() or '?'
+            f.close()
+            raise Robot2RError(f'ROS_DOMAIN_ID={domain_id} already has a run (pid {pid} in its lock file '
+                               f'{path}); wait for it to end or set another ROS_DOMAIN_ID') from err
+        f.truncate(0)
+        f.write(str(os.getpid()))
+        f.flush()
+        self._file = f
+
+    def release(self) -> None:
+        """Let the domain's run lock go (safe to call twice)."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+
+RUN_TOPICS = ('/clock', '/joint_states')  # what only a run (or a replay of one) publishes
+
+
+def check_no_run(domain_id: int, wait: float = 1.0) -> None:
+    """Robot2RError unless ROS domain ``domain_id`` shows no publisher of /clock or
+    /joint_states after ``wait`` s of discovery (a short-lived node of its own, with the
+    discovery range a run's nodes get). Found, the line names its node when discovery
+    tells it within another 0.5 s."""
+    import time
+
+    import rclpy
+    for key, value in ros_environment(domain_id).items():
+        if key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION'):
+            os.environ.setdefault(key, value)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    try:
+        node = rclpy.create_node('robot_2r_domain_check', context=context,
+                                 enable_rosout=False, start_parameter_services=False)
+        try:
+            found = _run_publisher(node, time.monotonic() + wait)
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    if found:
+        topic, who = found
+        who = f'node {who}' if who else f'another publisher of {" or ".join(RUN_TOPICS)}'
+        raise Robot2RError(f'ROS_DOMAIN_ID={domain_id} already has a run (a {topic} publisher: {who}); '
+                           'wait for it to end or set another ROS_DOMAIN_ID')
+
+
+def _run_publisher(node, deadline: float) -> tuple[str, str] | None:
+    """(topic, node name or '') of a publisher of RUN_TOPICS seen before ``deadline``."""
+    import time
+    found = None
+    while True:
+        for topic in RUN_TOPICS:
+            for info in node.get_publishers_info_by_topic(topic):
+                name = '' if 'UNKNOWN' in info.node_name else \
+                    f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                if name:
+                    return topic, name
+                if found is None:
+                    found, deadline = (topic, ''), time.monotonic() + 0.5
+        if time.monotonic() >= deadline:
+            return found
+        time.sleep(0.05)
 
 
 def ros_environment(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:

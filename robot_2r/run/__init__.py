@@ -15,7 +15,7 @@ from pathlib import Path
 
 from robot_2r import config as cfg
 from robot_2r import topics
-from robot_2r.domain import DomainLock
+from robot_2r.domain import DomainLock, RunLock, check_no_run
 from robot_2r.errors import Robot2RError
 from robot_2r.run.plan import awaited_topics, plan, prepare_bag, resolve
 from robot_2r.run.result import RunResult, StopRequest, stop_reason
@@ -77,7 +77,13 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
         prepare_bag(config['bag_recorder']['bag_path'])
     lock = DomainLock() if domain_id is None else None
     domain = lock.domain_id if lock is not None else _checked_domain(domain_id)
+    run_lock = None
     try:
+        # One run a domain: another run of this machine holds its run lock; on a domain
+        # the user chose, the graph also shows a run started elsewhere (docs/design.md 7).
+        run_lock = RunLock(domain)
+        if lock is None or lock.chosen:
+            check_no_run(domain)
         if stop_event is not None and stop_event.is_set():
             return RunResult(steps=0, sim_time=0.0, wall_time=0.0, bag=None, domain_id=domain,
                              failure=f'{stop_reason(stop_event)} before the run started',
@@ -95,6 +101,8 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
                       run_file=run_file, node_classes=node_classes, executables=executables,
                       extra_nodes=extra_nodes)
     finally:
+        if run_lock is not None:
+            run_lock.release()
         if lock is not None:
             lock.release()
     return _summarise(result, config)
