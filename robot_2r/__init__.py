@@ -10,9 +10,13 @@ The public API:
 * :mod:`robot_2r.model` is the pure numpy model; :mod:`robot_2r.testing` has test
   helpers and the pytest fixtures; :mod:`robot_2r.topics` is the topic contract.
 """
-from robot_2r.config import load
-from robot_2r.errors import Robot2RError
-from robot_2r.run import RunResult, simulate
+from robot_2r import environment as _environment
+
+_environment.prepare_command()  # a console command of the suite: its ROS libraries, before rclpy
+
+from robot_2r.config import load  # noqa: E402
+from robot_2r.errors import Robot2RError  # noqa: E402
+from robot_2r.run import RunResult, simulate  # noqa: E402
 
 __all__ = ['Robot2RError', 'RunResult', 'load', 'simulate']
 __version__ = '0.1.0'

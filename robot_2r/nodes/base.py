@@ -17,6 +17,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 
+from robot_2r.environment import check_rmw
 from robot_2r.errors import Robot2RError
 from robot_2r.fastdds import use_short_heartbeat
 
@@ -93,6 +94,12 @@ def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -
     Exit codes: 0 done, 1 failed at run time, 2 the node could not start (bad
     configuration, a bag folder it may not write...), in one line on stderr.
     """
+    name = getattr(node_factory, 'NODE_NAME', None) or 'node'
+    try:
+        check_rmw()
+    except Robot2RError as err:
+        print(f'{name}: error: {err}', file=sys.stderr)
+        return 2
     argv = sys.argv if argv is None else argv
     use_short_heartbeat()  # robot-2r-sim has set it up already for the nodes it starts
     context = rclpy.Context()
@@ -106,7 +113,6 @@ def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    name = getattr(node_factory, 'NODE_NAME', None) or 'node'
     try:
         node = node_factory(context=context)
     except Exception as err:  # noqa: BLE001 - whatever stops a node starting is one line
