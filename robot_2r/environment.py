@@ -109,12 +109,15 @@ def prepare(prog: str, *, reexec: bool = True) -> None:
 
 def prepare_command() -> None:
     """When this process is one of the suite's console commands (``sys.argv[0]``), run
-    :func:`prepare` for it; a line and exit 2 if its environment cannot be mended."""
+    :func:`prepare` and :func:`check_rmw` for it; a line and exit 2 if its environment
+    cannot be mended."""
     prog = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else ''
     if prog not in COMMANDS:
         return
     try:
         prepare(prog)
+        if prog != 'robot-2r-analyze':  # the analysis loads no ROS middleware
+            check_rmw()  # librcl checks it as it loads, and exits the process with code 102
     except Robot2RError as err:
         print(f'{prog}: error: {err}', file=sys.stderr)
         raise SystemExit(2) from err
