@@ -79,18 +79,26 @@ def declare_parameters(node: Node, node_name: str) -> dict[str, Any]:
 
 
 class Rejections:
-    """Counts and logs (throttled) the messages a node refuses to apply."""
+    """Counts and logs (at most once a second) the messages a node refuses to apply.
+
+    The throttle is kept here, not by rclpy's ``throttle_duration_sec``: that one looks up
+    its caller's frame on every call, far too slow for a stranger's flood of thousands of
+    messages a second (the executor fell behind and the run's own samples waited)."""
+
+    PERIOD = 1.0  # s of wall time between two log lines of a node
 
     def __init__(self, node: Node):
         self._node = node
         self.counts: dict[str, int] = {}
-        self._clock = Clock(clock_type=ClockType.STEADY_TIME)
+        self._next_log = 0.0
 
     def reject(self, topic: str, reason: str) -> None:
         self.counts[topic] = self.counts.get(topic, 0) + 1
-        self._node.get_logger().warning(
-            f'dropped a message on {topic}: {reason} ({self.counts[topic]} so far)',
-            throttle_duration_sec=1.0, throttle_time_source_type=self._clock)
+        now = time.monotonic()
+        if now >= self._next_log:
+            self._next_log = now + self.PERIOD
+            self._node.get_logger().warning(
+                f'dropped a message on {topic}: {reason} ({self.counts[topic]} so far)')
 
     @property
     def total(self) -> int:
