@@ -16,8 +16,17 @@ from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian
 from robot_2r.model.contact import contact_force
+from robot_2r.model.simtime import step_ns
 from robot_2r.nodes.base import SuiteNode, run
-from robot_2r.nodes.common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.nodes.common import (
+    EndWithUpstream,
+    LastAnswer,
+    ReadyReporter,
+    Rejections,
+    StepClock,
+    Strangers,
+    declare_parameters,
+)
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.markers import object_marker
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
@@ -37,7 +46,8 @@ class ContactEmulator(SuiteNode):
         self.dt = p['dt']
         self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
-        self.answer = LastAnswer()
+        self.answer = LastAnswer(step_ns(p['dt']))  # only the next step on the grid
+        self.strangers = Strangers(self, [topics.JOINT_STATES])
         self.contact_steps = 0
         self.pub_wrench = self.create_publisher(WrenchStamped, topics.CONTACT_WRENCH, DATA_QOS)
         self.pub_state = (self.create_publisher(Vector3Stamped, topics.CONTACT_STATE, DATA_QOS)
@@ -70,6 +80,7 @@ class ContactEmulator(SuiteNode):
         if not self.answer.admit(ns, partial(self.rejections.reject, topics.JOINT_STATES)):
             return
         self.ready.stop()  # from the first step on; a no-op after it
+        self.strangers.bind()
         self.step_clock.set(ns)
         if self.live.armed:
             self._apply_live(ns)

@@ -12,10 +12,18 @@ from visualization_msgs.msg import MarkerArray
 from robot_2r import config as cfg
 from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
-from robot_2r.model.simtime import seconds_from_ns
+from robot_2r.model.simtime import seconds_from_ns, step_ns
 from robot_2r.model.trajectory import target
 from robot_2r.nodes.base import SuiteNode, run
-from robot_2r.nodes.common import EndWithUpstream, LastAnswer, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.nodes.common import (
+    EndWithUpstream,
+    LastAnswer,
+    ReadyReporter,
+    Rejections,
+    StepClock,
+    Strangers,
+    declare_parameters,
+)
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.markers import ellipse_marker
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
@@ -33,7 +41,8 @@ class TrajectoryGenerator(SuiteNode):
         self.live = LiveParameters(self, NODE_NAME, p, cfg.ellipse)
         self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
-        self.answer = LastAnswer()
+        self.answer = LastAnswer(step_ns(p['dt']))  # only the next step on the grid
+        self.strangers = Strangers(self, [topics.CLOCK])
         self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, topics.TARGET_MARKERS, LATCHED_QOS)
@@ -56,6 +65,7 @@ class TrajectoryGenerator(SuiteNode):
         if not self.answer.admit(ns, partial(self.rejections.reject, topics.CLOCK), noun='time'):
             return
         self.ready.stop()  # from the first step on; a no-op after it
+        self.strangers.bind()
         self.step_clock.set(ns)
         if self.live.armed:
             self._apply_live(ns)
