@@ -159,7 +159,8 @@ def test_a_stranger_flooding_every_input_changes_nothing(tmp_path, clean_wall, m
     got = _run_payloads(run.bag)
     assert got[topics.JOINT_STATES] == clean_wall[topics.JOINT_STATES]  # field by field
     assert got == clean_wall
-    assert step_counts(check_bag_counts(run.bag)) == {t: 1000 for t in clean_wall if t not in topics.LATCHED_TOPICS}
+    assert step_counts(check_bag_counts(run.bag)) == {t: 1000 for t in clean_wall
+                                                      if t not in topics.LATCHED_TOPICS + topics.EVENT_TOPICS}
 
 
 def check_bag_counts(bag):

@@ -23,7 +23,7 @@ from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import NS_PER_S, step_ns
 from robot_2r.nodes.base import SuiteNode, run
-from robot_2r.nodes.common import EndWithUpstream, ReadyReporter, Rejections, StepClock, declare_parameters
+from robot_2r.nodes.common import EndWithUpstream, ReadyReporter, Rejections, StepClock, StepGate, declare_parameters
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.markers import arm_markers
 from robot_2r.topics import DATA_QOS
@@ -55,10 +55,12 @@ class ArmDisplay(SuiteNode):
         self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
         self.frame: dict | None = None      # the display step being gathered
-        self.target = self.force = None     # latest raw /target_pose, /contact/wrench
+        self.targets: dict[int, object] = {}  # display steps' p~ and contact force, by stamp
+        self.forces: dict[int, object] = {}
         self.show_force = p['show_contact_force']
         self.published = 0
         self.last_ns = -1
+        self.gate = StepGate(step_ns(p['dt']))  # only the run's next step, as every node
         self.pub = self.create_publisher(MarkerArray, topics.ARM_MARKERS, DATA_QOS)
         source = self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
         self.create_subscription(PoseStamped, topics.TARGET_POSE, self.on_target, DATA_QOS, raw=True)
@@ -68,44 +70,49 @@ class ArmDisplay(SuiteNode):
         self.ready = ReadyReporter(self, [self.pub], [topics.JOINT_STATES, topics.TARGET_POSE])
 
     def on_state(self, data: bytes) -> None:
-        ns = _stamp_ns(data)
-        if ns <= self.last_ns:
-            return  # a repeat of a step already seen
+        try:
+            ns = _stamp_ns(data)
+            q = wire.read_joint_state_raw(data)[1] if ns % self.period_ns == 0 else None
+        except (Robot2RError, struct.error) as err:  # checked before it can move the gate
+            self.rejections.reject(topics.JOINT_STATES, str(err) or 'malformed')
+            return
+        if self.gate.take(ns, lambda why: self.rejections.reject(topics.JOINT_STATES, why)) != StepGate.NEXT:
+            return  # a repeat of a step already seen, or not the run's next step
         self.last_ns = ns
         self.ready.stop()
         self.step_clock.set(ns)
         if self.live.armed:
             period = self.live.take(ns)
             self.period_ns = self.period_ns if period is None else period
-        if ns % self.period_ns:
+        if q is None or ns % self.period_ns:
             return
-        try:
-            _, q, _ = wire.read_joint_state_raw(data)
-        except Robot2RError as err:
-            self.rejections.reject(topics.JOINT_STATES, str(err))
-            return
-        self.frame = {'ns': ns, 'q': q, 'target': None, 'force': None}
-        self.on_target(self.target)
-        self.on_wrench(self.force)
-
-    def _fill(self, key: str, read, data: bytes | None) -> None:
-        frame = self.frame
-        if data is None or frame is None or _stamp_ns(data) != frame['ns']:
-            return
-        try:
-            frame[key] = read(data)[1]
-        except Robot2RError as err:
-            self.rejections.reject(key, str(err))
-            return
+        self.frame = {'ns': ns, 'q': q, 'target': self.targets.get(ns), 'force': self.forces.get(ns)}
         self.try_publish()
 
-    def on_target(self, data: bytes | None) -> None:
-        self.target = data
-        self._fill('target', wire.read_point_raw, data)
+    def _keep(self, topic: str, read, data: bytes, kept: dict, key: str) -> None:
+        """A display step's target or wrench, by stamp (the last few kept): it may come
+        before or after the step's state; others' stamps are not display steps."""
+        try:
+            ns = _stamp_ns(data)
+            if ns % self.period_ns:
+                return
+            value = read(data)[1]
+        except (Robot2RError, struct.error) as err:
+            self.rejections.reject(topic, str(err) or 'malformed')
+            return
+        kept[ns] = value
+        while len(kept) > 4:
+            kept.pop(next(iter(kept)))
+        frame = self.frame
+        if frame is not None and frame['ns'] == ns and frame[key] is None:
+            frame[key] = value
+            self.try_publish()
 
-    def on_wrench(self, data: bytes | None) -> None:
-        self.force = data
-        self._fill('force', wire.read_force_raw, data)
+    def on_target(self, data: bytes) -> None:
+        self._keep(topics.TARGET_POSE, wire.read_point_raw, data, self.targets, 'target')
+
+    def on_wrench(self, data: bytes) -> None:
+        self._keep(topics.CONTACT_WRENCH, wire.read_force_raw, data, self.forces, 'force')
 
     def try_publish(self) -> None:
         """Publish the gathered display step once all it waits for is in."""
