@@ -81,6 +81,42 @@ def table(samples: list[tuple[float, float, int]], rows: int) -> list[str]:
     return out
 
 
+def stranger_report(bag: Path, summary: dict, sent: int, duration: float) -> list[str]:
+    """With a stranger flooding: what it sent, what the run rejected and counted, and the
+    run's own /joint_states against the pure-model closed loop of the same configuration
+    (to 1e-9 rad at every step: nothing of the stranger's was applied)."""
+    import numpy as np
+
+    from robot_2r import config as cfg
+    from robot_2r.analysis.bag import config_from_custom, custom_data
+    from robot_2r.model.closed_loop import PlantSettings, simulate
+    from robot_2r.model.simtime import step_ns
+    from robot_2r.testing import read_bag_messages
+    problems = []
+    rejected = summary.get('rejected', {})
+    print(f'stranger: sent {sent} messages; the run rejected {sum(rejected.values())} '
+          f'({rejected}), strangers {summary.get("strangers")}')
+    if not rejected or not summary.get('strangers'):
+        problems.append('the stranger was neither rejected nor counted')
+    duration_ns = round(duration * 1e9)
+    states = [(ns, m) for ns, m in read_bag_messages(bag, topics=[topics.JOINT_STATES])[topics.JOINT_STATES]
+              if m.header.frame_id != 'stranger' and ns < duration_ns]
+    config, _ = config_from_custom(custom_data(None, bag))
+    p = {**config[cfg.SHARED], **config['plant']}
+    settings = PlantSettings(arm=cfg.arm_parameters(p), dt_ns=step_ns(p['dt']), substeps=p['substeps'],
+                             friction=np.array(p['friction']).reshape(2, 2), torque_limit=np.array(p['torque_limit']))
+    ref = simulate(settings=settings, ellipse=cfg.ellipse(config['trajectory_generator']),
+                   gains=cfg.gains(config['impedance_controller']), steps=len(states),
+                   q0=p['initial_position'], qd0=p['initial_velocity'])
+    q = np.array([m.position for _, m in states])
+    stamps_ok = [ns for ns, _ in states] == [k * settings.dt_ns for k in range(len(states))]
+    worst = float(np.max(np.abs(q - ref['q']))) if len(states) else float('nan')
+    print(f'the run\'s {len(states)} joint states vs the pure-model loop: max |q - q_ref| = {worst:.2e} rad')
+    if not stamps_ok or not worst <= 1e-9:
+        problems.append(f'joint states differ from the clean loop (max {worst:.2e} rad, stamps ok: {stamps_ok})')
+    return problems
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--duration', type=float, default=600.0, help='simulated seconds (default 600)')
@@ -92,6 +128,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--rows', type=int, default=20, help='rows of the memory table')
     parser.add_argument('--out', help='folder for the bag (default: a temporary folder)')
     parser.add_argument('--keep', action='store_true', help='keep the bag')
+    parser.add_argument('--stranger', action='store_true',
+                        help='a stranger floods every input topic of the run for its whole length '
+                        '(robot_2r.testing.stranger): nothing of it may be applied')
     args = parser.parse_args(argv)
 
     work = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix='robot_2r-soak-'))
@@ -103,6 +142,16 @@ def main(argv: list[str] | None = None) -> int:
            '--duration', f'{args.duration:g}', '--mode', args.mode, '--bag', str(bag), '--json',
            '--run-file', str(run_file)]
     env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+    stranger = lock = None
+    if args.stranger:  # on the run's domain, held here; the run waits for its reader of /clock
+        from robot_2r.domain import DomainLock
+        from robot_2r.testing.stranger import Stranger
+        lock = DomainLock(use_env=False)
+        env['ROS_DOMAIN_ID'] = str(lock.domain_id)
+        params = work / 'stranger.yaml'
+        params.write_text(Stranger.PARAMS)
+        cmd += ['--params-file', str(params)]
+        stranger = Stranger(lock.domain_id, duration_ns=round(args.duration * 1e9)).__enter__()
     print(f'soak: {" ".join(cmd)}', flush=True)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
 
@@ -136,6 +185,9 @@ def main(argv: list[str] | None = None) -> int:
     out = proc.stdout.read()
     code = proc.wait()
     reader.join(timeout=5)
+    if stranger is not None:
+        stranger.__exit__(None, None, None)
+        lock.release()
 
     problems: list[str] = []
     summary = json.loads(out.strip().splitlines()[-1]) if out.strip() else {}
@@ -176,16 +228,18 @@ def main(argv: list[str] | None = None) -> int:
     if (bag / 'metadata.yaml').is_file():
         t0 = time.monotonic()
         meta, real = count_mcap(bag)
-        step_topics = [t for t in meta if t not in topics.LATCHED_TOPICS]
+        step_topics = [t for t in meta if t not in topics.LATCHED_TOPICS + topics.EVENT_TOPICS]
         size = sum(p.stat().st_size for p in bag.iterdir()) / 2**20
         print(f'bag: {sum(real.values())} messages, {size:.0f} MiB, read back in {time.monotonic() - t0:.1f} s')
         for topic in sorted(meta):
             print(f'  {topic:38s} metadata {meta[topic]:8d}   in the mcap {real.get(topic, 0):8d}')
         if {t: n for t, n in meta.items() if n} != real:
             problems.append('metadata.yaml counts differ from the messages in the mcap')
-        short = [t for t in step_topics if meta[t] != expected]
+        short = [t for t in step_topics if meta[t] < expected or (meta[t] != expected and not args.stranger)]
         if short:
             problems.append(f'topics without {expected} messages: {short}')
+        if args.stranger:
+            problems += stranger_report(bag, summary, stranger.sent, args.duration)
     else:
         problems.append(f'{bag}: no metadata.yaml')
     if not args.keep:

@@ -11,111 +11,17 @@ import pytest
 from robot_2r import topics
 from robot_2r.domain import DomainLock
 from robot_2r.model.simtime import NS_PER_S
+from robot_2r.testing.stranger import Stranger as _Stranger
 from test.test_reliability import DT_NS, Peer, SimRun, check_bag, payloads, step_counts, wait_until
 
 DURATION_NS = NS_PER_S   # the runs here last 1 s
 
 
-class Stranger(Peer):
-    """A node on a run's ROS domain that, from the run's first /clock on, floods every
-    input topic of the run at ~1 kHz with messages no node may apply: malformed (NaN, one
-    or three values, other or no joint names, frame 'stranger') at the run's current and
-    next stamps, stamps off the step grid, and well-formed ones up to ~8 s ahead. Its
-    publishers appear only once the run has started (so the run's own start-up check sees
-    no other run). Every header it sends has frame_id 'stranger'. Like the ClockWatcher of
-    test_reliability it reports readiness, so a run that expects it (PARAMS) starts only
-    once its /clock reader is matched: it floods from the first steps on."""
+def Stranger(domain_id: int):  # noqa: N802 - the flood of robot_2r.testing.stranger, for these 1 s runs
+    return _Stranger(domain_id, duration_ns=DURATION_NS, dt_ns=DT_NS)
 
-    PARAMS = 'plant:\n  ros__parameters:\n    expect_nodes: [stranger]\n'
 
-    def __init__(self, domain_id: int):
-        from rclpy.qos import qos_profile_sensor_data
-        from rosgraph_msgs.msg import Clock
-        super().__init__(domain_id, 'stranger')
-        self.now_ns = -1
-        self.sent = 0
-        self.pubs: dict = {}
-        self._i = 0
-        self.node.create_subscription(Clock, topics.CLOCK, self._on_clock, qos_profile_sensor_data)
-        self.node.create_timer(0.001, self._flood)
-        import json
-
-        from std_msgs.msg import String
-
-        from robot_2r.topics import READY_QOS, READY_TOPIC
-        ready = self.node.create_publisher(String, READY_TOPIC, READY_QOS)
-        report = String(data=json.dumps({'node': 'stranger', 'matched': {}, 'subscribes': [topics.CLOCK]}))
-        self.node.create_timer(0.02, lambda: ready.publish(report))
-
-    def _on_clock(self, msg) -> None:
-        ns = msg.clock.sec * NS_PER_S + msg.clock.nanosec
-        # the run's /clock only: on the grid and near what it heard last (not its own)
-        if ns % DT_NS == 0 and (self.now_ns < 0 and ns < DURATION_NS or 0 <= ns - self.now_ns <= 100 * DT_NS):
-            self.now_ns = ns
-
-    def _publishers(self) -> None:
-        from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
-        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import JointState
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        types = {topics.CLOCK: Clock, topics.JOINT_STATES: JointState, topics.TARGET_POSE: PoseStamped,
-                 topics.TARGET_TWIST: TwistStamped, topics.EFFORT_COMMAND: JointState,
-                 topics.CONTACT_WRENCH: WrenchStamped}
-        self.types = types
-        self.pubs = {t: self.node.create_publisher(cls, t, qos) for t, cls in types.items()}
-
-    def _stamps(self) -> list[int]:
-        now = self.now_ns
-        return [now, now + DT_NS,                                  # the run's current and next step
-                now + DT_NS // 2 + 1, now + 7_999_999_999 % (8 * NS_PER_S),   # off the grid
-                now + 5 * NS_PER_S, now + 8 * NS_PER_S]            # far ahead, on the grid
-
-    def _message(self, topic: str, ns: int, bad: int):
-        """Malformed unless far ahead (>= 5 s past the run's time): nothing it sends at the
-        run's current or next stamp is well-formed (such a message could not be told from
-        the run's own: keeping others off a run's domain is what prevents that)."""
-        msg = self.types[topic]()
-        sec, nanosec = divmod(ns, NS_PER_S)
-        if topic == topics.CLOCK:
-            msg.clock.sec, msg.clock.nanosec = sec, nanosec
-            return msg
-        wellformed = ns >= self.now_ns + 5 * NS_PER_S
-        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-        msg.header.frame_id = 'stranger'
-        if self.types[topic].__name__ == 'JointState':
-            names, values = [(['joint1', 'joint2'], [math.nan, 0.0]), (['joint1'], [0.1]),
-                             (['joint1', 'joint2', 'joint3'], [0.1, 0.2, 0.3]), (['a', 'b'], [0.1, 0.2]),
-                             ([], [0.1, 0.2]), (['joint1', 'joint2'], [0.3, -0.3])][5 if wellformed else bad % 5]
-            msg.name = names
-            msg.position = values if topic == topics.JOINT_STATES else []
-            msg.velocity = values if topic == topics.JOINT_STATES else []
-            msg.effort = values
-            return msg
-        value = 0.3 if wellformed else math.nan if bad % 2 else 0.3
-        if wellformed:
-            msg.header.frame_id = 'base'
-        if topic == topics.TARGET_POSE:
-            msg.pose.position.x = value
-        elif topic == topics.TARGET_TWIST:
-            msg.twist.linear.x = value
-        else:
-            msg.wrench.force.x = value
-        return msg
-
-    def _flood(self) -> None:
-        if self.now_ns < 0:
-            return
-        if not self.pubs:
-            self._publishers()
-        self._i += 1
-        stamps = self._stamps()
-        for topic, pub in self.pubs.items():
-            ns = stamps[self._i % len(stamps)]
-            if topic == topics.CLOCK and ns in stamps[:2]:
-                ns = stamps[2 + self._i % 4]  # a well-formed /clock at t_k would be the run's own
-            pub.publish(self._message(topic, ns, self._i))
-            self.sent += 1
+Stranger.PARAMS = _Stranger.PARAMS
 
 
 def _run_payloads(bag):

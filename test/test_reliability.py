@@ -15,7 +15,6 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -29,6 +28,7 @@ from robot_2r import sim, topics
 from robot_2r.domain import DomainLock
 from robot_2r.model.simtime import NS_PER_S
 from robot_2r.testing import message_fields, read_bag_messages
+from robot_2r.testing.stranger import Peer
 
 SIM = str(Path(sys.executable).parent / 'robot-2r-sim')
 DT_NS = 1_000_000
@@ -449,38 +449,6 @@ def test_two_simulations_at_once_do_not_cross_talk(tmp_path, clean_run):
         assert run.summary['rejected'] == {}
         assert step_counts(check_bag(run.bag)) == {t: 2000 for t in clean if t in STEP_TOPICS}
         assert payloads(run.bag) == clean
-
-
-class Peer:
-    """A node of the test process on a given ROS domain, spun by a thread of its own."""
-
-    def __init__(self, domain_id: int, name: str):
-        import rclpy
-
-        from robot_2r.testing import make_executor
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = make_executor(self.context)
-        self.executor.add_node(self.node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-
-    def _spin(self) -> None:
-        while not self._stop.is_set():
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def __enter__(self):
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        import rclpy
-        self._stop.set()
-        self._thread.join(timeout=10)
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 class ClockWatcher(Peer):
