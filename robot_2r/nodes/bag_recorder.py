@@ -166,7 +166,6 @@ class BagRecorder(SuiteNode):
                 # a step the plant re-announced, answered again: the same bytes, kept once
                 self.repeats += 1
                 return
-            recent.append(data)
             step = True
             if has_stamp:
                 # Gated like the nodes' inputs: malformed or off the step grid is not written;
@@ -201,8 +200,9 @@ class BagRecorder(SuiteNode):
             if not write(conn[0], ns, data):
                 return   # not in the bag: not counted
             if not step:
-                self.others += 1
+                self.others += 1  # (not in ``recent``: the run's own step may come with its bytes)
                 return
+            recent.append(data)
             if has_stamp:
                 last_ns[topic] = ns
                 last_wall[topic] = self._last_message

@@ -24,8 +24,11 @@ from robot_2r.nodes.bag_recorder import BagRecorder, stamp_from_cdr  # noqa: E40
 from robot_2r.topics import LATCHED_QOS  # noqa: E402
 
 RECORDED = [topics.CLOCK, topics.JOINT_STATES, topics.TARGET_POSE, topics.CONTACT_MARKERS]
-# Stamps with non-zero seconds and nanoseconds, so both halves of the stamp are checked.
-STAMPS = [0, 1_000_000, 2_500_000_007, 3 * NS_PER_S + 999_999_999]
+# The recorder's step grid: dt = 0.5 s, so that the stamps have non-zero seconds and
+# nanoseconds and both halves of the stamp are checked.
+DT = 0.5
+DT_NS = NS_PER_S // 2
+STAMPS = [k * DT_NS for k in range(4)]   # 0, dt, 2 dt, 3 dt: t_0 = 0, then one step each
 RUN_CONFIG = json.dumps({'plant': {'dt': 0.001}, 'note': 'node-level test'}, sort_keys=True)
 
 
@@ -86,7 +89,7 @@ def test_records_raw_messages_to_an_mcap_bag(tmp_path, marker_source, make_node,
                                              spin, spin_idle):
     bag = tmp_path / 'bag'
     rec = make_node(BagRecorder, bag_path=str(bag), topics=RECORDED,
-                    expected_steps=len(STAMPS), run_config=RUN_CONFIG)
+                    expected_steps=len(STAMPS), run_config=RUN_CONFIG, dt=DT)
     assert rec.step_topics == RECORDED[:3]
     src = probe('source')
     pubs = {topics.CLOCK: src.pub(topics.CLOCK, Clock),
@@ -183,7 +186,7 @@ def test_a_message_whose_write_failed_is_not_counted(tmp_path, make_node, probe,
                                                      monkeypatch):
     bag = tmp_path / 'bag'
     rec = make_node(BagRecorder, bag_path=str(bag), topics=[topics.CLOCK, topics.JOINT_STATES],
-                    expected_steps=len(STAMPS))
+                    expected_steps=len(STAMPS), dt=DT)
     finished = []
     rec.on_finished.append(lambda: finished.append(True))
     src = probe('source')
@@ -211,3 +214,44 @@ def test_a_message_whose_write_failed_is_not_counted(tmp_path, make_node, probe,
             for t in meta['topics_with_message_count']} == rec.counts
     _, got = read_bag(bag)
     assert [t for t, _, _ in got[topics.JOINT_STATES]] == [STAMPS[0], STAMPS[2]]
+
+
+def test_off_grid_is_refused_and_a_step_ahead_is_written_but_not_counted(tmp_path, make_node,
+                                                                          probe, matched, spin):
+    """The recorder's gate: a stamp off the step grid is refused (counted, not written); a
+    well-formed one on the grid that is not the topic's next step is written but is no step
+    of the run (``others``); the run's steps go on being counted."""
+    bag = tmp_path / 'bag'
+    rec = make_node(BagRecorder, bag_path=str(bag), topics=[topics.CLOCK], expected_steps=3, dt=DT)
+    src = probe('source')
+    pub = src.pub(topics.CLOCK, Clock)
+    matched(pub)
+    for ns in (0, DT_NS + 1, 3 * DT_NS, DT_NS, 2 * DT_NS):
+        pub.publish(clock(ns))
+    spin(lambda: rec.finished, what='the three steps')
+    assert rec.counts == {topics.CLOCK: 3}
+    assert rec.others == 1
+    assert rec.rejections.counts == {topics.CLOCK: 1}
+    assert rec.last_clock_ns == 2 * DT_NS
+    rec.close()
+    _, got = read_bag(bag)
+    # (the bag reads back in time order)
+    assert [t for t, _, _ in got[topics.CLOCK]] == [0, DT_NS, 2 * DT_NS, 3 * DT_NS]
+
+
+def test_a_strangers_step_ahead_does_not_hide_the_runs_own_step(tmp_path, make_node, probe, matched, spin):
+    """A stranger's well-formed /clock one step ahead is written (not counted as a step);
+    when the run's own /clock for that step comes with the very same bytes, it is still
+    the run's step: counted, and the recorder finishes."""
+    from rosgraph_msgs.msg import Clock
+    recorder = make_node(BagRecorder, bag_path=str(tmp_path / 'bag'), topics=[topics.CLOCK],
+                         expected_steps=4, dt=0.5)
+    peer = probe('clock_source')
+    pub = peer.pub(topics.CLOCK, Clock)
+    matched(pub)
+    for k in (0, 3, 1, 2, 3):
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(k * 500_000_000, NS_PER_S)
+        pub.publish(msg)
+    spin(lambda: recorder.finished, what='the four steps')
+    assert recorder.counts[topics.CLOCK] == 4 and recorder.others == 1 and recorder.repeats == 0

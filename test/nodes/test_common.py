@@ -56,9 +56,7 @@ def test_without_sim_time_the_node_keeps_the_system_clock(make_node, probe, matc
     clock = test.pub(topics.CLOCK, Clock)
     poses = test.listen(topics.TARGET_POSE, PoseStamped)
     matched(clock, gen.pub_pose, test.subs[topics.TARGET_POSE])
-    msg = Clock()
-    msg.clock.nanosec = 5_000_000
-    clock.publish(msg)
+    clock.publish(Clock())   # t_0 = 0, the first step
     spin(lambda: len(poses) == 1, what='the answer')
     assert not gen.get_clock().ros_time_is_active
     assert gen.get_clock().now().nanoseconds > NS_PER_S * NS_PER_S  # after 2001

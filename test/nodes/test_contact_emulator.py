@@ -22,6 +22,7 @@ from robot_2r.nodes.contact_emulator import ContactEmulator  # noqa: E402
 from robot_2r.topics import LATCHED_QOS  # noqa: E402
 
 MS = 1_000_000
+DT = 2 * MS   # the emulator's dt below: its step grid
 CONTACT = dict(stiffness=5e3, damping=20.0, friction=0.4, slip_velocity=2e-3, damping_depth=2e-3,
                dt=0.002)
 SHAPES = {
@@ -89,7 +90,7 @@ def test_zero_wrench_out_of_contact_and_penalty_force_in_contact(rig, spin):
              (q_in, (0.02, -0.01)),                    # inside, creeping
              ((1.2, -0.3), (2.0, 1.0))]
     for i, (q, qd) in enumerate(cases):
-        ns = 3 * MS + i * MS
+        ns = i * DT   # 0, dt, 2 dt, ...: the step grid
         states.publish(state_msg(ns, q, qd))
         spin(lambda: len(wrenches) > i and len(contact) > i)
         result = expected(params, q, qd)
@@ -110,28 +111,38 @@ def test_zero_wrench_out_of_contact_and_penalty_force_in_contact(rig, spin):
     assert np.allclose(f_rest, CONTACT['stiffness'] * -distance * normal, rtol=1e-9, atol=1e-12)
     assert emu.contact_steps == sum(1 for m in contact if m.vector.z == 1.0)
     assert emu.rejections.counts == {}
+    # Off the step grid, or skipping ahead of the next step: refused, counted, unanswered.
+    nxt = len(cases) * DT
+    states.publish(state_msg(nxt + MS, (0.0, 0.0), (0.0, 0.0)))      # off the grid
+    states.publish(state_msg(nxt + DT, (0.0, 0.0), (0.0, 0.0)))      # one step ahead
+    states.publish(state_msg(nxt, (0.0, 0.0), (0.0, 0.0)))           # the next step
+    spin(lambda: len(wrenches) > len(cases) and len(contact) > len(cases))
+    assert [ns_of(m) for m in wrenches] == [ns_of(m) for m in contact] == \
+        [i * DT for i in range(len(cases) + 1)]
+    assert emu.rejections.counts == {topics.JOINT_STATES: 2}
 
 
 def test_bad_or_old_states_are_rejected_without_an_answer(rig, spin):
     kind, params, emu, states, wrenches, contact = rig
-    states.publish(state_msg(5 * MS, (0.1, 0.2), (0.0, 0.0)))
-    spin(lambda: len(wrenches) == 1)
+    states.publish(state_msg(0, (0.3, 0.1), (0.0, 0.0)))
+    states.publish(state_msg(DT, (0.1, 0.2), (0.0, 0.0)))
+    spin(lambda: len(wrenches) == 2 and len(contact) == 2)
     # A repeat of the answered stamp (the plant re-announcing it) gets the same answer again,
     # not a new one from its other values, and is not counted.
-    states.publish(state_msg(5 * MS, (0.3, 0.9), (1.0, 0.0)))
-    spin(lambda: len(wrenches) == 2 and len(contact) == 2)
-    assert contact[1] == contact[0]
-    assert wrenches[1] == wrenches[0]
+    states.publish(state_msg(DT, (0.3, 0.9), (1.0, 0.0)))
+    spin(lambda: len(wrenches) == 3 and len(contact) == 3)
+    assert contact[2] == contact[1]
+    assert wrenches[2] == wrenches[1]
     wrenches.pop()
     contact.pop()
-    for bad in (state_msg(4 * MS, (0.1, 0.2), (0.0, 0.0)),          # from the past
-                state_msg(6 * MS, (math.nan, 0.2), (0.0, 0.0)),
-                state_msg(6 * MS, (0.1, 0.2), (0.0, 0.0, 1.0)),
-                state_msg(6 * MS, (0.1, 0.2), (0.0, 0.0), names=('a', 'b'))):
+    for bad in (state_msg(0, (0.1, 0.2), (0.0, 0.0)),               # from the past
+                state_msg(2 * DT, (math.nan, 0.2), (0.0, 0.0)),
+                state_msg(2 * DT, (0.1, 0.2), (0.0, 0.0, 1.0)),
+                state_msg(2 * DT, (0.1, 0.2), (0.0, 0.0), names=('a', 'b'))):
         states.publish(bad)
-    states.publish(state_msg(6 * MS, (0.3, 0.2), (0.1, 0.0)))
-    spin(lambda: len(wrenches) == 2 and len(contact) == 2)
-    assert [ns_of(m) for m in wrenches] == [5 * MS, 6 * MS]
+    states.publish(state_msg(2 * DT, (0.3, 0.2), (0.1, 0.0)))
+    spin(lambda: len(wrenches) == 3 and len(contact) == 3)
+    assert [ns_of(m) for m in wrenches] == [0, DT, 2 * DT]
     assert emu.rejections.counts == {topics.JOINT_STATES: 4}
 
 
@@ -165,7 +176,7 @@ def test_without_diagnostics_only_the_wrench_answers(make_node, probe, matched, 
     assert test.count_publishers(topics.CONTACT_STATE) == 0
     arm = cfg.arm_parameters(cfg.defaults()[cfg.SHARED])
     q_in = q_reaching(inside_point('half_plane'), arm)
-    states.publish(state_msg(3 * MS, q_in, (0.6, -0.4)))
+    states.publish(state_msg(0, q_in, (0.6, -0.4)))
     spin(lambda: len(wrenches) == 1)
     f = wrenches[0].wrench.force
     result = expected(params, q_in, (0.6, -0.4))

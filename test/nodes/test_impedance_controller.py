@@ -102,7 +102,7 @@ ORDERS = [('state', 'pose', 'twist'), ('pose', 'twist', 'state'), ('twist', 'sta
 
 def test_command_and_diagnostics_equal_the_control_law(rig, spin):
     for i, ((q, qd, p, v), order) in enumerate(zip(CASES, ORDERS)):
-        ns = (i + 1) * MS + 7
+        ns = i * MS   # 0, dt, 2 dt, ...: the step grid (the default dt, 1 ms)
         rig.send(ns, q, qd, p, v, order)
         spin(lambda: len(rig.commands) > i and len(rig.forces) > i and len(rig.terms) > i,
              what=f'answer at {ns}')
@@ -121,6 +121,19 @@ def test_command_and_diagnostics_equal_the_control_law(rig, spin):
                                      + terms.tau_i.tolist())
     assert rig.ctl.commands == len(CASES)
     assert rig.ctl.rejections.counts == {}
+    # Off the step grid, or skipping ahead of the next step: each of the three refused and
+    # counted, nothing answered; the next step is.
+    nxt = len(CASES) * MS
+    q, qd, p, v = CASES[0]
+    rig.send(nxt + 7, q, qd, p, v)               # off the grid
+    rig.send(nxt + MS, q, qd, p, v)              # on the grid, one step ahead
+    rig.send(nxt, q, qd, p, v)                   # the next step: the sync point
+    spin(lambda: len(rig.commands) > len(CASES), what='the next step')
+    assert [ns_of(m) for m in rig.commands] == [i * MS for i in range(len(CASES) + 1)]
+    assert list(rig.commands[-1].effort) == expected(q, qd, p, v).tau.tolist()
+    assert rig.ctl.commands == len(CASES) + 1
+    assert rig.ctl.rejections.counts == {topics.JOINT_STATES: 2, topics.TARGET_POSE: 2,
+                                         topics.TARGET_TWIST: 2}
     # The terms add up, and friction compensation saw the non-zero estimate.
     last = expected(*CASES[-1])
     assert np.allclose(last.tau_g + last.tau_f + last.tau_i, last.tau, rtol=0, atol=1e-12)
@@ -130,17 +143,23 @@ def test_command_and_diagnostics_equal_the_control_law(rig, spin):
 def test_answers_only_once_all_three_carry_the_same_stamp(rig, spin, spin_idle):
     ctl = rig.ctl
     q, qd, p, v = CASES[1]
-    rig.state.publish(state_msg(5 * MS, q, qd))
-    rig.pose.publish(pose_msg(5 * MS, p))
-    spin(lambda: ctl.state is not None and ctl.pose is not None)
-    rig.twist.publish(twist_msg(6 * MS, v))          # a different stamp: no answer yet
-    spin(lambda: ctl.twist is not None and ctl.twist[0] == 6 * MS)
+    q0, qd0, p0, v0 = CASES[0]
+    # State and pose move on to step 1 ms before any twist came (each input has its own
+    # step gate), so the twist of step 0 is one of a different stamp.
+    rig.state.publish(state_msg(0, q0, qd0))
+    rig.state.publish(state_msg(1 * MS, q, qd))
+    rig.pose.publish(pose_msg(0, p0))
+    rig.pose.publish(pose_msg(1 * MS, p))
+    spin(lambda: ctl.state is not None and ctl.state[0] == 1 * MS
+         and ctl.pose is not None and ctl.pose[0] == 1 * MS)
+    rig.twist.publish(twist_msg(0, v0))              # a different stamp: no answer yet
+    spin(lambda: ctl.twist is not None and ctl.twist[0] == 0)
     assert ctl.commands == 0
     spin_idle()
     assert rig.commands == [] and rig.forces == [] and rig.terms == []
-    rig.twist.publish(twist_msg(5 * MS, v))          # now all three are stamped 5 ms
+    rig.twist.publish(twist_msg(1 * MS, v))          # now all three are stamped 1 ms
     spin(lambda: len(rig.commands) == 1 and len(rig.terms) == 1)
-    assert ns_of(rig.commands[0]) == 5 * MS
+    assert ns_of(rig.commands[0]) == 1 * MS
     assert list(rig.commands[0].effort) == expected(q, qd, p, v).tau.tolist()
     assert ctl.commands == 1
     assert ctl.rejections.counts == {}
@@ -162,7 +181,7 @@ def test_bad_states_are_rejected_counted_and_never_answered(rig, spin, spin_idle
     ctl = rig.ctl
     good_q, good_qd, p, v = CASES[2]
     for i, (what, bad) in enumerate(BAD_STATES.items()):
-        ns = (10 + i) * MS
+        ns = i * MS   # the step grid; a malformed state does not move the gate
         rig.pose.publish(pose_msg(ns, p))
         rig.twist.publish(twist_msg(ns, v))
         args = dict(q=good_q, qd=good_qd) | bad
@@ -185,17 +204,17 @@ def test_bad_states_are_rejected_counted_and_never_answered(rig, spin, spin_idle
 def test_bad_targets_are_rejected_and_counted(rig, spin):
     ctl = rig.ctl
     q, qd, p, v = CASES[1]
-    rig.state.publish(state_msg(3 * MS, q, qd))
-    rig.pose.publish(pose_msg(3 * MS, (math.nan, 0.4)))
-    rig.twist.publish(twist_msg(3 * MS, (0.0, -math.inf)))
-    other_frame_pose, other_frame_twist = pose_msg(3 * MS, p), twist_msg(3 * MS, v)
+    rig.state.publish(state_msg(0, q, qd))
+    rig.pose.publish(pose_msg(0, (math.nan, 0.4)))
+    rig.twist.publish(twist_msg(0, (0.0, -math.inf)))
+    other_frame_pose, other_frame_twist = pose_msg(0, p), twist_msg(0, v)
     other_frame_pose.header.frame_id = other_frame_twist.header.frame_id = 'world'
     rig.pose.publish(other_frame_pose)
     rig.twist.publish(other_frame_twist)
     spin(lambda: ctl.rejections.total == 4 and ctl.state is not None)
     assert ctl.pose is None and ctl.twist is None and ctl.commands == 0
-    rig.pose.publish(pose_msg(3 * MS, p))
-    rig.twist.publish(twist_msg(3 * MS, v))
+    rig.pose.publish(pose_msg(0, p))
+    rig.twist.publish(twist_msg(0, v))
     spin(lambda: len(rig.commands) == 1)
     assert list(rig.commands[0].effort) == expected(q, qd, p, v).tau.tolist()
     assert ctl.rejections.counts == {topics.TARGET_POSE: 2, topics.TARGET_TWIST: 2}
@@ -204,27 +223,31 @@ def test_bad_targets_are_rejected_and_counted(rig, spin):
 def test_already_answered_stamps_are_rejected(rig, spin, spin_idle):
     ctl = rig.ctl
     q, qd, p, v = CASES[1]
-    rig.send(8 * MS, q, qd, p, v)
+    q0, qd0, p0, v0 = CASES[0]
+    rig.send(0, q0, qd0, p0, v0)                 # step 0, so that there is an older stamp
+    spin(lambda: len(rig.commands) == 1)
+    rig.commands.clear()
+    rig.send(1 * MS, q, qd, p, v)
     spin(lambda: len(rig.commands) == 1)
     # The same stamp again (other values): the plant re-announcing a step, so the first
     # answer is sent again, unchanged, and nothing is recomputed or counted. An older stamp:
     # its three messages refused and counted.
     q2, qd2, p2, v2 = CASES[3]
-    rig.send(8 * MS, q2, qd2, p2, v2)
+    rig.send(1 * MS, q2, qd2, p2, v2)
     spin(lambda: len(rig.commands) == 2)
     assert rig.commands[1] == rig.commands[0]
-    rig.send(2 * MS, q2, qd2, p2, v2)
+    rig.send(0, q2, qd2, p2, v2)
     spin(lambda: ctl.rejections.total == 3)
     assert ctl.rejections.counts == {topics.JOINT_STATES: 1, topics.TARGET_POSE: 1,
                                      topics.TARGET_TWIST: 1}
     assert ctl.state is None and ctl.pose is None and ctl.twist is None
     spin_idle(5)
-    assert len(rig.commands) == 2 and ctl.commands == 1
+    assert len(rig.commands) == 2 and ctl.commands == 2   # step 0 and step 1 ms, once each
     rig.commands.pop()
     # The next stamp is answered normally.
-    rig.send(9 * MS, q2, qd2, p2, v2)
+    rig.send(2 * MS, q2, qd2, p2, v2)
     spin(lambda: len(rig.commands) == 2)
-    assert ns_of(rig.commands[1]) == 9 * MS
+    assert ns_of(rig.commands[1]) == 2 * MS
     assert list(rig.commands[1].effort) == expected(q2, qd2, p2, v2).tau.tolist()
 
 

@@ -34,15 +34,22 @@ def ns_of(stamp) -> int:
 
 
 @pytest.fixture
-def rig(make_node, probe, matched):
-    gen = make_node(TrajectoryGenerator, **ELLIPSE)
-    test = probe('clock_source')
-    clock = test.pub(topics.CLOCK, Clock)
-    poses = test.listen(topics.TARGET_POSE, PoseStamped)
-    twists = test.listen(topics.TARGET_TWIST, TwistStamped)
-    matched(clock, test.subs[topics.TARGET_POSE], test.subs[topics.TARGET_TWIST],
-            gen.pub_pose, gen.pub_twist)
-    return gen, clock, poses, twists
+def make_rig(make_node, probe, matched):
+    def make(**params):
+        gen = make_node(TrajectoryGenerator, **ELLIPSE, **params)
+        test = probe('clock_source')
+        clock = test.pub(topics.CLOCK, Clock)
+        poses = test.listen(topics.TARGET_POSE, PoseStamped)
+        twists = test.listen(topics.TARGET_TWIST, TwistStamped)
+        matched(clock, test.subs[topics.TARGET_POSE], test.subs[topics.TARGET_TWIST],
+                gen.pub_pose, gen.pub_twist)
+        return gen, clock, poses, twists
+    return make
+
+
+@pytest.fixture
+def rig(make_rig):
+    return make_rig()
 
 
 def check_target(pose: PoseStamped, twist: TwistStamped, ns: int) -> None:
@@ -59,9 +66,11 @@ def check_target(pose: PoseStamped, twist: TwistStamped, ns: int) -> None:
     assert (angular.x, angular.y, angular.z) == (0.0, 0.0, 0.0)
 
 
-def test_answers_each_clock_with_the_target_at_that_time(rig, spin):
-    gen, clock, poses, twists = rig
-    stamps = [0, 1_000_000, 2_000_000, 1_234_567_891, 3_999_999_999, 12_000_000_001]
+def test_answers_each_clock_with_the_target_at_that_time(make_rig, spin):
+    # dt = 0.5 s: the steps cross whole seconds, so both halves of the stamp are checked.
+    dt_ns = NS_PER_S // 2
+    gen, clock, poses, twists = make_rig(dt=0.5)
+    stamps = [k * dt_ns for k in range(6)]   # 0, dt, 2 dt, ...: the step grid
     for i, ns in enumerate(stamps):
         clock.publish(clock_msg(ns))
         spin(lambda: len(poses) > i and len(twists) > i, what=f'answer to /clock {ns}')
@@ -71,23 +80,37 @@ def test_answers_each_clock_with_the_target_at_that_time(rig, spin):
     # The ellipse parameters are really the ones given (not the defaults).
     assert poses[0].pose.position.x == pytest.approx(0.25 + 0.05)
     assert twists[0].twist.linear.y == pytest.approx(0.08 * 2.5)
+    # Off the step grid, or skipping ahead of the next step: refused, counted, unanswered.
+    nxt = len(stamps) * dt_ns
+    clock.publish(clock_msg(nxt + 1))            # off the grid
+    clock.publish(clock_msg(nxt + dt_ns))        # on the grid, one step ahead
+    clock.publish(clock_msg(nxt))                # the next step: the sync point
+    spin(lambda: len(poses) > len(stamps) and len(twists) > len(stamps), what='the next step')
+    assert [ns_of(p.header.stamp) for p in poses] == stamps + [nxt]
+    assert [ns_of(t.header.stamp) for t in twists] == stamps + [nxt]
+    check_target(poses[-1], twists[-1], nxt)
+    assert gen.rejections.counts == {topics.CLOCK: 2}
+    assert gen.last_ns == nxt
 
 
 def test_clock_from_the_past_or_repeated_is_dropped_and_counted(rig, spin):
     gen, clock, poses, twists = rig
-    for ns in (5_000_000, 3_000_000, 5_000_000, 0, 6_000_000):
+    ms = 1_000_000   # the default dt
+    steps = [k * ms for k in range(5)]   # 0 .. 4 ms: the run up to the step tested
+    for ns in steps + [5 * ms, 3 * ms, 5 * ms, 0, 6 * ms]:
         clock.publish(clock_msg(ns))
     # The answer to the last clock is the sync point: one publisher, reliable, in order.
-    spin(lambda: any(ns_of(p.header.stamp) == 6_000_000 for p in poses)
-         and any(ns_of(t.header.stamp) == 6_000_000 for t in twists))
+    spin(lambda: any(ns_of(p.header.stamp) == 6 * ms for p in poses)
+         and any(ns_of(t.header.stamp) == 6 * ms for t in twists))
     # A repeat of the latest clock is the plant re-announcing a step: answered again, the
     # same answer, not counted; older clocks are dropped and counted.
-    assert [ns_of(p.header.stamp) for p in poses] == [5_000_000, 5_000_000, 6_000_000]
-    assert [ns_of(t.header.stamp) for t in twists] == [5_000_000, 5_000_000, 6_000_000]
-    assert poses[0] == poses[1] and twists[0] == twists[1]
-    check_target(poses[2], twists[2], 6_000_000)
+    assert [ns_of(p.header.stamp) for p in poses] == steps + [5 * ms, 5 * ms, 6 * ms]
+    assert [ns_of(t.header.stamp) for t in twists] == steps + [5 * ms, 5 * ms, 6 * ms]
+    n = len(steps)
+    assert poses[n] == poses[n + 1] and twists[n] == twists[n + 1]
+    check_target(poses[n + 2], twists[n + 2], 6 * ms)
     assert gen.rejections.counts == {topics.CLOCK: 2}
-    assert gen.last_ns == 6_000_000
+    assert gen.last_ns == 6 * ms
 
 
 def test_readiness_report_names_its_topics_and_matched_readers(rig, probe, spin):
