@@ -517,19 +517,19 @@ def run_graph_variants(variants, *, duration: float, repeat: int, workdir: Path,
 
 
 def run_graph(duration: float, *, processes: bool, workdir: Path, record: bool = True,
-              diagnostics: bool = True) -> dict:
+              diagnostics: bool = True, display: bool = False) -> dict:
     """The full graph; ``record=False`` runs it as ``robot-2r-sim --no-bag`` (no recorder),
     ``diagnostics=False`` as ``--no-diagnostics`` (only the contract topics each step)."""
     import robot_2r
     from robot_2r.run.plan import plan, resolve, step_count
 
     mode = (('processes' if processes else 'in-process') + ('' if record else ', no bag')
-            + ('' if diagnostics else ', lean'))
+            + ('' if diagnostics else ', lean') + (', display' if display else ''))
     slug = mode.replace(', ', '-').replace(' ', '-')
     bag = workdir / f'graph-{slug}'
     config = resolve(SCENARIO, duration=duration, diagnostics=diagnostics)
     expected = step_count(config)
-    nodes, config = plan(config, bag=None, record=record, scenario=SCENARIO)  # what simulate() runs
+    nodes, config = plan(config, bag=None, record=record, scenario=SCENARIO, display=display)  # what simulate() runs
     sink: list[int] = []
     # RSS: of this process in-process; of the recorder in processes (none without one: the
     # sampler would scan /proc for it all run long).
@@ -546,6 +546,7 @@ def run_graph(duration: float, *, processes: bool, workdir: Path, record: bool =
     try:
         result = robot_2r.simulate(SCENARIO, mode='processes' if processes else 'in-process',
                                    duration=duration, bag=bag, record=record, diagnostics=diagnostics,
+                                   display=display,
                                    run_file=str(run_file), **variant)
     finally:
         for x in samplers:
@@ -851,6 +852,7 @@ def report(res: dict) -> None:
     for key, label in (('in_process', 'full graph, in-process'),
                        ('in_process_lean', '  same, --no-diagnostics (6 topics)'),
                        ('in_process_no_bag', 'full graph, in-process, no bag'),
+                       ('in_process_display', '  same with the bag, --display (arm markers)'),
                        ('processes', 'full graph, processes'),
                        ('processes_lean', '  same, --no-diagnostics (6 topics)'),
                        ('processes_no_bag', 'full graph, processes, no bag')):
@@ -1022,7 +1024,8 @@ def main(argv: list[str] | None = None) -> int:
     variants = [('in_process', 'full graph, in-process', dict(processes=False)),
                 ('in_process_lean', 'full graph, in-process, --no-diagnostics',
                  dict(processes=False, diagnostics=False)),
-                ('in_process_no_bag', 'full graph, in-process, no bag', dict(processes=False, record=False))]
+                ('in_process_no_bag', 'full graph, in-process, no bag', dict(processes=False, record=False)),
+                ('in_process_display', 'full graph, in-process, --display', dict(processes=False, display=True))]
     if not args.skip_processes:
         variants += [('processes', 'full graph, processes', dict(processes=True)),
                      ('processes_lean', 'full graph, processes, --no-diagnostics',

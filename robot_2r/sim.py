@@ -91,6 +91,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help='lean graph for batch runs: only the contract topics each step (no '
                         f'{", ".join(topics.STEP_TOPICS_EXTRAS)}); robot-2r-analyze recomputes the contact '
                         'state from q')
+    parser.add_argument('--display', action='store_true',
+                        help='also run the arm display: /robot_2r/arm_markers for RViz and Foxglove, '
+                        'recorded (about 10 %% slower)')
     parser.add_argument('--mode', choices=MODES, default='in-process')
     parser.add_argument('--real-time', type=float, metavar='FACTOR', default=None,
                         help='free-running, paced by the wall clock at FACTOR x real time')
@@ -134,6 +137,7 @@ def _main(argv: list[str] | None, stop_event: StopRequest) -> int:
         result = simulate(args.scenario, mode=args.mode, duration=args.duration, bag=args.bag,
                           record=not args.no_bag, quiet=args.quiet, real_time=args.real_time,
                           diagnostics=not args.no_diagnostics, params_files=args.params_file,
+                          display=args.display,
                           without=args.without, stop_event=stop_event, run_file=args.run_file)
     except Robot2RError as err:
         _line(f'error: {err}')

@@ -15,22 +15,24 @@ def test_bench_graph_runs_every_stage_and_writes_its_json(tmp_path):
     proc = subprocess.run([sys.executable, str(ROOT / 'benchmarks' / 'bench_graph.py'), '--duration', '0.3',
                            '--repeat', '1', '--skip-analysis', '--json', str(out)],
                           capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    failures = ({k: r.get('failure') or r.get('repeats', {}).get('failures')
+                 for k, r in json.loads(out.read_text()).get('graph', {}).items()} if out.is_file() else {})
+    assert proc.returncode == 0, (failures, proc.stdout[-2000:] + proc.stderr[-2000:])
     res = json.loads(out.read_text())
     assert set(res['floor']) == {'in_process', 'in_process_spin_once', 'processes'}
     assert all(r['n'] == 300 for r in res['floor'].values())
-    topics_per_step = {'in_process': 10, 'in_process_lean': 6, 'in_process_no_bag': 0,
+    topics_per_step = {'in_process': 10, 'in_process_lean': 6, 'in_process_no_bag': 0, 'in_process_display': 10,
                        'processes': 10, 'processes_lean': 6, 'processes_no_bag': 0}
     assert set(res['graph']) == set(topics_per_step)
     for key, run in res['graph'].items():
         assert run['failure'] is None and run['steps'] == 300, key
         assert run['recorded_step_topics'] == topics_per_step[key], key
         if topics_per_step[key]:
-            frames = 0 if key.endswith('_lean') else 10  # the arm display: steps 0, 33, ..., 297
+            frames = 10 if key.endswith('_display') else 0  # the arm display: steps 0, 33, ..., 297
             assert run['bag_messages'] == 300 * topics_per_step[key] + 1 + frames, key  # + the latched object
     cpu = res['graph']['processes']['cpu_per_step_us']
     assert set(cpu) == {'bag_recorder', 'trajectory_generator', 'impedance_controller',
-                        'contact_emulator', 'arm_display', 'plant', 'total'}, res['graph']['processes']['cpu_sampling']
+                        'contact_emulator', 'plant', 'total'}, res['graph']['processes']['cpu_sampling']
     assert set(res['floor']['processes']['cpu_per_round_trip_us']) == {'A', 'B', 'total'}
     assert 'processes RTF >= 1' in res['targets'] and res['model']['rk4_step']['us'] > 0
     assert 'targets (issue 6)' in proc.stdout

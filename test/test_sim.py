@@ -54,7 +54,7 @@ def arrays(messages) -> dict[str, np.ndarray]:
 def test_every_topic_holds_one_message_per_step_with_exact_stamps(free_bag, free_messages):
     steps = 10_000
     expected = topics.STEP_TOPICS_CORE + topics.STEP_TOPICS_DIAGNOSTICS
-    assert sorted(free_messages) == sorted(expected + (topics.ARM_MARKERS,))  # no parameter change
+    assert sorted(free_messages) == sorted(expected)  # no display, no parameter change
     with AnyReader([free_bag]) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
     meta = (free_bag / 'metadata.yaml').read_text()

@@ -6,8 +6,8 @@ OUT=${1:-out}
 rm -rf "$OUT/bags" "$OUT/report"
 mkdir -p "$OUT/bags"
 for scenario in free contact_wall; do
-  echo "== robot-2r-sim --scenario $scenario --duration 10"
-  robot-2r-sim --scenario "$scenario" --duration 10 --bag "$OUT/bags/$scenario"
+  echo "== robot-2r-sim --scenario $scenario --duration 10 --display"
+  robot-2r-sim --scenario "$scenario" --duration 10 --bag "$OUT/bags/$scenario" --display
   echo
 done
 echo "== robot-2r-analyze"

@@ -31,7 +31,7 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
              extra_nodes: Sequence[Callable] = (), domain_id: int | None = None, quiet: bool = True,
              real_time: float | None = None, diagnostics: bool = True,
              params_files: Sequence[str] = (), without: Sequence[str] = (),
-             node_classes: Mapping[str, Callable] | None = None,
+             display: bool = False, node_classes: Mapping[str, Callable] | None = None,
              executables: Mapping[str, Sequence[str]] | None = None,
              stop_event: StopRequest | None = None, run_file: str | None = None,
              parameter_schedule: Mapping[float, Mapping[str, Mapping]] | None = None) -> RunResult:
@@ -52,6 +52,7 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
         real_time: free-running at this real-time factor instead of lockstep.
         diagnostics: False leaves out the per-step diagnostic topics (``--no-diagnostics``).
         params_files: ROS 2 parameter files layered on the scenario.
+        display: also run the arm display (``/robot_2r/arm_markers`` for RViz and Foxglove).
         without: suite nodes not to start (``trajectory_generator``, ``impedance_controller``,
             ``contact_emulator``), so that the user's own take their role.
         node_classes: in-process, a node's class replaced (``{'plant': MyPlant}``).
@@ -78,7 +79,7 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
                      diagnostics=diagnostics, params_files=params_files, without=without)
     scenario = scenario_or_config if isinstance(scenario_or_config, str) else 'run'
     nodes, config = plan(config, bag=None if bag is None else str(bag), record=record,
-                         scenario=scenario, without=without)
+                         scenario=scenario, without=without, display=display)
     schedule = None
     if parameter_schedule:
         if mode != 'in-process':

@@ -70,11 +70,10 @@ def step_count(config: cfg.Config) -> int:
 
 
 def plan(config: cfg.Config, *, bag: str | None, record: bool, scenario: str,
-         without: tuple[str, ...] | list[str] = ()) -> tuple[list[str], cfg.Config]:
-    """Which nodes run (in start order), and the parameters that wire them together."""
+         without: tuple[str, ...] | list[str] = (), display: bool = False) -> tuple[list[str], cfg.Config]:
+    """Which nodes run (in start order), and the parameters that wire them together;
+    ``display`` adds the arm display (its deliveries every step cost the loop ~10 %)."""
     use_contact = config['plant']['use_contact']
-    # A lean run (--no-diagnostics: no node publishes diagnostics) leaves the display out too.
-    display = any(config[n]['publish_diagnostics'] for n in DIAGNOSTIC_NODES)
     nodes = [n for n in NODE_ORDER if (n != 'contact_emulator' or use_contact)
              and (n != 'bag_recorder' or record) and (n != 'arm_display' or display) and n not in without]
     config = cfg.merge(config)

@@ -66,7 +66,7 @@ class Suite:
     """
 
     def __init__(self, context, executor, scenario: str = 'free', *, without=(), record: bool = False,
-                 bag=None, extra_nodes=(), params=None):
+                 bag=None, extra_nodes=(), params=None, display: bool = False):
         from robot_2r.run.in_process import build_nodes
         from robot_2r.run.plan import plan, resolve
         layers = {k: v for k, v in (params or {}).items() if isinstance(v, dict)}
@@ -76,7 +76,7 @@ class Suite:
             from robot_2r import config as cfg
             config = cfg.validate(cfg.merge(config, layers, {'plant': plant}))
         names, self.config = plan(config, bag=None if bag is None else str(bag), record=record,
-                                  scenario=scenario, without=without)
+                                  scenario=scenario, without=without, display=display)
         self._executor = executor
         self.nodes = build_nodes(self.config, names, context, extra_nodes=extra_nodes)
         for node in self.nodes.values():

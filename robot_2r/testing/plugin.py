@@ -41,10 +41,10 @@ def suite(ros_context, executor, tmp_path):
     built: list[Suite] = []
 
     def make(scenario: str = 'free', *, without=(), record: bool = False, bag=None,
-             extra_nodes=(), **plant_or_node_params) -> Suite:
+             extra_nodes=(), display: bool = False, **plant_or_node_params) -> Suite:
         run = Suite(ros_context, executor, scenario, without=without, record=record,
                     bag=bag or tmp_path / f'bag{len(built)}', extra_nodes=extra_nodes,
-                    params=plant_or_node_params)
+                    params=plant_or_node_params, display=display)
         built.append(run)
         return run
     yield make

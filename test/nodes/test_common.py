@@ -29,7 +29,7 @@ def test_every_node_clock_reads_the_step_it_handles_without_a_clock_subscription
     use_sim_time true and its clock ends at the last step's t_k, yet only the nodes that read
     /clock for their work (trajectory generator, recorder) subscribe to it, once each."""
     config = cfg.load(scenario='contact_wall', overrides={'plant': {'duration': STEPS * DT_NS / 1e9}})
-    names, config = plan(config, bag=str(tmp_path / 'bag'), record=True, scenario='contact_wall')
+    names, config = plan(config, bag=str(tmp_path / 'bag'), record=True, scenario='contact_wall', display=True)
     built = {}
     for name in names:
         params = {k: v for k, v in cfg.node_parameters(config, name).items() if v != []}

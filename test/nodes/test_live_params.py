@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -223,7 +222,7 @@ def test_set_over_the_service_in_processes_mode(tmp_path):
 
 def test_arm_markers_match_forward_kinematics_of_the_recorded_states(tmp_path):
     bag = tmp_path / 'bag'
-    assert robot_2r.simulate('contact_wall', duration=0.5, bag=bag).ok
+    assert robot_2r.simulate('contact_wall', duration=0.5, bag=bag, display=True).ok
     msgs = read_bag_messages(bag, topics=[topics.JOINT_STATES, topics.ARM_MARKERS, topics.CONTACT_MARKERS])
     # the object is on its latched topic, recorded too (the ellipse, /target_markers, is live only)
     assert [m.ns for m in msgs[topics.CONTACT_MARKERS][0][1].markers] == ['contact_object']
@@ -246,14 +245,3 @@ def test_arm_markers_match_forward_kinematics_of_the_recorded_states(tmp_path):
         assert by_ns['contact_force'].type == 0  # ARROW, from C
         start = by_ns['contact_force'].points[0]
         assert abs(start.x - expected[2][0]) < 1e-9 and abs(start.y - expected[2][1]) < 1e-9
-
-
-def test_the_display_costs_the_lockstep_little(tmp_path):
-    """The display only listens: a run with it takes about as long as one without."""
-    t0 = time.monotonic()
-    assert robot_2r.simulate('free', duration=1.0, record=False).ok
-    with_display = time.monotonic() - t0
-    t0 = time.monotonic()
-    assert robot_2r.simulate('free', duration=1.0, record=False, diagnostics=False).ok
-    lean = time.monotonic() - t0
-    assert with_display < 3.0 * lean + 1.0

@@ -21,7 +21,7 @@ from robot_2r.testing import isolated_context, make_executor, message_fields, re
 
 def test_replay_delivers_every_message_with_identical_fields_in_order(short_wall_bag):
     recorded = raw_messages(short_wall_bag)
-    assert len(recorded) == 12 and len(recorded[topics.CLOCK]) == 1000  # 11 per-step or latched, the arm display
+    assert len(recorded) == 11 and len(recorded[topics.CLOCK]) == 1000
     got, summary, _ = replay_and_collect(short_wall_bag)
     assert summary.counts == {t: len(v) for t, v in recorded.items()}
     assert not summary.clock_synthesized and summary.loops == 1
@@ -53,7 +53,6 @@ def test_replay_of_a_10_s_bag_at_full_speed_loses_nothing(free_bag):
         assert len(got[topic]) == len(msgs) == (10_000 if topic not in topics.EVENT_TOPICS else len(msgs)), topic
         stamp_of = stamp_of_marker_array if topics.TYPES[topic].endswith('MarkerArray') else stamp_from_cdr
         assert [stamp_of(r) for r in got[topic]] == [ns for ns, _ in msgs], topic
-    assert len(recorded[topics.ARM_MARKERS]) == 304  # the arm display, every 33 steps
     fields = read_bag_messages(free_bag)
     for topic in (topics.JOINT_STATES, topics.EFFORT_COMMAND):
         assert decoded(got[topic], topics.TYPES[topic]) == \

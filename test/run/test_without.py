@@ -59,7 +59,6 @@ def test_a_controller_started_apart_takes_the_role_in_lockstep(tmp_path, mode):
     assert result.ok, result.failure
     assert result.steps == 300
     theirs, ours = _payloads(tmp_path / 'whole'), _payloads(tmp_path / 'apart')
-    assert set(ours) == {'/clock', '/joint_states', '/target_pose', '/target_twist', '/effort_command',
-                         '/robot_2r/arm_markers'}
+    assert set(ours) == {'/clock', '/joint_states', '/target_pose', '/target_twist', '/effort_command'}
     for topic in ours:
         assert ours[topic] == theirs[topic], topic

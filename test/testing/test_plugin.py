@@ -19,7 +19,7 @@ def test_the_plugin_is_registered(pytestconfig):
 
 def test_suite_runs_the_whole_suite_on_the_fixtures_domain(suite, ros_context):
     run = suite('free', duration=0.05)
-    assert set(run.nodes) == {'plant', 'trajectory_generator', 'impedance_controller', 'arm_display'}
+    assert set(run.nodes) == {'plant', 'trajectory_generator', 'impedance_controller'}
     assert run.nodes['plant'].context is ros_context
     assert run.spin_until_done()
     assert run.plant.k == 50
