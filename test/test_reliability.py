@@ -268,7 +268,7 @@ def test_killing_a_node_stops_the_run_and_keeps_the_bag(tmp_path, victim):
     chunks (robot_2r.recover): a prefix of what was recorded, the last <= 1 MiB lost."""
     run = SimRun(tmp_path, 'run', '--scenario', 'contact_wall', '--duration', '30', '--mode', 'processes')
     pids = run.nodes()
-    assert set(pids) == set(cfg.NODES)
+    assert set(pids) == set(cfg.NODES) - {'arm_display'}  # the display runs with --display only
     run.wait_recorded()
     os.kill(pids[victim], signal.SIGKILL)
     killed_at = time.monotonic()
