@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
@@ -140,6 +141,10 @@ def _spin(node: SuiteNode, executor, context, stop: dict) -> int:
     finished = Future()
     if not node.LINGER:
         node.on_finished.append(lambda: finished.done() or finished.set_result(True))
+    # While callbacks keep coming the spin need not return at its timeout: a wall-clock timer
+    # in the executor ends it once a stop signal has been noted.
+    watch = node.create_timer(0.1, lambda: stop['signal'] is None or finished.done() or finished.set_result(True),
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
     code = 0
     try:
         with lean_garbage_collection():
@@ -156,6 +161,7 @@ def _spin(node: SuiteNode, executor, context, stop: dict) -> int:
         import traceback
         traceback.print_exc()
         code = 1
+    node.destroy_timer(watch)
     if node.failure and code == 0:
         print(f'{node.get_name()}: error: {node.failure}', file=sys.stderr)
         code = 1

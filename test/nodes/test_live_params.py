@@ -203,7 +203,7 @@ def test_set_over_the_service_in_processes_mode(tmp_path):
     out = {}
     try:
         thread = threading.Thread(target=lambda: out.update(result=robot_2r.simulate(
-            'free', mode='processes', duration=3.0, bag=bag, domain_id=lock.domain_id,
+            'free', mode='processes', duration=6.0, bag=bag, domain_id=lock.domain_id,
             run_file=str(tmp_path / 'run.json'))))
         thread.start()
         try:
