@@ -227,6 +227,7 @@ def _echo_main(argv: list[str]) -> int:
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+        context.destroy()  # the participant goes now, not when collected
     return 0
 
 
@@ -305,6 +306,7 @@ def run_floor(n: int, *, processes: bool, driver: str = 'future') -> dict:
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
+        context.destroy()  # the participant goes now, not when collected
         lock.release()
 
 

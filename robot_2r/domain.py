@@ -132,6 +132,7 @@ def check_no_run(domain_id: int, wait: float = 1.0) -> None:
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+        context.destroy()  # the participant goes now, not when collected
     if found:
         topic, who = found
         who = f'node {who}' if who else f'another publisher of {" or ".join(RUN_TOPICS)}'

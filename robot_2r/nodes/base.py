@@ -120,6 +120,7 @@ def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -
         text = ' '.join(str(err).splitlines()) or type(err).__name__
         print(f'{name}: error: {text}', file=sys.stderr)
         rclpy.try_shutdown(context=context)
+        context.destroy()  # the participant goes now, not when collected
         return 2
     executor = make_executor(context)
     executor.add_node(node)
@@ -132,6 +133,7 @@ def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+        context.destroy()  # the participant goes now, not when collected
 
 
 def _spin(node: SuiteNode, executor, context, stop: dict) -> int:

@@ -178,6 +178,7 @@ def _main_replay(bag: RecordedBag, args, rate: float, stop_event) -> int:
         if replayer is not None:
             replayer.destroy_node()
         rclpy.try_shutdown(context=context)
+        context.destroy()  # the participant goes now, not when collected
 
 
 def _start_ros():

@@ -63,6 +63,7 @@ def _destroy(instances: dict, executor, context) -> None:
     for node in instances.values():
         node.destroy_node()
     rclpy.try_shutdown(context=context)
+    context.destroy()  # the participant goes now, not when collected
 
 
 def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quiet: bool = False,

@@ -39,6 +39,7 @@ def isolated_context() -> Iterator:
         yield context
     finally:
         rclpy.try_shutdown(context=context)
+        context.destroy()  # the participant goes now, not when collected
         lock.release()
 
 

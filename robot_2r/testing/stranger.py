@@ -44,6 +44,7 @@ class Peer:
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+        self.context.destroy()  # the participant goes now, not when collected
 
 
 class Stranger(Peer):
