@@ -28,7 +28,7 @@ def test_bench_graph_runs_every_stage_and_writes_its_json(tmp_path):
         assert run['failure'] is None and run['steps'] == 300, key
         assert run['recorded_step_topics'] == topics_per_step[key], key
         if topics_per_step[key]:
-            frames = 10 if key.endswith('_display') else 0  # the arm display: steps 0, 33, ..., 297
+            frames = 11 if key.endswith('_display') else 0  # the display's steps 0, 33, ..., 297 + the ellipse
             assert run['bag_messages'] == 300 * topics_per_step[key] + 1 + frames, key  # + the latched object
     cpu = res['graph']['processes']['cpu_per_step_us']
     assert set(cpu) == {'bag_recorder', 'trajectory_generator', 'impedance_controller',

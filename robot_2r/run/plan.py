@@ -109,8 +109,10 @@ def _plan_recorder(config: cfg.Config, nodes: list[str], *, bag: str | None, sce
             recorded.append(topics.EXTERNAL_EFFORT)
         if 'contact_emulator' in nodes:
             recorded.append(topics.CONTACT_MARKERS)
-    if 'arm_display' in nodes:
+    if 'arm_display' in nodes:  # the arm's frames, and the latched ellipse they go with
         recorded.append(topics.ARM_MARKERS)
+        if 'trajectory_generator' in nodes:
+            recorded.append(topics.TARGET_MARKERS)
     recorded.append(topics.PARAMETER_CHANGES)   # live changes, when there are any
     rec = config['bag_recorder']
     rec['topics'] = recorded

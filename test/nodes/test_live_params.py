@@ -223,9 +223,11 @@ def test_set_over_the_service_in_processes_mode(tmp_path):
 def test_arm_markers_match_forward_kinematics_of_the_recorded_states(tmp_path):
     bag = tmp_path / 'bag'
     assert robot_2r.simulate('contact_wall', duration=0.5, bag=bag, display=True).ok
-    msgs = read_bag_messages(bag, topics=[topics.JOINT_STATES, topics.ARM_MARKERS, topics.CONTACT_MARKERS])
-    # the object is on its latched topic, recorded too (the ellipse, /target_markers, is live only)
+    msgs = read_bag_messages(bag, topics=[topics.JOINT_STATES, topics.ARM_MARKERS, topics.CONTACT_MARKERS,
+                                          topics.TARGET_MARKERS])
+    # the object and the ellipse are on their latched topics, recorded too
     assert [m.ns for m in msgs[topics.CONTACT_MARKERS][0][1].markers] == ['contact_object']
+    assert [m.ns for m in msgs[topics.TARGET_MARKERS][0][1].markers] == ['target_ellipse']
     states = {ns: m for ns, m in msgs[topics.JOINT_STATES]}
     arm = ArmParameters(**{k: v for k, v in load_run(bag).config['/**'].items()
                            if k in ('m1', 'm2', 'l1', 'l2', 'g', 'I1', 'I2')})
