@@ -25,7 +25,7 @@ from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import NS_PER_S
 from robot_2r.topics import BASE_FRAME, JOINT_NAMES, TERM_NAMES
 
-__all__ = ['EFFORT', 'JOINTS', 'JOINT_STATE', 'POSE', 'TORQUE_TERMS', 'TWIST', 'VECTOR3', 'WRENCH',
+__all__ = ['stamp_from_cdr', 'stamp_of_marker_array', 'EFFORT', 'JOINTS', 'JOINT_STATE', 'POSE', 'TORQUE_TERMS', 'TWIST', 'VECTOR3', 'WRENCH',
            'JointStateCodec', 'StampedVectorCodec', 'check_frame', 'check_joint_names',
            'decode_clock', 'decode_header', 'decode_joint_state', 'encode_clock',
            'encode_contact_state', 'encode_pose', 'encode_twist', 'encode_wrench', 'finite_pair',
@@ -312,3 +312,24 @@ def read_force_raw(data: bytes) -> tuple[int, tuple[float, float]]:
     ns, frame, values = WRENCH.decode(data)
     check_frame(frame)
     return ns, finite_pair(values[:2], 'force')
+
+
+_STAMP_BE = struct.Struct('>iI')  # a big-endian sender's header stamp
+
+
+def stamp_from_cdr(data: bytes) -> int:
+    """Simulation time (ns) of a serialised message whose first field is a Time (a
+    std_msgs/Header or rosgraph_msgs/Clock): bytes 4..12 after the CDR encapsulation."""
+    sec, nanosec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 4)
+    return sec * NS_PER_S + nanosec
+
+
+def stamp_of_marker_array(data: bytes) -> int:
+    """Simulation time (ns) of a serialised MarkerArray: its first marker's header stamp
+    (after the uint32 marker count); 0 for an empty array. The object's markers carry the
+    time they describe, so the bag does not depend on when the latched sample arrived."""
+    (count,) = struct.unpack_from('<I' if data[1] & 1 else '>I', data, 4)
+    if count == 0:
+        return 0
+    sec, nanosec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 8)
+    return sec * NS_PER_S + nanosec

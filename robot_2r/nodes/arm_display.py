@@ -29,18 +29,12 @@ from robot_2r.nodes.markers import arm_markers
 from robot_2r.topics import DATA_QOS
 
 NODE_NAME = 'arm_display'
-_STAMP = struct.Struct('<iI')
 
 
 def display_period_ns(p: dict) -> int:
     """Ns of simulation time between two displays: a whole number of steps, at least one."""
     dt_ns = step_ns(p['dt'])
     return dt_ns * max(1, round(NS_PER_S / (p['display_rate'] * dt_ns)))
-
-
-def _stamp_ns(data: bytes) -> int:
-    sec, nanosec = _STAMP.unpack_from(data, 4)
-    return sec * NS_PER_S + nanosec
 
 
 class ArmDisplay(SuiteNode):
@@ -71,7 +65,7 @@ class ArmDisplay(SuiteNode):
 
     def on_state(self, data: bytes) -> None:
         try:
-            ns = _stamp_ns(data)
+            ns = wire.stamp_from_cdr(data)
             q = wire.read_joint_state_raw(data)[1] if ns % self.period_ns == 0 else None
         except (Robot2RError, struct.error) as err:  # checked before it can move the gate
             self.rejections.reject(topics.JOINT_STATES, str(err) or 'malformed')
@@ -93,7 +87,7 @@ class ArmDisplay(SuiteNode):
         """A display step's target or wrench, by stamp (the last few kept): it may come
         before or after the step's state; others' stamps are not display steps."""
         try:
-            ns = _stamp_ns(data)
+            ns = wire.stamp_from_cdr(data)
             if ns % self.period_ns:
                 return
             value = read(data)[1]

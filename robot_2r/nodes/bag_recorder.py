@@ -20,7 +20,7 @@ from rosgraph_msgs.msg import Clock
 
 from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
-from robot_2r.model.simtime import NS_PER_S, step_ns
+from robot_2r.model.simtime import step_ns
 from robot_2r.msgtypes import message_class, typestore
 from robot_2r.nodes.base import SuiteNode, run, spin_until_quiet
 from robot_2r.nodes.common import ReadyReporter, Rejections, StepClock, StepGate, Strangers, declare_parameters
@@ -36,28 +36,6 @@ SETTLE = 0.1          # s of wall time without a message, once every step is in,
 _READERS = {topics.CLOCK: wire.decode_clock, topics.JOINT_STATES: wire.read_joint_state_raw,
             topics.TARGET_POSE: wire.read_point_raw, topics.TARGET_TWIST: wire.read_velocity_raw,
             topics.EFFORT_COMMAND: wire.read_effort_raw, topics.CONTACT_WRENCH: wire.read_force_raw}
-_STAMP = struct.Struct('<iI')
-_STAMP_BE = struct.Struct('>iI')
-
-
-def stamp_from_cdr(data: bytes) -> int:
-    """Simulation time (ns) of a serialised message whose first field is a Time (a
-    std_msgs/Header or rosgraph_msgs/Clock): bytes 4..12 after the CDR encapsulation."""
-    sec, nanosec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 4)
-    return sec * NS_PER_S + nanosec
-
-
-def stamp_of_marker_array(data: bytes) -> int:
-    """Simulation time (ns) of a serialised MarkerArray: its first marker's header stamp
-    (after the uint32 marker count); 0 for an empty array. The object's markers carry the
-    time they describe, so the bag does not depend on when the latched sample arrived."""
-    (count,) = struct.unpack_from('<I' if data[1] & 1 else '>I', data, 4)
-    if count == 0:
-        return 0
-    sec, nanosec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 8)
-    return sec * NS_PER_S + nanosec
-
-
 def stamp_of_change(data: bytes) -> int:
     """Simulation time (ns) of a serialised /robot_2r/parameter_changes String: the
     ``stamp_ns`` of its JSON, the t_k from which the change applies (0 if it has none)."""
@@ -147,7 +125,7 @@ class BagRecorder(SuiteNode):
     def _callback(self, topic: str, connection):
         counts, write = self.counts, self._write
         has_stamp = topic not in topics.LATCHED_TOPICS and topic not in topics.EVENT_TOPICS
-        stamp_of = stamp_of_change if topic == topics.PARAMETER_CHANGES else stamp_of_marker_array
+        stamp_of = stamp_of_change if topic == topics.PARAMETER_CHANGES else wire.stamp_of_marker_array
         is_clock = topic == topics.CLOCK
         check = self.expected > 0
 
@@ -172,7 +150,7 @@ class BagRecorder(SuiteNode):
                 # a well-formed message on the grid that is not the topic's next step (a
                 # stranger's) is written but is not one of the run's steps.
                 try:
-                    ns = stamp_from_cdr(data)
+                    ns = wire.stamp_from_cdr(data)
                     if read is not None:
                         read(data)
                 except (Robot2RError, struct.error, IndexError) as err:

@@ -159,7 +159,7 @@ class Plant(SuiteNode):
         if missing:
             return f'a readiness report from {", ".join(missing)}'
         for name in self.expect_nodes:
-            waits = self._report_waits(self.reports[name])
+            waits = self._report_waits(self.reports[name], reported)
             if waits:
                 return f'{name}: {waits}'
         return None
@@ -173,9 +173,9 @@ class Plant(SuiteNode):
                 readers[topic] = readers.get(topic, 0) + 1
         return readers
 
-    def _report_waits(self, report: dict) -> str | None:
-        """What one of our nodes' reports shows unmatched against the graph, or None."""
-        reported = self._reported_readers()
+    def _report_waits(self, report: dict, reported: dict[str, int]) -> str | None:
+        """What one of our nodes' reports shows unmatched against the graph (and against
+        the readers the reports list, ``reported``), or None."""
         for topic, matched in report.get('matched', {}).items():
             if matched < max(self.count_subscribers(topic), reported.get(topic, 0)):
                 return f'{topic} to reach its readers'

@@ -37,11 +37,11 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import NS_PER_S
 from robot_2r.msgtypes import message_class
-from robot_2r.nodes.bag_recorder import stamp_from_cdr
 from robot_2r.replay.bag import RecordedBag, as_bag
 from robot_2r.replay.player import spin_for
 from robot_2r.testing import isolated_context, make_executor
 from robot_2r.topics import DATA_QOS
+from robot_2r.wire import stamp_from_cdr
 
 __all__ = ['ControllerCheck', 'Mismatch', 'check_controller', 'compare_messages']
 

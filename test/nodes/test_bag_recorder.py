@@ -20,8 +20,9 @@ from robot_2r import topics  # noqa: E402
 from robot_2r.errors import Robot2RError  # noqa: E402
 from robot_2r.model.simtime import NS_PER_S  # noqa: E402
 from robot_2r.msgtypes import typestore  # noqa: E402
-from robot_2r.nodes.bag_recorder import BagRecorder, stamp_from_cdr  # noqa: E402
+from robot_2r.nodes.bag_recorder import BagRecorder  # noqa: E402
 from robot_2r.topics import LATCHED_QOS  # noqa: E402
+from robot_2r.wire import stamp_from_cdr  # noqa: E402
 
 RECORDED = [topics.CLOCK, topics.JOINT_STATES, topics.TARGET_POSE, topics.CONTACT_MARKERS]
 # The recorder's step grid: dt = 0.5 s, so that the stamps have non-zero seconds and

@@ -22,9 +22,9 @@ pytest.importorskip('rclpy')
 from replay_helpers import Recorder, copy_bag, decoded, raw_messages  # noqa: E402
 
 from robot_2r import topics  # noqa: E402
-from robot_2r.nodes.bag_recorder import stamp_from_cdr  # noqa: E402
 from robot_2r.replay import cli, spin_for  # noqa: E402
 from robot_2r.testing import isolated_context, make_executor, message_fields, read_bag_messages  # noqa: E402
+from robot_2r.wire import stamp_from_cdr  # noqa: E402
 
 SCRIPT = Path(sys.executable).parent / 'robot-2r-replay'
 

@@ -13,9 +13,9 @@ from replay_helpers import Recorder, copy_bag, decoded, raw_messages, replay_and
 
 from robot_2r import replay, topics  # noqa: E402
 from robot_2r.errors import Robot2RError  # noqa: E402
-from robot_2r.nodes.bag_recorder import stamp_from_cdr, stamp_of_marker_array  # noqa: E402
 from robot_2r.replay import spin_for  # noqa: E402
 from robot_2r.testing import isolated_context, make_executor, message_fields, read_bag_messages  # noqa: E402
+from robot_2r.wire import stamp_from_cdr, stamp_of_marker_array  # noqa: E402
 
 # -- replay ------------------------------------------------------------------------------------
 
