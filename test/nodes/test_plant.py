@@ -390,12 +390,16 @@ def test_free_running_applies_commands_and_trips_when_they_stop(make_node, probe
     assert plant.watchdog_steps >= 3
 
 
-def test_stall_timeout_sets_failure_when_no_command_comes(make_node, probe, spin):
+def test_stall_timeout_sets_failure_when_no_command_comes(make_node, probe, spin, spin_idle):
     plant = make_node(Plant, duration=0.0, stall_timeout=0.2, **PLANT)
     peer = Peer(probe)                                  # never answers
     spin(lambda: plant.failure is not None, what='the stall timeout')
     assert 'stalled' in plant.failure and 'effort_command' in plant.failure
-    assert plant.finished and plant.k == 0 and len(peer.states) == plant.resends + 1
+    assert plant.finished and plant.k == 0
+    # The last announcement may still be on its way when the failure is set: wait for it.
+    spin(lambda: len(peer.states) >= plant.resends + 1, what='every announcement delivered')
+    spin_idle()
+    assert len(peer.states) == plant.resends + 1
     assert all(m == peer.states[0] for m in peer.states)  # t_0, announced again until answered
     assert plant.summary()['failure'] == plant.failure
 
