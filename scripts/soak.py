@@ -81,7 +81,7 @@ def table(samples: list[tuple[float, float, int]], rows: int) -> list[str]:
     return out
 
 
-def stranger_report(bag: Path, summary: dict, sent: int, duration: float) -> list[str]:
+def stranger_report(bag: Path, summary: dict, stranger, duration: float) -> list[str]:
     """With a stranger flooding: what it sent, what the run rejected and counted, and the
     run's own /joint_states against the pure-model closed loop of the same configuration
     (to 1e-9 rad at every step: nothing of the stranger's was applied)."""
@@ -94,17 +94,19 @@ def stranger_report(bag: Path, summary: dict, sent: int, duration: float) -> lis
     from robot_2r.testing import read_bag_messages
     problems = []
     rejected = summary.get('rejected', {})
-    print(f'stranger: sent {sent} messages; the run rejected {sum(rejected.values())} '
+    print(f'stranger: sent {stranger.sent} messages ({stranger.impostors} impostors); '
+          f'the run rejected {sum(rejected.values())} '
           f'({rejected}), strangers {summary.get("strangers")}')
     if not rejected or not summary.get('strangers'):
         problems.append('the stranger was neither rejected nor counted')
     duration_ns = round(duration * 1e9)
-    states = [(ns, m) for ns, m in read_bag_messages(bag, topics=[topics.JOINT_STATES])[topics.JOINT_STATES]
-              if m.header.frame_id != 'stranger' and ns < duration_ns]
+    states = read_bag_messages(bag, topics=[topics.JOINT_STATES])[topics.JOINT_STATES]
     config, _ = config_from_custom(custom_data(None, bag))
     p = {**config[cfg.SHARED], **config['plant']}
     settings = PlantSettings(arm=cfg.arm_parameters(p), dt_ns=step_ns(p['dt']), substeps=p['substeps'],
                              friction=np.array(p['friction']).reshape(2, 2), torque_limit=np.array(p['torque_limit']))
+    if len(states) != duration_ns // settings.dt_ns or any(ns >= duration_ns for ns, _ in states):
+        problems.append(f'{len(states)} joint states in the bag, not the run\'s {duration_ns // settings.dt_ns}')
     ref = simulate(settings=settings, ellipse=cfg.ellipse(config['trajectory_generator']),
                    gains=cfg.gains(config['impedance_controller']), steps=len(states),
                    q0=p['initial_position'], qd0=p['initial_velocity'])
@@ -235,11 +237,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f'  {topic:38s} metadata {meta[topic]:8d}   in the mcap {real.get(topic, 0):8d}')
         if {t: n for t, n in meta.items() if n} != real:
             problems.append('metadata.yaml counts differ from the messages in the mcap')
-        short = [t for t in step_topics if meta[t] < expected or (meta[t] != expected and not args.stranger)]
+        short = [t for t in step_topics if meta[t] != expected]  # none of a stranger's is in the bag
         if short:
             problems.append(f'topics without {expected} messages: {short}')
         if args.stranger:
-            problems += stranger_report(bag, summary, stranger.sent, args.duration)
+            problems += stranger_report(bag, summary, stranger, args.duration)
     else:
         problems.append(f'{bag}: no metadata.yaml')
     if not args.keep:

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import math
 import os
+import subprocess
+import sys
 
 import pytest
 
@@ -12,7 +14,7 @@ from robot_2r import topics
 from robot_2r.domain import DomainLock
 from robot_2r.model.simtime import NS_PER_S
 from robot_2r.testing.stranger import Stranger as _Stranger
-from test.test_reliability import DT_NS, Peer, SimRun, check_bag, payloads, step_counts, wait_until
+from test.test_reliability import DT_NS, Peer, SimRun, check_bag, payloads, wait_until
 
 DURATION_NS = NS_PER_S   # the runs here last 1 s
 
@@ -22,13 +24,6 @@ def Stranger(domain_id: int):  # noqa: N802 - the flood of robot_2r.testing.stra
 
 
 Stranger.PARAMS = _Stranger.PARAMS
-
-
-def _run_payloads(bag):
-    """The bag's messages less the stranger's: those marked 'stranger' and those stamped
-    past the run's end (its well-formed ones, far ahead)."""
-    got = payloads(bag, drop=lambda topic, m: getattr(getattr(m, 'header', None), 'frame_id', '') == 'stranger')
-    return {t: [(ns, m) for ns, m in v if ns < DURATION_NS] for t, v in got.items()}
 
 
 @pytest.fixture(scope='module')
@@ -50,35 +45,33 @@ def test_a_stranger_flooding_every_input_changes_nothing(tmp_path, clean_wall, m
             run = SimRun(tmp_path, 'run', '--scenario', 'contact_wall', '--duration', '1', '--mode', mode,
                          '--params-file', str(params), env=env)
             code = run.finish()
-            sent = stranger.sent
+            sent, impostors = stranger.sent, stranger.impostors
     finally:
         lock.release()
     assert code == 0, run.stderr[-10:]
     summary = run.summary
     assert summary['steps'] == 1000 and summary['failure'] is None
-    assert sent > 500
+    assert sent > 500 and impostors > 250
     rejected = summary['rejected']
     assert rejected.get(topics.EFFORT_COMMAND, 0) > 0 and rejected.get(topics.CONTACT_WRENCH, 0) > 0, rejected
-    assert summary['strangers'] >= 2  # its /effort_command and /contact/wrench publishers
-    assert any('joined mid-run: its messages are checked like any other' in line for line in run.stderr)
+    assert summary['strangers'] == 2  # its /effort_command and /contact/wrench publishers
+    for topic in (topics.EFFORT_COMMAND, topics.CONTACT_WRENCH):
+        assert sum(f'[plant]: a stranger on {topic} (publisher ' in line and 'node /stranger)' in line
+                   for line in run.stderr) == 1, run.stderr  # logged once
     assert not any('Traceback' in line for line in run.stderr)
-    got = _run_payloads(run.bag)
+    got = payloads(run.bag)
     assert got[topics.JOINT_STATES] == clean_wall[topics.JOINT_STATES]  # field by field
-    assert got == clean_wall
-    assert step_counts(check_bag_counts(run.bag)) == {t: 1000 for t in clean_wall
-                                                      if t not in topics.LATCHED_TOPICS + topics.EVENT_TOPICS}
+    assert got == clean_wall  # nothing of the stranger's in the bag, impostors included
+    assert bag_counts(run.bag) == {t: len(v) for t, v in clean_wall.items()}
+    assert all(bag_counts(run.bag)[t] == 1000 for t in clean_wall
+               if t not in topics.LATCHED_TOPICS + topics.EVENT_TOPICS)
 
 
-def check_bag_counts(bag):
-    """metadata.yaml's count per topic (the stranger's well-formed messages on the grid
-    are in the bag too: what was on the wire; its malformed and off-grid ones are not)."""
+def bag_counts(bag):
+    """metadata.yaml's message count per topic."""
     import yaml
     info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-    counts = {t['topic_metadata']['name']: t['message_count'] for t in info['topics_with_message_count']}
-    # what the run published: each per-step topic's messages less the stranger's
-    run_counts = {t: len(v) for t, v in _run_payloads(bag).items()}
-    assert all(counts[t] >= run_counts[t] for t in run_counts)
-    return run_counts
+    return {t['topic_metadata']['name']: t['message_count'] for t in info['topics_with_message_count']}
 
 
 def test_free_running_with_a_stranger_never_stalls(tmp_path):
@@ -99,9 +92,10 @@ def test_free_running_with_a_stranger_never_stalls(tmp_path):
     assert sum(summary['rejected'].values()) > 0 and summary['strangers'] >= 2
     assert summary['watchdog_steps'] < 50, summary  # the commands kept coming
     from robot_2r.testing import read_bag_messages
-    commands = [m for _, m in read_bag_messages(run.bag)[topics.EFFORT_COMMAND] if m.header.frame_id != 'stranger']
+    commands = [m for _, m in read_bag_messages(run.bag)[topics.EFFORT_COMMAND]]
     assert len(commands) > 900
     assert all(math.isfinite(e) for m in commands for e in m.effort)
+    assert not any(list(m.effort) == [5.0, -5.0] for m in commands)  # none of its impostors
 
 
 def test_a_second_run_on_a_domain_with_a_run_is_refused(tmp_path):
@@ -162,3 +156,48 @@ def test_the_step_gate():
 
 
 _ = wait_until  # re-exported helpers of test_reliability
+
+
+@pytest.mark.parametrize('mode', ['in-process', 'processes'])
+def test_an_outside_controller_is_bound_by_its_first_answer(tmp_path, mode):
+    """examples/pd_controller in the impedance controller's place, a stranger sending
+    impostor commands for every step from t_0 on: the plant is bound to the controller
+    that answered t_0, so the recorded path is the PD law's monolithic loop to 1e-9 rad and
+    the run's bag holds not one impostor. (The stranger floods /effort_command only: the
+    example, plain rclpy, checks nothing of what it reads.)"""
+    import robot_2r
+    from robot_2r.domain import ros_environment
+    from test import test_examples as ex
+    lock = DomainLock(use_env=False)
+    params = tmp_path / 'stranger.yaml'
+    params.write_text(Stranger.PARAMS)
+    proc = None
+    try:
+        with _Stranger(lock.domain_id, duration_ns=round(ex.DURATION * NS_PER_S), dt_ns=DT_NS,
+                       only=(topics.EFFORT_COMMAND,)) as stranger:
+            common = dict(duration=ex.DURATION, bag=tmp_path / 'bag', without=('impedance_controller',),
+                          params_files=(str(params),), domain_id=lock.domain_id)
+            if mode == 'in-process':
+                module = ex.load_example('pd_controller')
+                result = robot_2r.simulate('free', extra_nodes=[
+                    lambda context: ex._build(module, 'PdController', ex.PD, context)], **common)
+            else:
+                argv = [sys.executable, str(ex.EXAMPLES / 'pd_controller.py'), '--ros-args']
+                for k, v in ex.PD.items():
+                    argv += ['-p', f'{k}:={ex._ros_arg(v)}']
+                proc = subprocess.Popen(argv, env=ros_environment(lock.domain_id),
+                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                result = robot_2r.simulate('free', mode='processes', **common)
+            impostors = stranger.impostors
+    finally:
+        if proc is not None:
+            ex._stop(proc)
+        lock.release()
+    assert result.ok and result.steps == ex.STEPS, result.failure
+    assert impostors > 20  # it flooded the whole run (~1 impostor per 2 ms of wall time)
+    summary = result.summary()
+    assert summary['strangers'] >= 1 and summary['rejected'].get(topics.EFFORT_COMMAND, 0) > 0, summary
+    assert ex._path_error(result.bag, ex.pd_reference(), ex.STEPS) < 1e-9
+    from robot_2r.testing import read_bag_messages
+    commands = read_bag_messages(result.bag, topics=[topics.EFFORT_COMMAND])[topics.EFFORT_COMMAND]
+    assert len(commands) == ex.STEPS and not any(list(m.effort) == [5.0, -5.0] for _, m in commands)

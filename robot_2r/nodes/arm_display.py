@@ -23,6 +23,7 @@ from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import NS_PER_S, step_ns
 from robot_2r.nodes.base import SuiteNode, run
+from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import EndWithUpstream, ReadyReporter, Rejections, StepClock, StepGate, declare_parameters
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.markers import arm_markers
@@ -56,22 +57,24 @@ class ArmDisplay(SuiteNode):
         self.last_ns = -1
         self.gate = StepGate(step_ns(p['dt']))  # only the run's next step, as every node
         self.pub = self.create_publisher(MarkerArray, topics.ARM_MARKERS, DATA_QOS)
-        source = self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
-        self.create_subscription(PoseStamped, topics.TARGET_POSE, self.on_target, DATA_QOS, raw=True)
+        self.binding = Binding(self, self.rejections)  # each input from the run's publisher only
+        source = self.binding.subscribe(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS)
+        self.binding.subscribe(PoseStamped, topics.TARGET_POSE, self.on_target, DATA_QOS)
         if self.show_force:
-            self.create_subscription(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench, DATA_QOS, raw=True)
+            self.binding.subscribe(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench, DATA_QOS)
         EndWithUpstream(self, source, lambda: self.last_ns >= 0)
         self.ready = ReadyReporter(self, [self.pub], [topics.JOINT_STATES, topics.TARGET_POSE])
 
-    def on_state(self, data: bytes) -> None:
+    def on_state(self, data: bytes) -> bool:
+        """The state of the run's next step (True), a display frame if on a display step."""
         try:
             ns = wire.stamp_from_cdr(data)
             q = wire.read_joint_state_raw(data)[1] if ns % self.period_ns == 0 else None
         except (Robot2RError, struct.error) as err:  # checked before it can move the gate
             self.rejections.reject(topics.JOINT_STATES, str(err) or 'malformed')
-            return
+            return False
         if self.gate.take(ns, lambda why: self.rejections.reject(topics.JOINT_STATES, why)) != StepGate.NEXT:
-            return  # a repeat of a step already seen, or not the run's next step
+            return False  # a repeat of a step already seen, or not the run's next step
         self.last_ns = ns
         self.ready.stop()
         self.step_clock.set(ns)
@@ -79,21 +82,22 @@ class ArmDisplay(SuiteNode):
             period = self.live.take(ns)
             self.period_ns = self.period_ns if period is None else period
         if q is None or ns % self.period_ns:
-            return
+            return True
         self.frame = {'ns': ns, 'q': q, 'target': self.targets.get(ns), 'force': self.forces.get(ns)}
         self.try_publish()
+        return True
 
-    def _keep(self, topic: str, read, data: bytes, kept: dict, key: str) -> None:
-        """A display step's target or wrench, by stamp (the last few kept): it may come
-        before or after the step's state; others' stamps are not display steps."""
+    def _keep(self, topic: str, read, data: bytes, kept: dict, key: str) -> bool:
+        """A display step's target or wrench, by stamp (the last few kept; True): it may
+        come before or after the step's state; others' stamps are not display steps."""
         try:
             ns = wire.stamp_from_cdr(data)
             if ns % self.period_ns:
-                return
+                return False
             value = read(data)[1]
         except (Robot2RError, struct.error) as err:
             self.rejections.reject(topic, str(err) or 'malformed')
-            return
+            return False
         kept[ns] = value
         while len(kept) > 4:
             kept.pop(next(iter(kept)))
@@ -101,12 +105,13 @@ class ArmDisplay(SuiteNode):
         if frame is not None and frame['ns'] == ns and frame[key] is None:
             frame[key] = value
             self.try_publish()
+        return True
 
-    def on_target(self, data: bytes) -> None:
-        self._keep(topics.TARGET_POSE, wire.read_point_raw, data, self.targets, 'target')
+    def on_target(self, data: bytes) -> bool:
+        return self._keep(topics.TARGET_POSE, wire.read_point_raw, data, self.targets, 'target')
 
-    def on_wrench(self, data: bytes) -> None:
-        self._keep(topics.CONTACT_WRENCH, wire.read_force_raw, data, self.forces, 'force')
+    def on_wrench(self, data: bytes) -> bool:
+        return self._keep(topics.CONTACT_WRENCH, wire.read_force_raw, data, self.forces, 'force')
 
     def try_publish(self) -> None:
         """Publish the gathered display step once all it waits for is in."""

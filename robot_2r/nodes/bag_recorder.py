@@ -23,7 +23,8 @@ from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import step_ns
 from robot_2r.msgtypes import message_class, typestore
 from robot_2r.nodes.base import SuiteNode, run, spin_until_quiet
-from robot_2r.nodes.common import ReadyReporter, Rejections, StepClock, StepGate, Strangers, declare_parameters
+from robot_2r.nodes.binding import Binding
+from robot_2r.nodes.common import ReadyReporter, Rejections, StepClock, StepGate, declare_parameters
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
 NODE_NAME = 'bag_recorder'
@@ -94,7 +95,7 @@ class BagRecorder(SuiteNode):
         self.others = 0  # well-formed messages on the grid that are not the run's next step: written
         self.rejections = Rejections(self)
         self._dt_ns = step_ns(p['dt'])
-        self.strangers = Strangers(self, self.step_topics)
+        self.binding = Binding(self, self.rejections)  # each per-step topic from the run's publisher only
         self.repeats = 0
         self.last_clock_ns = -1
         self._closed = False
@@ -113,8 +114,11 @@ class BagRecorder(SuiteNode):
                        self._writer.add_connection(t, topics.TYPES[t], typestore=store) for t in self.topics}
         for topic in self.topics:
             qos = LATCHED_QOS if topic in topics.LATCHED_TOPICS else DATA_QOS
-            sub = self.create_subscription(message_class(topics.TYPES[topic]), topic,
-                                           self._callback(topic, connections[topic]), qos, raw=True)
+            callback = self._callback(topic, connections[topic])
+            if topic in self.step_topics:
+                sub = self.binding.subscribe(message_class(topics.TYPES[topic]), topic, callback, qos)
+            else:
+                sub = self.create_subscription(message_class(topics.TYPES[topic]), topic, callback, qos, raw=True)
             if topic == topics.CLOCK:
                 self._clock_sub = sub
         self.ready = ReadyReporter(self, [], self.step_topics)
@@ -138,7 +142,7 @@ class BagRecorder(SuiteNode):
         read = _READERS.get(topic)
         reject = self.rejections.reject
 
-        def on_message(data: bytes) -> None:
+        def on_message(data: bytes) -> bool | None:
             self._last_message = time.monotonic()
             if data in recent:
                 # a step the plant re-announced, answered again: the same bytes, kept once
@@ -148,7 +152,8 @@ class BagRecorder(SuiteNode):
             if has_stamp:
                 # Gated like the nodes' inputs: malformed or off the step grid is not written;
                 # a well-formed message on the grid that is not the topic's next step (a
-                # stranger's) is written but is not one of the run's steps.
+                # free-running answer that skipped a step) is written but is not one of the
+                # run's steps. Other publishers' messages never get here (the binding).
                 try:
                     ns = wire.stamp_from_cdr(data)
                     if read is not None:
@@ -170,7 +175,6 @@ class BagRecorder(SuiteNode):
                         self.ready.stop()
                     self.last_clock_ns = ns
                     self.step_clock.set(ns)
-                    self.strangers.bind()
             else:
                 ns = stamp_of(data)
             if conn[0] is None:
@@ -191,6 +195,7 @@ class BagRecorder(SuiteNode):
             counts[topic] += 1
             if check and not self.finished and counts[topic] >= self.expected and self.complete():
                 self._settle()
+            return True  # one of the run's steps: binds the topic to its publisher
         return on_message
 
     def _settle(self) -> None:

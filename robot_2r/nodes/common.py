@@ -281,56 +281,6 @@ class LastAnswer:
             publisher.publish(data)
 
 
-class Strangers:
-    """Publishers that join a run's input topics after its first step.
-
-    rclpy 9.1.2's events executor cannot pass a message's MessageInfo (its publisher GID)
-    to a callback (``SystemError: null argument to internal routine``), so messages are not
-    bound to a publisher one by one; the binding is the graph's. :meth:`bind` (the node's
-    first step) records the publisher GIDs on ``topics``; from then on a 0.5 s wall-clock
-    timer logs each new one once and counts it (:attr:`count`). Their messages go through
-    the same checks as any other (:class:`StepGate`, the wire readers)."""
-
-    PERIOD = 0.5  # s of wall time between looks at the graph
-
-    def __init__(self, node: Node, topics: list[str]):
-        self._node = node
-        self._topics = list(topics)
-        self._known: set[bytes] | None = None
-        self.count = 0
-        self._timer = None
-
-    def _gids(self, topic: str) -> dict[bytes, str]:
-        own = self._node.get_fully_qualified_name()
-        found = {}
-        for info in self._node.get_publishers_info_by_topic(topic):
-            name = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
-            if name != own:
-                found[bytes(info.endpoint_gid)] = name
-        return found
-
-    def bind(self) -> None:
-        """At the first step: these are the run's publishers. A no-op after the first call."""
-        if self._known is not None:
-            return
-        self._known = set()
-        for topic in self._topics:
-            self._known.update(self._gids(topic))
-        self._timer = self._node.create_timer(self.PERIOD, self.check,
-                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
-
-    def check(self) -> None:
-        for topic in self._topics:
-            for gid, name in self._gids(topic).items():
-                if gid in self._known:
-                    continue
-                self._known.add(gid)
-                self.count += 1
-                self._node.get_logger().warning(
-                    f'a new publisher on {topic} (gid {gid.hex()[:32]}, node {name}) joined mid-run: '
-                    'its messages are checked like any other')
-
-
 class EndWithUpstream:
     """A node started on its own ends with its run: once it has answered a step
     (``answered()``) and the writer of the input it answers (``subscription``) has left

@@ -18,13 +18,13 @@ from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobi
 from robot_2r.model.contact import contact_force
 from robot_2r.model.simtime import step_ns
 from robot_2r.nodes.base import SuiteNode, run
+from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import (
     EndWithUpstream,
     LastAnswer,
     ReadyReporter,
     Rejections,
     StepClock,
-    Strangers,
     declare_parameters,
 )
 from robot_2r.nodes.live import LiveParameters
@@ -47,14 +47,14 @@ class ContactEmulator(SuiteNode):
         self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
         self.answer = LastAnswer(step_ns(p['dt']))  # only the next step on the grid
-        self.strangers = Strangers(self, [topics.JOINT_STATES])
+        self.binding = Binding(self, self.rejections)
         self.contact_steps = 0
         self.pub_wrench = self.create_publisher(WrenchStamped, topics.CONTACT_WRENCH, DATA_QOS)
         self.pub_state = (self.create_publisher(Vector3Stamped, topics.CONTACT_STATE, DATA_QOS)
                           if p['publish_diagnostics'] else None)
         self.pub_markers = self.create_publisher(MarkerArray, topics.CONTACT_MARKERS, LATCHED_QOS)
         self.pub_markers.publish(MarkerArray(markers=[object_marker(self.shape)]))
-        source = self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
+        source = self.binding.subscribe(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS)
         EndWithUpstream(self, source, lambda: self.answer.ns >= 0)
         self.ready = ReadyReporter(self, [pub for pub in (self.pub_wrench, self.pub_state) if pub],
                                    [topics.JOINT_STATES])
@@ -71,16 +71,17 @@ class ContactEmulator(SuiteNode):
             self.shape, self.contact_params = physics
             self.pub_markers.publish(MarkerArray(markers=[object_marker(self.shape, ns)]))
 
-    def on_state(self, data: bytes) -> None:
+    def on_state(self, data: bytes) -> bool:
+        """Answer the state of the next step (True); anything else is refused or, for a
+        repeat of the last, answered again (False)."""
         try:
             ns, q, qd = wire.read_joint_state_raw(data)
         except Robot2RError as err:
             self.rejections.reject(topics.JOINT_STATES, str(err))
-            return
+            return False
         if not self.answer.admit(ns, partial(self.rejections.reject, topics.JOINT_STATES)):
-            return
+            return False
         self.ready.stop()  # from the first step on; a no-op after it
-        self.strangers.bind()
         self.step_clock.set(ns)
         if self.live.armed:
             self._apply_live(ns)
@@ -94,6 +95,7 @@ class ContactEmulator(SuiteNode):
             answer.append((self.pub_state, wire.encode_contact_state(
                 ns, result.penetration, result.distance, result.in_contact)))
         self.answer.send(*answer)
+        return True
 
 
 def main(argv=None) -> int:

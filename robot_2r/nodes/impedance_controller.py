@@ -15,6 +15,7 @@ from robot_2r.errors import Robot2RError
 from robot_2r.model.control import impedance_control
 from robot_2r.model.simtime import step_ns
 from robot_2r.nodes.base import SuiteNode, run
+from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import (
     EndWithUpstream,
     LastAnswer,
@@ -22,7 +23,6 @@ from robot_2r.nodes.common import (
     Rejections,
     StepClock,
     StepGate,
-    Strangers,
     declare_parameters,
 )
 from robot_2r.nodes.live import LiveParameters
@@ -49,7 +49,7 @@ class ImpedanceController(SuiteNode):
         inputs = (topics.JOINT_STATES, topics.TARGET_POSE, topics.TARGET_TWIST)
         self.gates = {topic: StepGate(step_ns(p['dt'])) for topic in inputs}
         self._rejecters = {topic: partial(self.rejections.reject, topic) for topic in inputs}
-        self.strangers = Strangers(self, list(inputs))
+        self.binding = Binding(self, self.rejections)
         self.state = None     # (ns, q, qd)
         self.pose = None      # (ns, p~)
         self.twist = None     # (ns, v~)
@@ -61,11 +61,12 @@ class ImpedanceController(SuiteNode):
             self.pub_force = self.create_publisher(WrenchStamped, topics.CONTROLLER_FORCE, DATA_QOS)
             self.pub_terms = self.create_publisher(JointState, topics.CONTROLLER_TERMS, DATA_QOS)
             pubs += [self.pub_force, self.pub_terms]
-        # Hot-path topics travel as raw CDR (see conversions): decoded and checked here.
-        source = self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS, raw=True)
+        # Hot-path topics travel as raw CDR (see conversions): decoded and checked here,
+        # from the one publisher each input is bound to (robot_2r.nodes.binding).
+        source = self.binding.subscribe(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS)
         EndWithUpstream(self, source, lambda: self.answered_ns >= 0)
-        self.create_subscription(PoseStamped, topics.TARGET_POSE, self.on_pose, DATA_QOS, raw=True)
-        self.create_subscription(TwistStamped, topics.TARGET_TWIST, self.on_twist, DATA_QOS, raw=True)
+        self.binding.subscribe(PoseStamped, topics.TARGET_POSE, self.on_pose, DATA_QOS)
+        self.binding.subscribe(TwistStamped, topics.TARGET_TWIST, self.on_twist, DATA_QOS)
         self.ready = ReadyReporter(self, pubs, [topics.JOINT_STATES, topics.TARGET_POSE,
                                                 topics.TARGET_TWIST])
 
@@ -84,24 +85,27 @@ class ImpedanceController(SuiteNode):
             return None  # a target repeated with its clock: answered with the state above
         return None if verdict is None else (ns, *values)
 
-    def on_state(self, data: bytes) -> None:
+    def on_state(self, data: bytes) -> bool:
         state = self._read(topics.JOINT_STATES, wire.read_joint_state_raw, data)
         if state is not None:
             self.state = state
             self.step_clock.set(state[0])
             self.try_answer()
+        return state is not None
 
-    def on_pose(self, data: bytes) -> None:
+    def on_pose(self, data: bytes) -> bool:
         pose = self._read(topics.TARGET_POSE, wire.read_point_raw, data)
         if pose is not None:
             self.pose = pose
             self.try_answer()
+        return pose is not None
 
-    def on_twist(self, data: bytes) -> None:
+    def on_twist(self, data: bytes) -> bool:
         twist = self._read(topics.TARGET_TWIST, wire.read_velocity_raw, data)
         if twist is not None:
             self.twist = twist
             self.try_answer()
+        return twist is not None
 
     def try_answer(self) -> None:
         if self.state is None or self.pose is None or self.twist is None:
@@ -111,7 +115,6 @@ class ImpedanceController(SuiteNode):
             return
         if self.answered_ns < 0:
             self.ready.stop()
-            self.strangers.bind()
         if self.live.armed:
             gains = self.live.take(ns)
             self.gains = self.gains if gains is None else gains

@@ -29,7 +29,8 @@ from robot_2r.errors import Robot2RError
 from robot_2r.model.closed_loop import PlantSettings, plant_step, safe_torque
 from robot_2r.model.simtime import step_ns
 from robot_2r.nodes.base import SuiteNode, run
-from robot_2r.nodes.common import Rejections, StepClock, Strangers, declare_parameters
+from robot_2r.nodes.binding import Binding
+from robot_2r.nodes.common import Rejections, StepClock, declare_parameters
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.topics import DATA_QOS, READY_QOS, READY_TOPIC
 
@@ -87,7 +88,6 @@ class Plant(SuiteNode):
         self.watchdog_steps = 0
         self.watchdog_active = False
         self.started = False
-        self.rejections = Rejections(self)
         self.reports: dict[str, dict] = {}
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self._last_progress = time.monotonic()
@@ -101,17 +101,18 @@ class Plant(SuiteNode):
         self.waiting_for: str | None = 'the ROS graph'
         self.resends = 0
 
+        self.rejections = Rejections(self)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, DATA_QOS)
         self.pub_state = self.create_publisher(JointState, topics.JOINT_STATES, DATA_QOS)
         self.pub_ext = (self.create_publisher(JointState, topics.EXTERNAL_EFFORT, DATA_QOS)
                         if self.use_contact and self.params['publish_diagnostics'] else None)
-        # Hot-path topics travel as raw CDR (see conversions): decoded and checked here.
-        self._inputs = [self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_command,
-                                                 DATA_QOS, raw=True)]
+        # Hot-path topics travel as raw CDR (see conversions): decoded and checked here,
+        # from the one publisher each input is bound to (robot_2r.nodes.binding).
+        self.binding = Binding(self, self.rejections)
+        self._inputs = [self.binding.subscribe(JointState, topics.EFFORT_COMMAND, self.on_command, DATA_QOS)]
         if self.use_contact:
-            self._inputs.append(self.create_subscription(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench,
-                                                         DATA_QOS, raw=True))
-        self.strangers = Strangers(self, [sub.topic_name for sub in self._inputs])
+            self._inputs.append(self.binding.subscribe(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench,
+                                                       DATA_QOS))
         self.create_subscription(String, READY_TOPIC, self.on_ready, READY_QOS)
         # The recorder's progress: from its first report on, a lockstep step waits while the
         # recorder is more than RECORDER_WINDOW steps behind (none without a recorder).
@@ -253,7 +254,6 @@ class Plant(SuiteNode):
         self.waiting_for = None
         self._started_wall = time.monotonic()
         self.reports.clear()
-        self.strangers.bind()  # the publishers on its inputs now are the run's
         self._last_progress = time.monotonic()
         if self.rtf > 0.0:
             self._last_command_wall = time.monotonic()
@@ -318,22 +318,26 @@ class Plant(SuiteNode):
         self._answered = True
         return np.array(value)
 
-    def on_command(self, data: bytes) -> None:
+    def on_command(self, data: bytes) -> bool:
+        """Take a command for the awaited step (True) or refuse it (False, counted)."""
         tau = self._take(topics.EFFORT_COMMAND, wire.read_effort_raw, data, self.command is not None)
         if tau is None:
-            return
+            return False
         self.command = tau
         self._last_command_wall = time.monotonic()
         if self.rtf == 0.0:
             self.try_step()
+        return True
 
-    def on_wrench(self, data: bytes) -> None:
+    def on_wrench(self, data: bytes) -> bool:
+        """Take a contact force for the awaited step (True) or refuse it (False, counted)."""
         force = self._take(topics.CONTACT_WRENCH, wire.read_force_raw, data, self.force is not None)
         if force is None:
-            return
+            return False
         self.force = force
         if self.rtf == 0.0:
             self.try_step()
+        return True
 
     def on_recorded(self, data: bytes) -> None:
         try:
@@ -417,7 +421,7 @@ class Plant(SuiteNode):
         return {'steps': self.k, 'sim_time': self.k * self.settings.dt, 'wall_time': wall,
                 'rejected': dict(self.rejections.counts), 'saturated_steps': self.saturated_steps,
                 'watchdog_steps': self.watchdog_steps, 'resends': self.resends, 'failure': self.failure,
-                'strangers': self.strangers.count,
+                'strangers': self.binding.count,
                 'q': self.q.tolist(), 'qd': self.qd.tolist()}
 
     def close(self) -> None:

@@ -15,13 +15,13 @@ from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns, step_ns
 from robot_2r.model.trajectory import target
 from robot_2r.nodes.base import SuiteNode, run
+from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import (
     EndWithUpstream,
     LastAnswer,
     ReadyReporter,
     Rejections,
     StepClock,
-    Strangers,
     declare_parameters,
 )
 from robot_2r.nodes.live import LiveParameters
@@ -42,12 +42,12 @@ class TrajectoryGenerator(SuiteNode):
         self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
         self.answer = LastAnswer(step_ns(p['dt']))  # only the next step on the grid
-        self.strangers = Strangers(self, [topics.CLOCK])
+        self.binding = Binding(self, self.rejections)
         self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, topics.TARGET_MARKERS, LATCHED_QOS)
         self.pub_markers.publish(MarkerArray(markers=[ellipse_marker(self.ellipse)]))
-        source = self.create_subscription(Clock, topics.CLOCK, self.on_clock, DATA_QOS, raw=True)
+        source = self.binding.subscribe(Clock, topics.CLOCK, self.on_clock, DATA_QOS)
         EndWithUpstream(self, source, lambda: self.answer.ns >= 0)
         self.ready = ReadyReporter(self, [self.pub_pose, self.pub_twist], [topics.CLOCK])
 
@@ -56,22 +56,24 @@ class TrajectoryGenerator(SuiteNode):
         """Stamp (ns) of the last /clock answered; -1 before the first."""
         return self.answer.ns
 
-    def on_clock(self, data: bytes) -> None:
+    def on_clock(self, data: bytes) -> bool:
+        """Answer the next step's time (True); anything else is refused or, for a repeat
+        of the last, answered again (False)."""
         try:
             ns = wire.decode_clock(data)
         except Robot2RError as err:
             self.rejections.reject(topics.CLOCK, str(err))
-            return
+            return False
         if not self.answer.admit(ns, partial(self.rejections.reject, topics.CLOCK), noun='time'):
-            return
+            return False
         self.ready.stop()  # from the first step on; a no-op after it
-        self.strangers.bind()
         self.step_clock.set(ns)
         if self.live.armed:
             self._apply_live(ns)
         p, v = target(seconds_from_ns(ns), self.ellipse)
         self.answer.send((self.pub_pose, wire.encode_pose(ns, p)),
                          (self.pub_twist, wire.encode_twist(ns, v)))
+        return True
 
 
     def _apply_live(self, ns: int) -> None:

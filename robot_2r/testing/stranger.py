@@ -49,26 +49,34 @@ class Peer:
 
 class Stranger(Peer):
     """A node on a run's ROS domain that, from the run's first /clock on, floods every
-    input topic of the run at ~1 kHz with messages no node may apply: malformed (NaN, one
-    or three values, other or no joint names, frame 'stranger') at the run's current and
-    next stamps, stamps off the step grid, and well-formed ones up to ~8 s ahead. Its
-    publishers appear only once the run has started (so the run's own start-up check sees
-    no other run). Every header it sends has frame_id 'stranger'. Like the ClockWatcher of
-    test_reliability it reports readiness, so a run that expects it (PARAMS) starts only
-    once its /clock reader is matched: it floods from the first steps on."""
+    input topic of the run at ~1 kHz with messages no node may apply: impostors (messages
+    the run's own nodes could have sent, in their very encoding, stamped with the run's
+    current and next steps, /clock included), malformed ones (NaN, one or three values,
+    other or no joint names, frame 'stranger'), stamps off the step grid, and well-formed
+    ones up to ~8 s ahead. Only the publisher binding of the run's nodes
+    (robot_2r.nodes.binding) tells an impostor from the run's own message. Its publishers
+    appear only once the run has started (so the run's own start-up check sees no other
+    run). Like the ClockWatcher of test_reliability it reports readiness, so a run that
+    expects it (PARAMS) starts only once its /clock reader is matched: it floods from the
+    first steps on. :attr:`sent` counts what it sent, :attr:`impostors` the impostors."""
 
     PARAMS = 'plant:\n  ros__parameters:\n    expect_nodes: [stranger]\n'
 
-    def __init__(self, domain_id: int, *, duration_ns: int, dt_ns: int = 1_000_000):
+    def __init__(self, domain_id: int, *, duration_ns: int, dt_ns: int = 1_000_000,
+                 only: tuple[str, ...] | None = None):
+        """``only``: flood just these input topics (every one of the contract by default)."""
         from rclpy.qos import qos_profile_sensor_data
         from rosgraph_msgs.msg import Clock
         super().__init__(domain_id, 'stranger')
         self.duration_ns, self.dt_ns = duration_ns, dt_ns
+        self.only = only
         self.now_ns = -1
-        self.sent = 0
+        self.sent = self.impostors = 0
         self.pubs: dict = {}
+        self._own_gids: dict[bytes, bool] = {}  # publisher GID -> whether it is its own
         self._i = 0
-        self.node.create_subscription(Clock, topics.CLOCK, self._on_clock, qos_profile_sensor_data)
+        from robot_2r.nodes.binding import with_message_info
+        self.node.create_subscription(Clock, topics.CLOCK, with_message_info(self._on_clock), qos_profile_sensor_data)
         self.node.create_timer(0.001, self._flood)
 
         from std_msgs.msg import String
@@ -78,7 +86,14 @@ class Stranger(Peer):
         report = String(data=json.dumps({'node': 'stranger', 'matched': {}, 'subscribes': [topics.CLOCK]}))
         self.node.create_timer(0.02, lambda: ready.publish(report))
 
-    def _on_clock(self, msg) -> None:
+    def _on_clock(self, msg, gid: bytes) -> None:
+        own = self._own_gids.get(gid)
+        if own is None:  # a publisher not seen before: its own, or the run's?
+            own = self._own_gids[gid] = any(
+                bytes(i.endpoint_gid) == gid and i.node_name == self.node.get_name()
+                for i in self.node.get_publishers_info_by_topic(topics.CLOCK))
+        if own:
+            return  # its own impostor /clock
         ns = msg.clock.sec * NS_PER_S + msg.clock.nanosec
         # the run's /clock only: on the grid and near what it heard last (not its own)
         if ns % self.dt_ns == 0 and (self.now_ns < 0 and ns < self.duration_ns or 0 <= ns - self.now_ns <= 100 * self.dt_ns):
@@ -94,7 +109,20 @@ class Stranger(Peer):
                  topics.TARGET_TWIST: TwistStamped, topics.EFFORT_COMMAND: JointState,
                  topics.CONTACT_WRENCH: WrenchStamped}
         self.types = types
-        self.pubs = {t: self.node.create_publisher(cls, t, qos) for t, cls in types.items()}
+        self.pubs = {t: self.node.create_publisher(cls, t, qos) for t, cls in types.items()
+                     if self.only is None or t in self.only}
+
+    @staticmethod
+    def _impostor(topic: str, ns: int) -> bytes:
+        """What a node of the run could send on ``topic`` for step ``ns``, in the suite's
+        own encoding (robot_2r.wire), with values of its own."""
+        from robot_2r import wire
+        return {topics.CLOCK: lambda: wire.encode_clock(ns),
+                topics.JOINT_STATES: lambda: wire.JOINT_STATE.encode(ns, (0.3, -0.3), (0.5, 0.5), (1.0, 1.0)),
+                topics.TARGET_POSE: lambda: wire.encode_pose(ns, (0.6, 0.6)),
+                topics.TARGET_TWIST: lambda: wire.encode_twist(ns, (0.5, -0.5)),
+                topics.EFFORT_COMMAND: lambda: wire.EFFORT.encode_effort(ns, (5.0, -5.0)),
+                topics.CONTACT_WRENCH: lambda: wire.encode_wrench(ns, (-20.0, 5.0))}[topic]()
 
     def _stamps(self) -> list[int]:
         now = self.now_ns
@@ -103,9 +131,7 @@ class Stranger(Peer):
                 now + 5 * NS_PER_S, now + 8 * NS_PER_S]            # far ahead, on the grid
 
     def _message(self, topic: str, ns: int, bad: int):
-        """Malformed unless far ahead (>= 5 s past the run's time): nothing it sends at the
-        run's current or next stamp is well-formed (such a message could not be told from
-        the run's own: keeping others off a run's domain is what prevents that)."""
+        """Malformed unless far ahead (>= 5 s past the run's time)."""
         msg = self.types[topic]()
         sec, nanosec = divmod(ns, NS_PER_S)
         if topic == topics.CLOCK:
@@ -142,8 +168,10 @@ class Stranger(Peer):
         self._i += 1
         stamps = self._stamps()
         for topic, pub in self.pubs.items():
-            ns = stamps[self._i % len(stamps)]
-            if topic == topics.CLOCK and ns in stamps[:2]:
-                ns = stamps[2 + self._i % 4]  # a well-formed /clock at t_k would be the run's own
-            pub.publish(self._message(topic, ns, self._i))
+            # every other tick an impostor, at the run's current step and then its next
+            if self._i % 2 == 0:
+                pub.publish(self._impostor(topic, stamps[(self._i // 2) % 2]))
+                self.impostors += 1
+            else:
+                pub.publish(self._message(topic, stamps[self._i % len(stamps)], self._i))
             self.sent += 1

@@ -1,0 +1,156 @@
+"""Which publishers a node takes its inputs from: :class:`Binding`, one per node.
+
+Every message on an input comes with rclpy's MessageInfo, which names the publisher that
+sent it (its GID). An input topic is *bound* to one publisher for the run: the one whose
+message the node first takes as a step of the run (the first message it applies, or
+answers). Until then its candidates are the publishers of the suite node that publishes
+that topic (``topics.PUBLISHES``: ``impedance_controller`` for ``/effort_command``) when
+the ROS graph shows one, else every publisher: a node outside the suite, whatever its
+name, is bound by answering the first step. From then on a message from any other
+publisher is dropped and counted, whatever it holds (a stranger's command stamped with
+the awaited step is no more applied than a malformed one); each such publisher is logged
+once and counted (:attr:`Binding.count`), and so is every publisher that joins an input
+mid-run, seen in the graph (every 0.5 s of wall time), even one that sends nothing.
+
+The callbacks see raw CDR bytes, as before; a callback returns true when it took the
+message as a step of the run (that binds an unbound topic).
+"""
+from __future__ import annotations
+
+import inspect
+import time
+from collections.abc import Callable
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from robot_2r import topics
+
+__all__ = ['Binding', 'publisher_role', 'with_message_info']
+
+# rclpy calls a subscription callback with the message info when the callback's signature
+# takes two arguments: this one is built for it.
+_WITH_INFO = inspect.Signature([inspect.Parameter('msg', inspect.Parameter.POSITIONAL_ONLY),
+                                inspect.Parameter('info', inspect.Parameter.POSITIONAL_ONLY)])
+
+
+def with_message_info(callback: Callable[[object, bytes], object]) -> Callable:
+    """A subscription callback that rclpy hands (message, MessageInfo), calling
+    ``callback(message, publisher_gid)``; ``publisher_gid`` is the GID's bytes, as in
+    ``TopicEndpointInfo.endpoint_gid``.
+
+    rclpy's executors disagree on how they pass the pair: the SingleThreadedExecutor as two
+    arguments, the EventsExecutor of rclpy 9.1.2 as one tuple (its own signature check then
+    fails inside it: ``SystemError: null argument to internal routine`` for a plain
+    two-argument function). This callback takes either."""
+    def deliver(*args):
+        msg, info = args if len(args) == 2 else args[0]
+        return callback(msg, info['publisher_gid']['data'])
+    deliver.__signature__ = _WITH_INFO
+    return deliver
+
+
+def publisher_role(topic: str) -> str | None:
+    """The suite node that publishes ``topic`` (``topics.PUBLISHES``), or None."""
+    for node, published in topics.PUBLISHES.items():
+        if topic in published:
+            return node
+    return None
+
+
+class Binding:
+    """The publisher each input topic of ``node`` is bound to for the run (module doc).
+
+    ``subscribe`` makes a raw subscription whose callback sees only the messages of the
+    topic's publisher; ``count`` is how many other publishers showed up on the inputs (by a
+    message, or in the graph after the node's first step), each logged once;
+    ``rejections`` (a :class:`~robot_2r.nodes.common.Rejections`) counts their messages."""
+
+    PERIOD = 0.5        # s of wall time between looks at the graph for new publishers
+    RELOOK = 0.005      # s of wall time before an unbound topic's graph is looked at again
+
+    def __init__(self, node: Node, rejections):
+        self._node = node
+        self._rejections = rejections
+        self._own = node.get_fully_qualified_name()
+        self.bound: dict[str, bytes] = {}        # topic -> the GID it is bound to
+        self._role: dict[str, set[bytes]] = {}   # unbound topic -> GIDs of its suite node
+        self._looked: dict[str, float] = {}
+        self._known: dict[str, set[bytes]] = {}  # topic -> every GID seen on it
+        self._strays: set[bytes] = set()
+        self._timer = None
+
+    @property
+    def count(self) -> int:
+        return len(self._strays)
+
+    def subscribe(self, msg_type, topic: str, callback: Callable[[bytes], bool | None], qos):
+        """A raw subscription of ``node`` on ``topic``: ``callback(data)`` for the messages
+        of the topic's publisher only; its true return binds the topic to that publisher."""
+        self._known.setdefault(topic, set())
+        bound = self.bound
+
+        def on_message(data: bytes, gid: bytes) -> None:
+            own = bound.get(topic)
+            if own is None:
+                if self._admits_unbound(topic, gid) and callback(data):
+                    self._bind(topic, gid)
+            elif gid == own:
+                callback(data)
+            else:
+                self._stray(topic, gid, 'not the publisher this input is bound to for the run')
+        return self._node.create_subscription(msg_type, topic, with_message_info(on_message), qos, raw=True)
+
+    def _graph(self, topic: str) -> dict[bytes, str]:
+        """The graph's publishers on ``topic`` (GID -> node name), the node's own left out."""
+        found = {}
+        for info in self._node.get_publishers_info_by_topic(topic):
+            name = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+            if name != self._own:
+                found[bytes(info.endpoint_gid)] = name
+        return found
+
+    def _admits_unbound(self, topic: str, gid: bytes) -> bool:
+        """Before the topic is bound: a publisher of its suite node if the graph shows one
+        (looked up again every RELOOK s while it shows none), else any publisher."""
+        role = self._role.get(topic)
+        now = time.monotonic()
+        if not role and now - self._looked.get(topic, -1.0) >= self.RELOOK:
+            self._looked[topic] = now
+            name = publisher_role(topic)
+            namespace = self._node.get_namespace().rstrip('/')
+            role = {g for g, n in self._graph(topic).items() if name and n == f'{namespace}/{name}'}
+            self._role[topic] = role
+        if not role or gid in role:
+            return True
+        self._stray(topic, gid, f'not from {publisher_role(topic)}, which publishes this input')
+        return False
+
+    def _bind(self, topic: str, gid: bytes) -> None:
+        self.bound[topic] = gid
+        self._strays.discard(gid)  # seen in the graph before it sent its first step
+        self._known[topic].add(gid)
+        if self._timer is None:  # from the first step on, publishers that join are counted
+            for t in self._known:
+                self._known[t].update(self._graph(t))
+            self._timer = self._node.create_timer(self.PERIOD, self.look,
+                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _stray(self, topic: str, gid: bytes, reason: str) -> None:
+        self._rejections.reject(topic, f'from publisher {gid.hex()[:32]}: {reason}')
+        self._note(topic, gid, 'sends to this input; its messages are dropped')
+
+    def _note(self, topic: str, gid: bytes, what: str, name: str | None = None) -> None:
+        self._known.setdefault(topic, set()).add(gid)
+        if gid in self._strays or gid == self.bound.get(topic):
+            return
+        self._strays.add(gid)
+        name = name or self._graph(topic).get(gid, 'not in the graph yet')
+        self._node.get_logger().warning(f'a stranger on {topic} (publisher {gid.hex()[:32]}, node {name}) {what}')
+
+    def look(self) -> None:
+        """Count each publisher that has joined an input since the node's first step."""
+        for topic, known in self._known.items():
+            for gid, name in self._graph(topic).items():
+                if gid not in known:
+                    self._note(topic, gid, 'joined mid-run; messages not from the bound publisher are dropped', name)

@@ -1,0 +1,105 @@
+"""binding: a node takes each input from the one publisher it is bound to for the run.
+
+An impostor (another publisher on the same topic) answers every step first, with a
+well-formed command stamped exactly as the plant awaits: the plant applies only the bound
+publisher's commands, step for step as the pure model says, and counts the impostor once.
+"""
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64  # noqa: E402
+
+from robot_2r import topics  # noqa: E402
+from robot_2r.nodes.binding import Binding, publisher_role, with_message_info  # noqa: E402
+from robot_2r.nodes.plant import Plant  # noqa: E402
+from test.nodes.test_plant import PLANT, Peer, assert_states_match, command, ns_of, reference  # noqa: E402
+
+IMPOSTOR_TAU = [5.0, -5.0]
+
+
+@pytest.mark.parametrize('kind', ['events', 'single-threaded'])
+def test_with_message_info_gives_the_publisher_gid_under_either_executor(ros_context, kind):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from robot_2r.testing import make_executor, spin_until
+    executor = make_executor(ros_context) if kind == 'events' else SingleThreadedExecutor(context=ros_context)
+    node = rclpy.create_node('listener', context=ros_context)
+    talker = rclpy.create_node('talker', context=ros_context)
+    try:
+        got = []
+        node.create_subscription(Float64, 'x', with_message_info(lambda msg, gid: got.append((msg.data, gid))), 10)
+        pub = talker.create_publisher(Float64, 'x', 10)
+        executor.add_node(node)
+        executor.add_node(talker)
+        assert spin_until(executor, lambda: pub.get_subscription_count() == 1)
+        pub.publish(Float64(data=2.5))
+        assert spin_until(executor, lambda: got)
+        gids = [bytes(i.endpoint_gid) for i in node.get_publishers_info_by_topic('/x')]
+        assert got == [(2.5, gids[0])] and len(gids) == 1
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        talker.destroy_node()
+
+
+def test_publisher_roles_follow_the_contract():
+    assert publisher_role(topics.EFFORT_COMMAND) == 'impedance_controller'
+    assert publisher_role(topics.JOINT_STATES) == publisher_role(topics.CLOCK) == 'plant'
+    assert publisher_role(topics.CONTACT_WRENCH) == 'contact_emulator'
+    assert publisher_role('/some/topic') is None
+
+
+def _impostor_first(peer, impostor_pub):
+    """Peer answers: the impostor's command for the state's own stamp goes out first."""
+    good = peer.answering()
+
+    def answer(msg):
+        return [(impostor_pub, command(ns_of(msg), IMPOSTOR_TAU))] + good(msg)
+    return answer
+
+
+@pytest.mark.parametrize('name', ['impedance_controller', 'my_controller'])
+def test_the_plant_applies_only_the_bound_publishers_commands(make_node, probe, spin, name):
+    """Bound to the suite's controller by name, or to an outside node (any name) by its
+    answer to t_0 (the impostor starts from t_1 then)."""
+    params = dict(PLANT, dt=0.001, expect_nodes=[name])
+    plant = make_node(Plant, duration=0.02, **params)
+    impostor = probe('impostor')
+    impostor_pub = impostor.pub(topics.EFFORT_COMMAND, JointState)
+    peer = Peer(probe, name=name)
+    outside = name != 'impedance_controller'
+    good = peer.answering()
+    peer.answer = _impostor_first(peer, impostor_pub)
+    if outside:  # no suite node of that name: the first answer binds, so t_0 is the peer's
+        peer.answer = lambda msg: good(msg) if ns_of(msg) == 0 else _impostor_first(peer, impostor_pub)(msg)
+    spin(lambda: plant.finished, what='the run to its end')
+    assert plant.failure is None and plant.k == 20
+    assert_states_match(peer.states[:21], reference(params, 20), 1_000_000)  # not one impostor command
+    assert plant.binding.count == 1
+    assert plant.rejections.counts[topics.EFFORT_COMMAND] >= 20 - outside
+
+
+def test_a_publisher_joining_an_input_mid_run_is_counted_once(make_node, probe, spin):
+    params = dict(PLANT, dt=0.001)
+    plant = make_node(Plant, duration=0.0, **params)
+    peer = Peer(probe)
+    peer.answer = peer.answering()
+    spin(lambda: plant.k >= 5, what='the first steps')
+    late = probe('late_joiner')
+    late.pub(topics.EFFORT_COMMAND, JointState)   # joins, sends nothing
+    spin(lambda: any(i.node_name == 'late_joiner'
+                     for i in plant.get_publishers_info_by_topic(topics.EFFORT_COMMAND)), what='discovery')
+    plant.binding.look()
+    plant.binding.look()
+    assert plant.binding.count == 1 and plant.summary()['strangers'] == 1
+    assert plant.failure is None
+
+
+def test_a_binding_without_messages_has_no_strangers(make_node):
+    plant = make_node(Plant, duration=0.0, **PLANT)
+    assert isinstance(plant.binding, Binding) and plant.binding.count == 0 and plant.binding.bound == {}
