@@ -561,10 +561,9 @@ def test_a_stray_publisher_on_another_domain_cannot_drive_the_arm(tmp_path, clea
 def test_a_stray_publisher_on_the_same_domain_is_rejected_and_counted(tmp_path, clean_run):
     """The run and the stray on one ROS_DOMAIN_ID set explicitly: every stray command (NaN,
     wrong names, stamps from the future or the past) is rejected and counted in the summary,
-    and the arm moves exactly as in the clean run: the bag, less the stray's own messages
-    (the recorder keeps what was on the wire), equals the clean run's.
-    (A well-formed command with the awaited stamp cannot be told from the controller's on a
-    shared domain; keeping others off a run's domain, or SROS2, is what prevents that.)"""
+    and the arm moves exactly as in the clean run: the bag equals the clean run's, with
+    not one of the stray's messages in it (the recorder binds each topic to the run's
+    publisher, as the plant does; test_outsiders sends impostors with the awaited stamps)."""
     _, clean = clean_run
     lock = DomainLock(use_env=False)
     try:
@@ -584,8 +583,8 @@ def test_a_stray_publisher_on_the_same_domain_is_rejected_and_counted(tmp_path, 
     assert states > 1000 and states <= rejected[topics.EFFORT_COMMAND] <= sent
     assert any('dropped a message on /effort_command' in line for line in run.stderr)  # logged, throttled
     recorded = read_bag_messages(run.bag)[topics.EFFORT_COMMAND]
-    assert 0 < sum(m.header.frame_id == 'stray' for _, m in recorded) <= sent
-    assert payloads(run.bag, drop=lambda topic, m: getattr(getattr(m, 'header', None), 'frame_id', '') == 'stray') == clean
+    assert not any(m.header.frame_id == 'stray' for _, m in recorded)
+    assert payloads(run.bag) == clean
 
 
 # --- the recovery of an unclosed bag, on its own ------------------------------------------------
