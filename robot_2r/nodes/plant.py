@@ -4,7 +4,8 @@ on /plant/external_effort unless publish_diagnostics is false.
 
 Lockstep (real_time_factor 0): publish /clock = t_k and the state stamped t_k, wait for the
 command (and the wrench, with use_contact) stamped t_k, integrate to t_k+1, repeat. A message
-stamped anything but the awaited t_k, or malformed, is dropped and counted, never applied.
+stamped anything but the awaited t_k, malformed, or from a publisher other than the one its
+input is bound to (robot_2r.nodes.binding), is dropped and counted, never applied.
 Free-running (real_time_factor > 0): a wall-clock timer steps at dt / factor, applying the
 latest valid command; when none arrived for watchdog_timeout s the watchdog holds the arm
 against gravity and brakes the joints (tau = N(q) - watchdog_damping qd), and says so.
