@@ -34,17 +34,21 @@ _WITH_INFO = inspect.Signature([inspect.Parameter('msg', inspect.Parameter.POSIT
                                 inspect.Parameter('info', inspect.Parameter.POSITIONAL_ONLY)])
 
 
+_PAIR = object()  # no second argument: the events executor passed (msg, info) as one
+
+
 def with_message_info(callback: Callable[[object, bytes], object]) -> Callable:
     """A subscription callback that rclpy hands (message, MessageInfo), calling
     ``callback(message, publisher_gid)``; ``publisher_gid`` is the GID's bytes, as in
     ``TopicEndpointInfo.endpoint_gid``.
 
     rclpy's executors disagree on how they pass the pair: the SingleThreadedExecutor as two
-    arguments, the EventsExecutor of rclpy 9.1.2 as one tuple (its own signature check then
-    fails inside it: ``SystemError: null argument to internal routine`` for a plain
-    two-argument function). This callback takes either."""
-    def deliver(*args):
-        msg, info = args if len(args) == 2 else args[0]
+    arguments, the EventsExecutor of rclpy 9.1.2 as one tuple (a plain two-argument
+    function then fails inside it: ``SystemError: null argument to internal routine``).
+    This callback takes either; rclpy sees the two-argument signature it asks for."""
+    def deliver(msg, info=_PAIR):
+        if info is _PAIR:
+            msg, info = msg
         return callback(msg, info['publisher_gid']['data'])
     deliver.__signature__ = _WITH_INFO
     return deliver
@@ -90,16 +94,20 @@ class Binding:
         self._known.setdefault(topic, set())
         bound = self.bound
 
-        def on_message(data: bytes, gid: bytes) -> None:
+        def on_message(data, info=_PAIR) -> None:  # with_message_info's, in one frame: the hot path
+            if info is _PAIR:
+                data, info = data
+            gid = info['publisher_gid']['data']
             own = bound.get(topic)
-            if own is None:
+            if gid == own:
+                callback(data)
+            elif own is None:
                 if self._admits_unbound(topic, gid) and callback(data):
                     self._bind(topic, gid)
-            elif gid == own:
-                callback(data)
             else:
                 self._stray(topic, gid, 'not the publisher this input is bound to for the run')
-        return self._node.create_subscription(msg_type, topic, with_message_info(on_message), qos, raw=True)
+        on_message.__signature__ = _WITH_INFO
+        return self._node.create_subscription(msg_type, topic, on_message, qos, raw=True)
 
     def _graph(self, topic: str) -> dict[bytes, str]:
         """The graph's publishers on ``topic`` (GID -> node name), the node's own left out."""
