@@ -141,6 +141,7 @@ class BagRecorder(SuiteNode):
         gate = StepGate(self._dt_ns)
         read = _READERS.get(topic)
         reject = self.rejections.reject
+        bound = self.binding.bound
 
         def on_message(data: bytes) -> bool | None:
             self._last_message = time.monotonic()
@@ -168,6 +169,9 @@ class BagRecorder(SuiteNode):
                     self.repeats += 1  # the same answer again, serialised with other padding
                     return
                 step = gate.take(ns, _ignore) == StepGate.NEXT
+                if not step and topic not in bound:
+                    reject(topic, f'stamp {ns} ns before the topic\'s first step')  # anyone's, yet
+                    return
                 if step:
                     last[0], last[1] = ns, data
                 if step and is_clock:

@@ -6,11 +6,13 @@ message the node first takes as a step of the run (the first message it applies,
 answers). Until then its candidates are the publishers of the suite node that publishes
 that topic (``topics.PUBLISHES``: ``impedance_controller`` for ``/effort_command``) when
 the ROS graph shows one, else every publisher: a node outside the suite, whatever its
-name, is bound by answering the first step. From then on a message from any other
-publisher is dropped and counted, whatever it holds (a stranger's command stamped with
-the awaited step is no more applied than a malformed one); each such publisher is logged
-once and counted (:attr:`Binding.count`), and so is every publisher that joins an input
-mid-run, seen in the graph (every 0.5 s of wall time), even one that sends nothing.
+name, is bound by answering the first step (for the plant in lockstep, only a publisher
+the graph showed when the run started: :meth:`Binding.freeze`). From then on a message
+from any other publisher is dropped and counted, whatever it holds (a stranger's command
+stamped with the awaited step is no more applied than a malformed one); each such
+publisher is logged once and counted (:attr:`Binding.count`), and so is every publisher
+that joins an input mid-run, seen in the graph (every 0.5 s of wall time), even one that
+sends nothing.
 
 The callbacks see raw CDR bytes, as before; a callback returns true when it took the
 message as a step of the run (that binds an unbound topic).
@@ -79,6 +81,8 @@ class Binding:
         self._own = node.get_fully_qualified_name()
         self.bound: dict[str, bytes] = {}        # topic -> the GID it is bound to
         self._role: dict[str, set[bytes]] = {}   # unbound topic -> GIDs of its suite node
+        self._frozen: dict[str, set[bytes]] = {}  # unbound topic -> its only candidates (freeze)
+        self._subscriptions: dict[str, object] = {}
         self._looked: dict[str, float] = {}
         self._known: dict[str, set[bytes]] = {}  # topic -> every GID seen on it
         self._strays: set[bytes] = set()
@@ -107,7 +111,9 @@ class Binding:
             else:
                 self._stray(topic, gid, 'not the publisher this input is bound to for the run')
         on_message.__signature__ = _WITH_INFO
-        return self._node.create_subscription(msg_type, topic, on_message, qos, raw=True)
+        sub = self._node.create_subscription(msg_type, topic, on_message, qos, raw=True)
+        self._subscriptions[topic] = sub
+        return sub
 
     def _graph(self, topic: str) -> dict[bytes, str]:
         """The graph's publishers on ``topic`` (GID -> node name), the node's own left out."""
@@ -118,9 +124,31 @@ class Binding:
                 found[bytes(info.endpoint_gid)] = name
         return found
 
+    def freeze(self) -> None:
+        """From now on an unbound topic's candidates are only the publishers the graph
+        shows now (the suite node's if there, else all): the plant calls this when it
+        starts a lockstep run, having seen every input's writer matched, so a publisher
+        that appears after the start can never be bound. A topic whose matched writers the
+        graph does not show yet is left open (its first answer binds it)."""
+        for topic, sub in self._subscriptions.items():
+            if topic not in self.bound:
+                graph = self._graph(topic)
+                if len(graph) < sub.get_publisher_count():
+                    continue  # the graph has not caught up with what matched: left open
+                name = publisher_role(topic)
+                namespace = self._node.get_namespace().rstrip('/')
+                role = {g for g, n in graph.items() if name and n == f'{namespace}/{name}'}
+                self._frozen[topic] = role or set(graph)
+
     def _admits_unbound(self, topic: str, gid: bytes) -> bool:
         """Before the topic is bound: a publisher of its suite node if the graph shows one
         (looked up again every RELOOK s while it shows none), else any publisher."""
+        frozen = self._frozen.get(topic)
+        if frozen is not None:
+            if gid in frozen:
+                return True
+            self._stray(topic, gid, 'not a publisher of this input when the run started')
+            return False
         role = self._role.get(topic)
         now = time.monotonic()
         if not role and now - self._looked.get(topic, -1.0) >= self.RELOOK:

@@ -255,6 +255,8 @@ class Plant(SuiteNode):
         self.waiting_for = None
         self._started_wall = time.monotonic()
         self.reports.clear()
+        if self.rtf == 0.0:  # every input's writer is matched: only those can be bound
+            self.binding.freeze()
         self._last_progress = time.monotonic()
         if self.rtf > 0.0:
             self._last_command_wall = time.monotonic()

@@ -6,6 +6,7 @@ publisher's commands, step for step as the pure model says, and counts the impos
 """
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 pytest.importorskip('rclpy')
@@ -14,9 +15,10 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 from robot_2r import topics  # noqa: E402
+from robot_2r.model.arm import ArmParameters, gravity_vector  # noqa: E402
 from robot_2r.nodes.binding import Binding, publisher_role, with_message_info  # noqa: E402
 from robot_2r.nodes.plant import Plant  # noqa: E402
-from test.nodes.test_plant import PLANT, Peer, assert_states_match, command, ns_of, reference  # noqa: E402
+from test.nodes.test_plant import ARM, PLANT, Peer, assert_states_match, command, ns_of, reference  # noqa: E402
 
 IMPOSTOR_TAU = [5.0, -5.0]
 
@@ -103,3 +105,34 @@ def test_a_publisher_joining_an_input_mid_run_is_counted_once(make_node, probe, 
 def test_a_binding_without_messages_has_no_strangers(make_node):
     plant = make_node(Plant, duration=0.0, **PLANT)
     assert isinstance(plant.binding, Binding) and plant.binding.count == 0 and plant.binding.bound == {}
+
+
+def _law(q, qd, k):
+    """A command law of the state alone (a re-announced t_0 gets the same answer)."""
+    return gravity_vector(q, ArmParameters(**ARM)) - 2.0 * np.asarray(qd) + np.array([1.0, -0.5])
+
+
+def test_a_publisher_that_appears_after_the_start_is_never_bound(make_node, probe, spin):
+    """Lockstep, an outside controller (no suite name): an impostor that joins after the
+    plant started and answers t_0 first is dropped; the controller's answer binds."""
+    params = dict(PLANT, dt=0.001, expect_nodes=['my_controller'])
+    plant = make_node(Plant, duration=0.01, **params)
+    peer = Peer(probe, name='my_controller')       # silent until the impostor has spoken
+    spin(lambda: plant.started and peer.states, what='the first step')
+    impostor = probe('impostor')
+    impostor_pub = impostor.pub(topics.EFFORT_COMMAND, JointState)
+    spin(lambda: impostor_pub.get_subscription_count() >= 1 and any(
+        i.node_name == 'impostor' for i in plant.get_publishers_info_by_topic(topics.EFFORT_COMMAND)),
+        what='the impostor matched')
+    impostor_pub.publish(command(0, IMPOSTOR_TAU))
+    spin(lambda: plant.rejections.counts.get(topics.EFFORT_COMMAND, 0) >= 1, what='the impostor refused')
+    assert plant.k == 0 and plant.binding.bound == {}
+    good = peer.answering(_law)
+    peer.answer = lambda msg: [(impostor_pub, command(ns_of(msg), IMPOSTOR_TAU))] + good(msg)
+    for pub, msg in good(peer.states[-1]):  # the answer to t_0 it held back
+        pub.publish(msg)
+    spin(lambda: plant.finished, what='the run to its end')
+    assert plant.failure is None and plant.k == 10
+    states = [m for i, m in enumerate(peer.states) if i == 0 or ns_of(m) != ns_of(peer.states[i - 1])]
+    assert_states_match(states[:11], reference(params, 10, law=_law), 1_000_000)
+    assert plant.binding.count == 1
