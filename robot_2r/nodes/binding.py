@@ -124,6 +124,15 @@ class Binding:
                 found[bytes(info.endpoint_gid)] = name
         return found
 
+    def _of_role(self, topic: str, graph: dict[bytes, str]) -> set[bytes]:
+        """The GIDs in ``graph`` of the suite node that publishes ``topic`` (in this node's
+        namespace)."""
+        role = publisher_role(topic)
+        if role is None:
+            return set()
+        name = f'{self._node.get_namespace().rstrip("/")}/{role}'
+        return {gid for gid, node in graph.items() if node == name}
+
     def freeze(self) -> None:
         """From now on an unbound topic's candidates are only the publishers the graph
         shows now (the suite node's if there, else all): the plant calls this when it
@@ -135,10 +144,7 @@ class Binding:
                 graph = self._graph(topic)
                 if len(graph) < sub.get_publisher_count():
                     continue  # the graph has not caught up with what matched: left open
-                name = publisher_role(topic)
-                namespace = self._node.get_namespace().rstrip('/')
-                role = {g for g, n in graph.items() if name and n == f'{namespace}/{name}'}
-                self._frozen[topic] = role or set(graph)
+                self._frozen[topic] = self._of_role(topic, graph) or set(graph)
 
     def _admits_unbound(self, topic: str, gid: bytes) -> bool:
         """Before the topic is bound: a publisher of its suite node if the graph shows one
@@ -153,10 +159,7 @@ class Binding:
         now = time.monotonic()
         if not role and now - self._looked.get(topic, -1.0) >= self.RELOOK:
             self._looked[topic] = now
-            name = publisher_role(topic)
-            namespace = self._node.get_namespace().rstrip('/')
-            role = {g for g, n in self._graph(topic).items() if name and n == f'{namespace}/{name}'}
-            self._role[topic] = role
+            role = self._role[topic] = self._of_role(topic, self._graph(topic))
         if not role or gid in role:
             return True
         self._stray(topic, gid, f'not from {publisher_role(topic)}, which publishes this input')
