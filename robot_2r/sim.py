@@ -183,7 +183,8 @@ def _print_summary(result: RunResult, summary: dict) -> None:
     if summary['watchdog_steps']:
         print(f'watchdog steps    {summary["watchdog_steps"]}')
     if summary['strangers']:
-        print(f'strangers         {summary["strangers"]} publishers joined the run\'s inputs mid-run')
+        print(f'strangers         {summary["strangers"]} other publishers on the plant\'s inputs '
+              '(their messages dropped)')
     sys.stdout.flush()
 
 

@@ -120,6 +120,8 @@ class Binding:
         found = {}
         for info in self._node.get_publishers_info_by_topic(topic):
             name = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+            if info.node_name == '_NODE_NAME_UNKNOWN_':  # its participant's node list not in yet
+                name = 'not known yet'
             if name != self._own:
                 found[bytes(info.endpoint_gid)] = name
         return found
