@@ -98,19 +98,23 @@ def test_free_running_with_a_stranger_never_stalls(tmp_path):
     assert not any(list(m.effort) == [5.0, -5.0] for m in commands)  # none of its impostors
 
 
-def test_a_second_run_on_a_domain_with_a_run_is_refused(tmp_path):
-    """A 3 s run in processes mode on ROS_DOMAIN_ID=N, then a second on N: exit 2, one line
+@pytest.mark.parametrize('first_mode', ['processes', 'in-process'])
+def test_a_second_run_on_a_domain_with_a_run_is_refused(tmp_path, first_mode):
+    """A 3 s run on ROS_DOMAIN_ID=N, then a second on N in the other mode: exit 2, one line
     naming the domain and the first run, before any node starts; the first goes on
     untouched (exit 0, its bag equal to a clean run's)."""
-    clean = SimRun(tmp_path, 'clean', '--scenario', 'free', '--duration', '3')
+    second_mode = 'in-process' if first_mode == 'processes' else 'processes'
+    duration = '3' if first_mode == 'processes' else '8'  # in-process runs ~3x faster: ~3 s of wall time either way
+    clean = SimRun(tmp_path, 'clean', '--scenario', 'free', '--duration', duration)
     assert clean.finish() == 0
     lock = DomainLock(use_env=False)
     try:
         env = {**os.environ, 'ROS_DOMAIN_ID': str(lock.domain_id)}
-        first = SimRun(tmp_path, 'first', '--scenario', 'free', '--duration', '3', '--mode', 'processes', env=env)
+        first = SimRun(tmp_path, 'first', '--scenario', 'free', '--duration', duration, '--mode', first_mode, env=env)
         first.nodes()
-        second = SimRun(tmp_path, 'second', '--scenario', 'free', '--duration', '1', env=env)
+        second = SimRun(tmp_path, 'second', '--scenario', 'free', '--duration', '1', '--mode', second_mode, env=env)
         assert second.finish() == 2
+        assert first.proc.poll() is None  # refused while the first still ran
         code = first.finish()
     finally:
         lock.release()
