@@ -66,6 +66,7 @@ def _ignore(_reason: str) -> None:
 
 class BagRecorder(SuiteNode):
     NODE_NAME = NODE_NAME
+    STOP_LIMIT = None  # it drains and closes its bag first: no limit before close()
 
     def __init__(self, *, context=None, parameter_overrides=None):
         super().__init__(context=context, parameter_overrides=parameter_overrides)

@@ -7,6 +7,7 @@ contract (docs/design.md). These are for the suite's nodes and for tools that ho
 """
 from __future__ import annotations
 
+import faulthandler
 import signal
 import sys
 import time
@@ -22,7 +23,13 @@ from robot_2r.environment import check_rmw
 from robot_2r.errors import Robot2RError
 from robot_2r.fastdds import use_short_heartbeat
 
-__all__ = ['SuiteNode', 'make_executor', 'run', 'spin_until_quiet']
+__all__ = ['SuiteNode', 'TEARDOWN_LIMIT', 'make_executor', 'run', 'spin_until_quiet']
+
+# s of wall time a node process may take to tear down once its writers are flushed and it
+# is closed (executor, node, context, interpreter: ~0.1 s) before it dumps every thread's
+# traceback to stderr and exits anyway (status 1): seen once, under load, a node that
+# never exited and was killed 5 s after its stop signal.
+TEARDOWN_LIMIT = 3.0
 
 
 def make_executor(context=None):
@@ -62,10 +69,15 @@ class SuiteNode(Node):
         on_finished: callables called once, when ``finished`` turns true.
         LINGER: a process host keeps spinning a finished node until it is stopped (the
             plant: its writers stay alive until every reader holds every message).
+        STOP_LIMIT: s of wall time a node process may take from a stop signal to its exit
+            before it dumps every thread's traceback to stderr and exits (status 1); None
+            for no limit before :meth:`close` (the recorder: closing a large bag takes
+            long). After ``close`` every node has TEARDOWN_LIMIT s.
     """
 
     NODE_NAME = ''
     LINGER = False
+    STOP_LIMIT: float | None = 4.0
 
     def __init__(self, *, context=None, parameter_overrides=None):
         super().__init__(self.NODE_NAME, context=context, parameter_overrides=parameter_overrides,
@@ -111,6 +123,9 @@ def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -
         # Only note it: the loop below stops between callbacks. (Shutting the context down
         # here, inside whatever callback was running, made its next publish raise.)
         stop['signal'] = signum
+        limit = getattr(node_factory, 'STOP_LIMIT', None)
+        if limit is not None:  # a stop that hangs says where, and the process still ends
+            faulthandler.dump_traceback_later(limit, exit=True)
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
@@ -130,6 +145,7 @@ def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -
         from robot_2r.nodes.common import flush_publishers
         flush_publishers(node)
         node.close()
+        faulthandler.dump_traceback_later(TEARDOWN_LIMIT, exit=True)  # all is flushed and closed
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown(context=context)

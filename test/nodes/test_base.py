@@ -28,3 +28,49 @@ def test_a_bad_parameter_is_one_line_and_exit_2(capfd):
     err = capfd.readouterr().err
     assert code == 2
     assert 'bag_recorder: error: ' in err and 'storage' in err and 'Traceback' not in err
+
+
+_STUCK_NODE = '''
+import sys, time
+from robot_2r.nodes.base import SuiteNode, run
+
+class Stuck(SuiteNode):
+    NODE_NAME = 'stuck'
+    STOP_LIMIT = 1.0
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        print('up', flush=True)
+    def close(self):
+        time.sleep(60)  # a stop that hangs
+
+sys.exit(run(Stuck, sys.argv))
+'''
+
+
+def test_a_node_whose_stop_hangs_says_where_and_exits(tmp_path):
+    """A real node process stuck on its way out (its close() never returns): STOP_LIMIT s
+    after SIGINT it dumps its threads' tracebacks to stderr and exits by itself."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from robot_2r.domain import DomainLock, ros_environment
+    script = tmp_path / 'stuck.py'
+    script.write_text(_STUCK_NODE)
+    lock = DomainLock(use_env=False)
+    try:
+        proc = subprocess.Popen([sys.executable, str(script)], env=ros_environment(lock.domain_id),
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert proc.stdout.readline().strip() == 'up'
+        proc.send_signal(signal.SIGINT)
+        t0 = time.monotonic()
+        try:
+            err = proc.communicate(timeout=20)[1]
+        finally:
+            proc.kill()
+        took = time.monotonic() - t0
+    finally:
+        lock.release()
+    assert proc.returncode == 1 and 0.9 < took < 10, (proc.returncode, took)
+    assert 'Timeout (0:00:01)!' in err and 'in close' in err, err  # where it hung
