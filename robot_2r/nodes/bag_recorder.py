@@ -142,7 +142,7 @@ class BagRecorder(SuiteNode):
         gate = StepGate(self._dt_ns)
         read = _READERS.get(topic)
         reject = self.rejections.reject
-        bound = self.binding.bound
+        bound, from_suite_node = self.binding.bound, self.binding.from_suite_node
 
         def on_message(data: bytes) -> bool | None:
             self._last_message = time.monotonic()
@@ -170,14 +170,19 @@ class BagRecorder(SuiteNode):
                     self.repeats += 1  # the same answer again, serialised with other padding
                     return
                 step = gate.take(ns, _ignore) == StepGate.NEXT
-                if not step and topic not in bound:
-                    reject(topic, f'stamp {ns} ns before the topic\'s first step')  # anyone's, yet
+                if not step and topic not in bound and not from_suite_node(topic) \
+                        and (check or not 0 <= ns <= self.last_clock_ns):
+                    # anyone's, as yet: an outside node's topic is bound by its first step (in
+                    # lockstep) or its first answer to a step the plant has announced
+                    reject(topic, f'stamp {ns} ns before the topic\'s first step')
                     return
                 if step:
                     last[0], last[1] = ns, data
                 if step and is_clock:
                     if self.last_clock_ns < 0:
                         self.ready.stop()
+                        if check:  # lockstep: every writer of the run is matched by now
+                            self.binding.freeze()
                     self.last_clock_ns = ns
                     self.step_clock.set(ns)
             else:
@@ -188,7 +193,7 @@ class BagRecorder(SuiteNode):
                 return   # not in the bag: not counted
             if not step:
                 self.others += 1  # (not in ``recent``: the run's own step may come with its bytes)
-                return
+                return True  # written: the topic's publisher is bound
             recent.append(data)
             if has_stamp:
                 last_ns[topic] = ns
@@ -200,7 +205,7 @@ class BagRecorder(SuiteNode):
             counts[topic] += 1
             if check and not self.finished and counts[topic] >= self.expected and self.complete():
                 self._settle()
-            return True  # one of the run's steps: binds the topic to its publisher
+            return True  # one of the run's steps, written: the topic's publisher is bound
         return on_message
 
     def _settle(self) -> None:

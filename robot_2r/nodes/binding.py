@@ -126,6 +126,12 @@ class Binding:
                 found[bytes(info.endpoint_gid)] = name
         return found
 
+    def from_suite_node(self, topic: str) -> bool:
+        """Whether, before ``topic`` is bound, it admits only the publisher of its suite
+        node (the graph shows one): a callback may then take a message that is not a step
+        (free-running, a first answer after t_0) as the run's."""
+        return bool(self._role.get(topic))
+
     def _of_role(self, topic: str, graph: dict[bytes, str]) -> set[bytes]:
         """The GIDs in ``graph`` of the suite node that publishes ``topic`` (in this node's
         namespace)."""
@@ -138,8 +144,9 @@ class Binding:
     def freeze(self) -> None:
         """From now on an unbound topic's candidates are only the publishers the graph
         shows now (the suite node's if there, else all): the plant calls this when it
-        starts a lockstep run, having seen every input's writer matched, so a publisher
-        that appears after the start can never be bound. A topic whose matched writers the
+        starts a lockstep run, having seen every input's writer matched, and the recorder
+        at the run's first /clock, so a publisher that appears after the start can never
+        be bound. A topic whose matched writers the
         graph does not show yet is left open (its first answer binds it)."""
         for topic, sub in self._subscriptions.items():
             if topic not in self.bound:
