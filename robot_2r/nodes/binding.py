@@ -6,16 +6,16 @@ message the node first takes as a step of the run (the first message it applies,
 answers). Until then its candidates are the publishers of the suite node that publishes
 that topic (``topics.PUBLISHES``: ``impedance_controller`` for ``/effort_command``) when
 the ROS graph shows one, else every publisher: a node outside the suite, whatever its
-name, is bound by answering the first step (for the plant in lockstep, only a publisher
-the graph showed when the run started: :meth:`Binding.freeze`). From then on a message
-from any other publisher is dropped and counted, whatever it holds (a stranger's command
-stamped with the awaited step is no more applied than a malformed one); each such
-publisher is logged once and counted (:attr:`Binding.count`), and so is every publisher
-that joins an input mid-run, seen in the graph (every 0.5 s of wall time), even one that
-sends nothing.
+name, is bound by answering the first step (in lockstep, for the plant and the recorder,
+only a publisher the graph showed when the run started: :meth:`Binding.freeze`). From
+then on a message from any other publisher is dropped and counted, whatever it holds (a
+stranger's command stamped with the awaited step is no more applied than a malformed
+one); each such publisher is logged once and counted (:attr:`Binding.count`), and so is
+every publisher that joins an input mid-run, seen in the graph (every 0.5 s of wall
+time), even one that sends nothing.
 
-The callbacks see raw CDR bytes, as before; a callback returns true when it took the
-message as a step of the run (that binds an unbound topic).
+The callbacks see raw CDR bytes; a callback returns true when it took the message as the
+run's (that binds an unbound topic).
 """
 from __future__ import annotations
 
@@ -146,8 +146,8 @@ class Binding:
         shows now (the suite node's if there, else all): the plant calls this when it
         starts a lockstep run, having seen every input's writer matched, and the recorder
         at the run's first /clock, so a publisher that appears after the start can never
-        be bound. A topic whose matched writers the
-        graph does not show yet is left open (its first answer binds it)."""
+        be bound. A topic whose matched writers the graph does not show yet is left open
+        (its first answer binds it)."""
         for topic, sub in self._subscriptions.items():
             if topic not in self.bound:
                 graph = self._graph(topic)
