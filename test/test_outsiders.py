@@ -56,8 +56,9 @@ def test_a_stranger_flooding_every_input_changes_nothing(tmp_path, clean_wall, m
     assert rejected.get(topics.EFFORT_COMMAND, 0) > 0 and rejected.get(topics.CONTACT_WRENCH, 0) > 0, rejected
     assert summary['strangers'] == 2  # its /effort_command and /contact/wrench publishers
     for topic in (topics.EFFORT_COMMAND, topics.CONTACT_WRENCH):
-        assert sum(f'[plant]: a stranger on {topic} (publisher ' in line and 'node /stranger)' in line
-                   for line in run.stderr) == 1, run.stderr  # logged once
+        lines = [line for line in run.stderr if f'[plant]: a stranger on {topic} (publisher ' in line]
+        assert len(lines) == 1, run.stderr  # logged once, naming the node once discovery has
+        assert 'node /stranger)' in lines[0] or 'node not known yet)' in lines[0], lines
     assert not any('Traceback' in line for line in run.stderr)
     got = payloads(run.bag)
     assert got[topics.JOINT_STATES] == clean_wall[topics.JOINT_STATES]  # field by field
