@@ -7,7 +7,7 @@ import json
 import math
 import threading
 
-from robot_2r import topics
+from robot_2r import topics, wire
 from robot_2r.model.simtime import NS_PER_S
 
 __all__ = ['Peer', 'Stranger']
@@ -112,17 +112,16 @@ class Stranger(Peer):
         self.pubs = {t: self.node.create_publisher(cls, t, qos) for t, cls in types.items()
                      if self.only is None or t in self.only}
 
-    @staticmethod
-    def _impostor(topic: str, ns: int) -> bytes:
-        """What a node of the run could send on ``topic`` for step ``ns``, in the suite's
-        own encoding (robot_2r.wire), with values of its own."""
-        from robot_2r import wire
-        return {topics.CLOCK: lambda: wire.encode_clock(ns),
-                topics.JOINT_STATES: lambda: wire.JOINT_STATE.encode(ns, (0.3, -0.3), (0.5, 0.5), (1.0, 1.0)),
-                topics.TARGET_POSE: lambda: wire.encode_pose(ns, (0.6, 0.6)),
-                topics.TARGET_TWIST: lambda: wire.encode_twist(ns, (0.5, -0.5)),
-                topics.EFFORT_COMMAND: lambda: wire.EFFORT.encode_effort(ns, (5.0, -5.0)),
-                topics.CONTACT_WRENCH: lambda: wire.encode_wrench(ns, (-20.0, 5.0))}[topic]()
+    # What a node of the run could send on each topic for step ns, in the suite's own
+    # encoding (robot_2r.wire), with values of its own.
+    _IMPOSTORS = {
+        topics.CLOCK: lambda ns: wire.encode_clock(ns),
+        topics.JOINT_STATES: lambda ns: wire.JOINT_STATE.encode(ns, (0.3, -0.3), (0.5, 0.5), (1.0, 1.0)),
+        topics.TARGET_POSE: lambda ns: wire.encode_pose(ns, (0.6, 0.6)),
+        topics.TARGET_TWIST: lambda ns: wire.encode_twist(ns, (0.5, -0.5)),
+        topics.EFFORT_COMMAND: lambda ns: wire.EFFORT.encode_effort(ns, (5.0, -5.0)),
+        topics.CONTACT_WRENCH: lambda ns: wire.encode_wrench(ns, (-20.0, 5.0)),
+    }
 
     def _stamps(self) -> list[int]:
         now = self.now_ns
@@ -170,7 +169,7 @@ class Stranger(Peer):
         for topic, pub in self.pubs.items():
             # every other tick an impostor, at the run's current step and then its next
             if self._i % 2 == 0:
-                pub.publish(self._impostor(topic, stamps[(self._i // 2) % 2]))
+                pub.publish(self._IMPOSTORS[topic](stamps[(self._i // 2) % 2]))
                 self.impostors += 1
             else:
                 pub.publish(self._message(topic, stamps[self._i % len(stamps)], self._i))

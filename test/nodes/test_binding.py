@@ -75,10 +75,10 @@ def test_the_plant_applies_only_the_bound_publishers_commands(make_node, probe, 
     impostor_pub = impostor.pub(topics.EFFORT_COMMAND, JointState)
     peer = Peer(probe, name=name)
     outside = name != 'impedance_controller'
-    good = peer.answering()
-    peer.answer = _impostor_first(peer, impostor_pub)
+    good, impostor_first = peer.answering(), _impostor_first(peer, impostor_pub)
+    peer.answer = impostor_first
     if outside:  # no suite node of that name: the first answer binds, so t_0 is the peer's
-        peer.answer = lambda msg: good(msg) if ns_of(msg) == 0 else _impostor_first(peer, impostor_pub)(msg)
+        peer.answer = lambda msg: good(msg) if ns_of(msg) == 0 else impostor_first(msg)
     spin(lambda: plant.finished, what='the run to its end')
     assert plant.failure is None and plant.k == 20
     assert_states_match(peer.states[:21], reference(params, 20), 1_000_000)  # not one impostor command
