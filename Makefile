@@ -1,13 +1,19 @@
 # Two commands on a fresh machine: `make demo` runs the main job, `make test` runs the tests.
 # Each creates .venv on first use and installs everything the project needs.
-VENV := .venv
+# ROS_DISTRO picks the distribution: kilted (the default, .venv) or jazzy (.venv-jazzy).
+DISTRO := $(or $(ROS_DISTRO),kilted)
+ifeq ($(filter $(DISTRO),kilted jazzy),)
+$(error ROS_DISTRO=$(DISTRO) is not supported: robot_2r runs on ROS 2 jazzy and kilted)
+endif
+VENV := $(if $(filter jazzy,$(DISTRO)),.venv-jazzy,.venv)
+ROS_REQUIREMENTS := $(if $(filter jazzy,$(DISTRO)),requirements-ros-jazzy.txt,requirements-ros.txt)
 PY := $(VENV)/bin/python
 OUT ?= out
 
 .PHONY: demo test bench soak clean venv
 
-$(VENV)/.installed: tools/bootstrap.sh requirements.txt requirements-ros.txt setup.py package.xml
-	bash tools/bootstrap.sh
+$(VENV)/.installed: tools/bootstrap.sh requirements.txt $(ROS_REQUIREMENTS) setup.py package.xml
+	VENV=$(VENV) bash tools/bootstrap.sh
 
 venv: $(VENV)/.installed
 
@@ -26,4 +32,4 @@ soak: $(VENV)/.installed
 	$(PY) scripts/soak.py $(SOAK_ARGS)
 
 clean:
-	rm -rf $(VENV) $(OUT) build install log
+	rm -rf .venv .venv-jazzy $(OUT) build install log

@@ -11,6 +11,10 @@ this environment's folders first; it also drops what a sourced ROS 2 of another 
 on the paths (this environment does not use it), and :func:`check_rmw` refuses a
 ``RMW_IMPLEMENTATION`` that is not installed before any node starts (rcl would exit the
 process with code 102 at the first Context).
+
+The suite runs on the ROS 2 distributions of :data:`SUPPORTED` (:func:`ros_distro` tells
+which one this process uses: the wheels' own, or a sourced system ROS 2's); on any other,
+:func:`check_distro` stops every command before any node starts, in one line.
 """
 from __future__ import annotations
 
@@ -20,10 +24,13 @@ from pathlib import Path
 
 from robot_2r.errors import Robot2RError
 
-__all__ = ['COMMANDS', 'WHEELS_DISTRO', 'check_rmw', 'installed_rmws', 'mended_environment', 'prepare',
-           'prepare_command']
+__all__ = ['COMMANDS', 'SUPPORTED', 'check_distro', 'check_rmw', 'installed_rmws', 'mended_environment',
+           'check_ros', 'prepare', 'prepare_command', 'ros_distro']
 
-WHEELS_DISTRO = 'kilted'    # the distro of the ROS wheels requirements-ros.txt installs
+# The distributions the suite runs on, with the end of their support.
+SUPPORTED = {'jazzy': 'LTS, to May 2029', 'kilted': 'to December 2026'}
+# rclpy's major version in each distribution (the wheels name no distro but in their version).
+RCLPY_MAJOR = {3: 'humble', 5: 'iron', 7: 'jazzy', 9: 'kilted'}
 _GUARD = '_ROS_WHEELS_BOOTSTRAP_COMPLETE'
 _REEXEC = '_ROBOT_2R_ENVIRONMENT_MENDED'  # set on the re-executed process: never twice
 # The suite's console commands (setup.py): robot_2r/__init__.py mends their environment.
@@ -38,6 +45,36 @@ def _site_packages() -> Path:
 def _wheels() -> bool:
     """Whether this environment runs the ROS wheels (with their bootstrapper)."""
     return (_site_packages() / 'ros_wheels_bootstrapper.pth').is_file()
+
+
+def _wheels_distro() -> str | None:
+    """The distribution of this environment's ROS wheels (by rclpy's version), or None."""
+    from importlib import metadata
+    try:
+        version = metadata.version('ros-rclpy')
+    except metadata.PackageNotFoundError:
+        return None
+    major = version.split('.')[0]
+    return RCLPY_MAJOR.get(int(major), f'rclpy {version}') if major.isdigit() else f'rclpy {version}'
+
+
+def ros_distro(env: dict[str, str] | None = None) -> str | None:
+    """The ROS 2 distribution whose rclpy this process uses: the ROS wheels' (named by
+    rclpy's version: ``jazzy`` for 7.x, ``kilted`` for 9.x) where this environment has
+    them, else the sourced one's ``ROS_DISTRO``; None when neither tells."""
+    env = os.environ if env is None else env
+    if _wheels():
+        return _wheels_distro()
+    return env.get('ROS_DISTRO') or None
+
+
+def check_distro(env: dict[str, str] | None = None) -> None:
+    """Robot2RError (one line naming the supported ones) when this process's rclpy is of a
+    distribution the suite does not run on."""
+    distro = ros_distro(env)
+    if distro is not None and distro not in SUPPORTED:
+        names = ' and '.join(f'{name} ({when})' for name, when in SUPPORTED.items())
+        raise Robot2RError(f'ROS 2 {distro} is not supported: robot_2r runs on {names}')
 
 
 def _own_library_dirs() -> list[str]:
@@ -56,7 +93,7 @@ def mended_environment(env: dict[str, str]) -> dict[str, str] | None:
 
     Mended: this environment's library folders put first on ``LD_LIBRARY_PATH`` when one
     is missing from it; a sourced ROS
-    2 of another distro (``ROS_DISTRO`` not kilted) taken off ``AMENT_PREFIX_PATH``,
+    2 of another distro (``ROS_DISTRO`` not the wheels' own) taken off ``AMENT_PREFIX_PATH``,
     ``PYTHONPATH`` and ``LD_LIBRARY_PATH`` (the entries under its prefixes)."""
     if not _wheels():
         return None
@@ -66,7 +103,7 @@ def mended_environment(env: dict[str, str]) -> dict[str, str] | None:
     changed = False
     distro = env.get('ROS_DISTRO')
     prefixes = _parts(env.get('AMENT_PREFIX_PATH'))
-    if distro and distro != WHEELS_DISTRO and prefixes:
+    if distro and distro != _wheels_distro() and prefixes:
         def foreign(path: str) -> bool:
             return any(path == p or path.startswith(p.rstrip('/') + '/') for p in prefixes)
         for key in ('PYTHONPATH', 'LD_LIBRARY_PATH'):
@@ -109,15 +146,15 @@ def prepare(prog: str, *, reexec: bool = True) -> None:
 
 def prepare_command() -> None:
     """When this process is one of the suite's console commands (``sys.argv[0]``), run
-    :func:`prepare` and :func:`check_rmw` for it; a line and exit 2 if its environment
-    cannot be mended."""
+    :func:`prepare` and :func:`check_ros` for it; a line and exit 2
+    if its environment cannot be mended or its distribution is not supported."""
     prog = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else ''
     if prog not in COMMANDS:
         return
     try:
         prepare(prog)
         if prog != 'robot-2r-analyze':  # the analysis loads no ROS middleware
-            check_rmw()  # librcl checks it as it loads, and exits the process with code 102
+            check_ros()
     except Robot2RError as err:
         print(f'{prog}: error: {err}', file=sys.stderr)
         raise SystemExit(2) from err
@@ -150,3 +187,10 @@ def check_rmw(env: dict[str, str] | None = None) -> None:
     if name not in installed:
         raise Robot2RError(f'RMW_IMPLEMENTATION={name} is not installed here (installed: '
                            f'{", ".join(installed) or "none found"}); unset it or install that middleware')
+
+
+def check_ros(env: dict[str, str] | None = None) -> None:
+    """Before any Context: :func:`check_distro` and :func:`check_rmw` (librcl checks the
+    middleware as it loads, and exits the process with code 102)."""
+    check_distro(env)
+    check_rmw(env)

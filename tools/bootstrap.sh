@@ -1,11 +1,18 @@
 #!/usr/bin/env bash
-# Create .venv at the repository root and install robot_2r with everything it needs.
-# With a system ROS 2 sourced (ROS_DISTRO set and its rclpy importable by python3), the venv
-# sees the system site-packages and uses that rclpy; otherwise the ROS 2 Kilted wheels are
-# installed from the package index.
+# Create the virtual environment of one ROS 2 distribution at the repository root and install
+# robot_2r with everything it needs: .venv for Kilted (the default), .venv-jazzy for
+# ROS_DISTRO=jazzy. With a system ROS 2 sourced (ROS_DISTRO set and its rclpy importable by
+# python3), the venv sees the system site-packages and uses that rclpy; otherwise the wheels
+# of the distribution are installed from the package index (requirements-ros.txt,
+# requirements-ros-jazzy.txt). Any other ROS_DISTRO stops here with one line.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-VENV=.venv
+DISTRO=${ROS_DISTRO:-kilted}
+case "$DISTRO" in
+  kilted) VENV=${VENV:-.venv}; ROS_REQUIREMENTS=requirements-ros.txt ;;
+  jazzy)  VENV=${VENV:-.venv-jazzy}; ROS_REQUIREMENTS=requirements-ros-jazzy.txt ;;
+  *) echo "bootstrap: ROS_DISTRO=$DISTRO is not supported: robot_2r runs on ROS 2 jazzy and kilted" >&2; exit 2 ;;
+esac
 PY=${PYTHON:-python3}
 system_ros=0
 if [ -n "${ROS_DISTRO:-}" ] && "$PY" -c 'import rclpy' >/dev/null 2>&1; then
@@ -21,7 +28,7 @@ if [ ! -x "$VENV/bin/python" ]; then
 fi
 pip_install() { "$VENV/bin/python" -m pip install --disable-pip-version-check -q "$@" 2>&1 | grep -v "^WARNING: Location" || true; }
 if [ "$system_ros" = 0 ]; then
-  pip_install -r requirements-ros.txt
+  pip_install -r "$ROS_REQUIREMENTS"
 fi
 pip_install -r requirements.txt
 pip_install -e . --no-deps

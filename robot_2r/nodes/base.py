@@ -19,7 +19,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 
-from robot_2r.environment import check_rmw
+from robot_2r.environment import check_ros
 from robot_2r.errors import Robot2RError
 from robot_2r.fastdds import use_short_heartbeat
 
@@ -109,7 +109,7 @@ def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -
     """
     name = getattr(node_factory, 'NODE_NAME', None) or 'node'
     try:
-        check_rmw()
+        check_ros()
     except Robot2RError as err:
         print(f'{name}: error: {err}', file=sys.stderr)
         return 2

@@ -16,6 +16,13 @@ time), even one that sends nothing.
 
 The callbacks see raw CDR bytes; a callback returns true when it took the message as the
 run's (that binds an unbound topic).
+
+On Jazzy (rclpy 7.1) MessageInfo names no publisher. There a message is taken as from the
+one publisher matched on its topic (``get_publisher_count() == 1``; its GID from the graph,
+looked up once), and the rules above apply to that GID. While more than one publisher is
+matched on an input, whose a message is cannot be told: every message there is dropped and
+counted, each publisher logged once as a stranger, so a stranger on an input stalls the run
+(the plant fails it after ``stall_timeout``) but none of its messages is ever applied.
 """
 from __future__ import annotations
 
@@ -47,11 +54,13 @@ def with_message_info(callback: Callable[[object, bytes], object]) -> Callable:
     rclpy's executors disagree on how they pass the pair: the SingleThreadedExecutor as two
     arguments, the EventsExecutor of rclpy 9.1.2 as one tuple (a plain two-argument
     function then fails inside it: ``SystemError: null argument to internal routine``).
-    This callback takes either; rclpy sees the two-argument signature it asks for."""
+    This callback takes either; rclpy sees the two-argument signature it asks for. On
+    Jazzy, whose MessageInfo has no publisher GID, ``publisher_gid`` is None."""
     def deliver(msg, info=_PAIR):
         if info is _PAIR:
             msg, info = msg
-        return callback(msg, info['publisher_gid']['data'])
+        gid = info.get('publisher_gid')  # None on Jazzy: rclpy 7.1 does not give it
+        return callback(msg, None if gid is None else gid['data'])
     deliver.__signature__ = _WITH_INFO
     return deliver
 
@@ -86,6 +95,7 @@ class Binding:
         self._looked: dict[str, float] = {}
         self._known: dict[str, set[bytes]] = {}  # topic -> every GID seen on it
         self._strays: set[bytes] = set()
+        self._sole: dict[str, bytes] = {}         # Jazzy: topic -> GID of its one matched publisher
         self._timer = None
 
     @property
@@ -101,7 +111,13 @@ class Binding:
         def on_message(data, info=_PAIR) -> None:  # with_message_info's, in one frame: the hot path
             if info is _PAIR:
                 data, info = data
-            gid = info['publisher_gid']['data']
+            gid = info.get('publisher_gid')
+            if gid is not None:
+                gid = gid['data']
+            else:  # Jazzy: the topic's one matched publisher, if it has one
+                gid = self._sole.get(topic) if sub.get_publisher_count() == 1 else None
+                if gid is None and (gid := self._sole_publisher(topic, sub)) is None:
+                    return
             own = bound.get(topic)
             if gid == own:
                 callback(data)
@@ -114,6 +130,33 @@ class Binding:
         sub = self._node.create_subscription(msg_type, topic, on_message, qos, raw=True)
         self._subscriptions[topic] = sub
         return sub
+
+    def _sole_publisher(self, topic: str, sub) -> bytes | None:
+        """Jazzy, where a message names no publisher: the GID of the one publisher matched on
+        ``topic`` (kept for the next messages), or None when whose the message is cannot be
+        told (it is then dropped, and counted)."""
+        matched = sub.get_publisher_count()
+        self._sole.pop(topic, None)
+        graph = self._graph(topic)
+        gid = None
+        if matched == 1:
+            bound, role = self.bound.get(topic), self._of_role(topic, graph)
+            if bound in graph:  # others in the graph are not matched: they never deliver
+                gid = bound
+            elif len(role) == 1:
+                gid = next(iter(role))
+            elif len(graph) == 1:
+                gid = next(iter(graph))
+        if gid is not None:
+            self._sole[topic] = gid
+            return gid
+        self._rejections.reject(topic, f'{matched} publishers matched and, on this rclpy (Jazzy), a message '
+                                       'does not name its publisher: whose it is cannot be told')
+        for other in graph:
+            if other != self.bound.get(topic):
+                self._note(topic, other, 'sends to this input; on Jazzy its messages cannot be told from the '
+                                         "run's, so every message there is dropped")
+        return None
 
     def _graph(self, topic: str) -> dict[bytes, str]:
         """The graph's publishers on ``topic`` (GID -> node name), the node's own left out."""
@@ -198,6 +241,7 @@ class Binding:
 
     def look(self) -> None:
         """Count each publisher that has joined an input since the node's first step."""
+        self._sole.clear()  # Jazzy: the matched publisher is looked up again
         for topic, known in self._known.items():
             for gid, name in self._graph(topic).items():
                 if gid not in known:

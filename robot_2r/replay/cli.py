@@ -46,7 +46,7 @@ from collections.abc import Sequence
 import rclpy
 
 from robot_2r.analysis.bag import first_error_line
-from robot_2r.environment import check_rmw
+from robot_2r.environment import check_ros
 from robot_2r.errors import Robot2RError
 from robot_2r.replay.bag import RecordedBag, open_bag
 from robot_2r.replay.check import check_controller
@@ -104,7 +104,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.wait_for_subscribers < 0:
         return _error('--wait-for-subscribers: expected N >= 0')
     try:
-        check_rmw()
+        check_ros()
         bag = open_bag(args.bag)
     except Robot2RError as err:
         return _error(str(err))

@@ -16,7 +16,7 @@ from pathlib import Path
 from robot_2r import config as cfg
 from robot_2r import topics
 from robot_2r.domain import DomainLock, RunLock, check_no_run
-from robot_2r.environment import check_rmw
+from robot_2r.environment import check_ros
 from robot_2r.errors import Robot2RError
 from robot_2r.run.plan import awaited_topics, plan, prepare_bag, resolve
 from robot_2r.run.result import RunResult, StopRequest, stop_reason
@@ -70,7 +70,7 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
         Robot2RError: a bad configuration or argument, before any node starts (the message
             names the field).
     """
-    check_rmw()  # before any Context: rcl exits the process on a middleware it lacks
+    check_ros()  # before any Context: rcl exits the process on a middleware it lacks
     if mode not in MODES:
         raise Robot2RError(f'--mode: must be one of {", ".join(MODES)}, got {mode!r}')
     if extra_nodes and mode != 'in-process':
