@@ -8,6 +8,7 @@ contract (docs/design.md). These are for the suite's nodes and for tools that ho
 from __future__ import annotations
 
 import faulthandler
+import os
 import signal
 import sys
 import time
@@ -102,7 +103,8 @@ class SuiteNode(Node):
 
 
 def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -> int:
-    """Run one node as a process: parse --ros-args, spin, stop cleanly on SIGINT/SIGTERM.
+    """Run one node as a process: parse --ros-args, spin, stop cleanly on SIGINT/SIGTERM,
+    and end the process once the node is closed (a node that could not start returns).
 
     Exit codes: 0 done, 1 failed at run time, 2 the node could not start (bad
     configuration, a bag folder it may not write...), in one line on stderr.
@@ -140,7 +142,7 @@ def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -
     executor = make_executor(context)
     executor.add_node(node)
     try:
-        return _spin(node, executor, context, stop)
+        code = _spin(node, executor, context, stop)
     finally:
         from robot_2r.nodes.common import flush_publishers
         flush_publishers(node)
@@ -150,6 +152,20 @@ def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -
         node.destroy_node()
         rclpy.try_shutdown(context=context)
         context.destroy()  # the participant goes now, not when collected
+    _exit(code)
+
+
+def _exit(code: int) -> None:
+    """End the node's process now, its work done (every writer flushed, the node closed, its
+    participant gone): no interpreter teardown. That teardown (the cyclic collector's last
+    passes over the heap, Fast DDS's static destructors joining their threads) took over
+    TEARDOWN_LIMIT s now and then on a loaded machine, seen on Jazzy in about one by-hand
+    run of five, and a node that had done all its work then exited with status 1."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+    rclpy_implementation.rclpy_logging_fini()  # ROS log files flushed
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _spin(node: SuiteNode, executor, context, stop: dict) -> int:

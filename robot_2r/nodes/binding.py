@@ -21,8 +21,10 @@ On Jazzy (rclpy 7.1) MessageInfo names no publisher. There a message is taken as
 one publisher matched on its topic (``get_publisher_count() == 1``; its GID from the graph,
 looked up once), and the rules above apply to that GID. While more than one publisher is
 matched on an input, whose a message is cannot be told: every message there is dropped and
-counted, each publisher logged once as a stranger, so a stranger on an input stalls the run
-(the plant fails it after ``stall_timeout``) but none of its messages is ever applied.
+counted, each publisher logged once as a stranger, and ``on_ambiguous`` is called with the
+reason: the plant, in lockstep, then fails the run at once (on another node's input the run
+stalls, and the plant fails it after ``stall_timeout``). None of a stranger's messages is
+ever applied; a stranger on an input stops a run there instead of being left out of it.
 """
 from __future__ import annotations
 
@@ -84,9 +86,10 @@ class Binding:
     PERIOD = 0.5        # s of wall time between looks at the graph for new publishers
     RELOOK = 0.005      # s of wall time before an unbound topic's graph is looked at again
 
-    def __init__(self, node: Node, rejections):
+    def __init__(self, node: Node, rejections, on_ambiguous: Callable[[str], None] | None = None):
         self._node = node
         self._rejections = rejections
+        self._on_ambiguous = on_ambiguous
         self._own = node.get_fully_qualified_name()
         self.bound: dict[str, bytes] = {}        # topic -> the GID it is bound to
         self._role: dict[str, set[bytes]] = {}   # unbound topic -> GIDs of its suite node
@@ -150,12 +153,15 @@ class Binding:
         if gid is not None:
             self._sole[topic] = gid
             return gid
-        self._rejections.reject(topic, f'{matched} publishers matched and, on this rclpy (Jazzy), a message '
-                                       'does not name its publisher: whose it is cannot be told')
+        reason = (f'{matched} publishers matched on {topic} and, on this rclpy (Jazzy), a message does not '
+                  'name its publisher: whose it is cannot be told')
+        self._rejections.reject(topic, reason)
         for other in graph:
             if other != self.bound.get(topic):
                 self._note(topic, other, 'sends to this input; on Jazzy its messages cannot be told from the '
                                          "run's, so every message there is dropped")
+        if self._on_ambiguous is not None:
+            self._on_ambiguous(f'{reason} ({", ".join(sorted(set(graph.values())))}); Kilted tells them apart')
         return None
 
     def _graph(self, topic: str) -> dict[bytes, str]:

@@ -109,7 +109,7 @@ class Plant(SuiteNode):
                         if self.use_contact and self.params['publish_diagnostics'] else None)
         # Hot-path topics travel as raw CDR (see conversions): decoded and checked here,
         # from the one publisher each input is bound to (robot_2r.nodes.binding).
-        self.binding = Binding(self, self.rejections)
+        self.binding = Binding(self, self.rejections, on_ambiguous=self.on_ambiguous_input)
         self._inputs = [self.binding.subscribe(JointState, topics.EFFORT_COMMAND, self.on_command, DATA_QOS)]
         if self.use_contact:
             self._inputs.append(self.binding.subscribe(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench,
@@ -141,7 +141,9 @@ class Plant(SuiteNode):
         has a writer matched to the plant, each of the plant's writers has matched every
         reader the graph shows on its topic (at least one on ``/joint_states``), every
         target topic someone reads has a writer, and each node of ``expect_nodes`` has
-        reported on ``/robot_2r/ready`` that its own endpoints match what the graph shows.
+        reported on ``/robot_2r/ready`` that its own endpoints match what the graph shows;
+        so must every other suite node that has reported (started by hand, with nothing
+        expected: a reader the plant's graph does not show yet still holds the start).
         Nothing but the first is asked of a node outside the suite; a sample it still
         misses is covered by announcing t_0 again (RESEND_FIRST)."""
         lockstep = self.rtf == 0.0  # free-running, the watchdog covers for missing inputs
@@ -160,17 +162,22 @@ class Plant(SuiteNode):
         missing = [n for n in self.expect_nodes if n not in self.reports]
         if missing:
             return f'a readiness report from {", ".join(missing)}'
-        for name in self.expect_nodes:
+        for name in self._reporters():
             waits = self._report_waits(self.reports[name], reported)
             if waits:
                 return f'{name}: {waits}'
         return None
 
+    def _reporters(self) -> list[str]:
+        """The nodes whose readiness reports hold the start: ``expect_nodes`` (each must
+        report), then every other node of the suite that has reported."""
+        return self.expect_nodes + [n for n in self.reports if n in cfg.NODES and n not in self.expect_nodes]
+
     def _reported_readers(self) -> dict[str, int]:
         """Readers per topic as our own nodes' reports tell (each lists what it reads) and
         the plant's inputs: a reader this process has not discovered yet still counts."""
         readers = {sub.topic_name: 1 for sub in self._inputs}
-        for name in self.expect_nodes:
+        for name in self._reporters():
             for topic in self.reports.get(name, {}).get('subscribes', ()):
                 readers[topic] = readers.get(topic, 0) + 1
         return readers
@@ -320,6 +327,12 @@ class Plant(SuiteNode):
             return None
         self._answered = True
         return np.array(value)
+
+    def on_ambiguous_input(self, reason: str) -> None:
+        """Jazzy: a message on an input whose publisher cannot be told (binding). In
+        lockstep the run stops, in one line; free-running, the watchdog holds the arm."""
+        if self.rtf == 0.0 and not self.finished:
+            self.fail(f'stopped: {reason}')
 
     def on_command(self, data: bytes) -> bool:
         """Take a command for the awaited step (True) or refuse it (False, counted)."""

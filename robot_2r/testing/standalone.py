@@ -34,22 +34,23 @@ SCENARIO_NODES = {'free': ('bag_recorder', 'trajectory_generator', 'impedance_co
                   'contact_wall': START_ORDER}
 
 
-def _script(name: str) -> str:
-    """The console script ``name``: next to this Python (the venv's bin), else on PATH."""
-    local = Path(sys.executable).parent / name
-    if local.exists():
-        return str(local)
-    found = shutil.which(name)
+def _script(name: str, bin_dir: Path | None = None) -> str:
+    """The console script ``name``: in ``bin_dir`` if given (only there), else next to this
+    Python (the venv's bin), else on PATH."""
+    local = Path(bin_dir or Path(sys.executable).parent) / name
+    found = str(local) if local.exists() else None if bin_dir else shutil.which(name)
     if found is None:
-        raise FileNotFoundError(f'console script {name!r} not found next to {sys.executable} nor on PATH')
+        raise FileNotFoundError(f'console script {name!r} not found in {local.parent}'
+                                + ('' if bin_dir else ' nor on PATH'))
     return found
 
 
 def node_command(name: str, scenario: str = 'free', *, duration: float | None = None,
-                 bag: Path | str | None = None) -> list[str]:
+                 bag: Path | str | None = None, bin_dir: Path | None = None) -> list[str]:
     """Argv of node ``name`` started by hand: only the shipped parameter file(s), and the
-    node-specific overrides ``-p plant:duration:=D`` and ``-p bag_recorder:bag_path:=DIR``."""
-    argv = [_script(name), '--ros-args', '--params-file', str(REPO / 'config' / 'robot_2r.yaml')]
+    node-specific overrides ``-p plant:duration:=D`` and ``-p bag_recorder:bag_path:=DIR``;
+    the console script of ``bin_dir`` (another environment's, say) if given."""
+    argv = [_script(name, bin_dir), '--ros-args', '--params-file', str(REPO / 'config' / 'robot_2r.yaml')]
     for extra in SCENARIO_FILES[scenario]:
         argv += ['--params-file', str(REPO / 'config' / extra)]
     if name == 'plant' and duration is not None:
@@ -93,11 +94,13 @@ def _maps_shm(pid: int) -> bool:
 def run_by_hand(scenario: str, duration: float, *, bag: Path, workdir: Path, domain_id: int,
                 env: Mapping[str, str] | None = None,
                 prefixes: Mapping[str, Sequence[str]] | None = None,
+                bin_dirs: Mapping[str, Path] | None = None,
                 timeout: float = 60.0, stagger: float = 0.2) -> Run:
     """Start the nodes of ``scenario`` in :data:`START_ORDER`, each as its own process (env
     ``ros_environment(domain_id)`` unless ``env``, cwd ``workdir``, stdin from /dev/null,
     stdout and stderr to ``workdir/<node>.log``), ``prefixes[node]`` before its argv (``ip
-    netns exec NS``, say); wait until every one has exited by itself, at most ``timeout`` s
+    netns exec NS``, say), the console script of ``bin_dirs[node]`` where given (a venv of
+    another ROS 2 distribution, say); wait until every one has exited by itself, at most ``timeout`` s
     of wall time in all, then kill those still running (and all of them on any error)."""
     from robot_2r.domain import ros_environment
     env = dict(ros_environment(domain_id) if env is None else env)
@@ -112,7 +115,8 @@ def run_by_hand(scenario: str, duration: float, *, bag: Path, workdir: Path, dom
         for name in (n for n in START_ORDER if n in SCENARIO_NODES[scenario]):
             logs[name] = workdir / f'{name}.log'
             with open(logs[name], 'wb') as log:
-                argv = [*prefixes.get(name, ()), *node_command(name, scenario, duration=duration, bag=bag)]
+                argv = [*prefixes.get(name, ()), *node_command(name, scenario, duration=duration, bag=bag,
+                                                               bin_dir=(bin_dirs or {}).get(name))]
                 started[name] = time.monotonic()
                 procs[name] = subprocess.Popen(argv, env=env, cwd=workdir, stdin=subprocess.DEVNULL,
                                                stdout=log, stderr=subprocess.STDOUT)
