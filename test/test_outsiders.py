@@ -14,6 +14,7 @@ from robot_2r import topics
 from robot_2r.domain import DomainLock
 from robot_2r.model.simtime import NS_PER_S
 from robot_2r.testing.stranger import Stranger as _Stranger
+from test.markers import only_jazzy, per_message
 from test.test_reliability import DT_NS, Peer, SimRun, check_bag, payloads, wait_until
 
 DURATION_NS = NS_PER_S   # the runs here last 1 s
@@ -34,6 +35,7 @@ def clean_wall(tmp_path_factory):
     return payloads(run.bag)
 
 
+@per_message
 @pytest.mark.parametrize('mode', ['in-process', 'processes'])
 def test_a_stranger_flooding_every_input_changes_nothing(tmp_path, clean_wall, mode):
     lock = DomainLock(use_env=False)
@@ -68,6 +70,37 @@ def test_a_stranger_flooding_every_input_changes_nothing(tmp_path, clean_wall, m
                if t not in topics.LATCHED_TOPICS + topics.EVENT_TOPICS)
 
 
+@only_jazzy
+@pytest.mark.parametrize('mode, pace', [('in-process', ()), ('processes', ()), ('in-process', ('--real-time', '1'))])
+def test_on_jazzy_a_stranger_on_an_input_stops_the_run_in_one_line(tmp_path, clean_wall, mode, pace):
+    """Jazzy, the same flood, in lockstep or free-running (--real-time 1): whose a message on
+    an input is cannot be told, so the run ends, never stalled, failed (exit 1) with one
+    line saying so; the bag holds nothing of the stranger's (in lockstep: the clean run's
+    first steps)."""
+    lock = DomainLock(use_env=False)
+    try:
+        with Stranger(lock.domain_id):
+            env = {**os.environ, 'ROS_DOMAIN_ID': str(lock.domain_id)}
+            params = tmp_path / 'stranger.yaml'
+            params.write_text(Stranger.PARAMS)
+            run = SimRun(tmp_path, 'run', '--scenario', 'contact_wall', '--duration', '1', '--mode', mode,
+                         *pace, '--params-file', str(params), env=env)
+            code = run.finish()
+    finally:
+        lock.release()
+    assert code == 1, run.stderr[-10:]
+    failure = run.summary['failure']
+    assert 'whose it is cannot be told' in failure and 'Kilted tells them apart' in failure, failure
+    assert not any('Traceback' in line for line in run.stderr)
+    got = payloads(run.bag)
+    for topic, messages in got.items():
+        if not pace:
+            assert messages == clean_wall[topic][:len(messages)], topic  # a prefix of the clean run
+    from robot_2r.testing import read_bag_messages
+    commands = read_bag_messages(run.bag).get(topics.EFFORT_COMMAND, [])
+    assert not any(list(m.effort) == [5.0, -5.0] for _, m in commands)  # none of its impostors
+
+
 def bag_counts(bag):
     """metadata.yaml's message count per topic."""
     import yaml
@@ -75,6 +108,7 @@ def bag_counts(bag):
     return {t['topic_metadata']['name']: t['message_count'] for t in info['topics_with_message_count']}
 
 
+@per_message
 def test_free_running_with_a_stranger_never_stalls(tmp_path):
     lock = DomainLock(use_env=False)
     try:
@@ -163,6 +197,7 @@ def test_the_step_gate():
 _ = wait_until  # re-exported helpers of test_reliability
 
 
+@per_message
 @pytest.mark.parametrize('mode', ['in-process', 'processes'])
 def test_an_outside_controller_is_bound_by_its_first_answer(tmp_path, mode):
     """examples/pd_controller in the impedance controller's place, a stranger sending

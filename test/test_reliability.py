@@ -29,6 +29,7 @@ from robot_2r.domain import DomainLock
 from robot_2r.model.simtime import NS_PER_S
 from robot_2r.testing import message_fields, read_bag_messages
 from robot_2r.testing.stranger import Peer
+from test.markers import per_message
 
 SIM = str(Path(sys.executable).parent / 'robot-2r-sim')
 DT_NS = 1_000_000
@@ -558,6 +559,7 @@ def test_a_stray_publisher_on_another_domain_cannot_drive_the_arm(tmp_path, clea
     assert payloads(run.bag) == clean
 
 
+@per_message
 def test_a_stray_publisher_on_the_same_domain_is_rejected_and_counted(tmp_path, clean_run):
     """The run and the stray on one ROS_DOMAIN_ID set explicitly: every stray command (NaN,
     wrong names, stamps from the future or the past) is rejected and counted in the summary,

@@ -96,7 +96,9 @@ class BagRecorder(SuiteNode):
         self.others = 0  # well-formed messages on the grid that are not the run's next step: written
         self.rejections = Rejections(self)
         self._dt_ns = step_ns(p['dt'])
-        self.binding = Binding(self, self.rejections)  # each per-step topic from the run's publisher only
+        # each per-step topic from the run's publisher only; on Jazzy, a topic whose messages
+        # cannot be attributed fails the recording (the bag would miss them unsaid)
+        self.binding = Binding(self, self.rejections, on_ambiguous=self.on_ambiguous_topic)
         self.repeats = 0
         self.last_clock_ns = -1
         self._closed = False
@@ -126,6 +128,9 @@ class BagRecorder(SuiteNode):
         if self.expected == 0 and self._clock_sub is not None:
             # Not told how long the run is: it ends when the plant's /clock writer has gone.
             self.create_timer(0.1, self._check_run_over, clock=RosClock(clock_type=ClockType.STEADY_TIME))
+
+    def on_ambiguous_topic(self, reason: str) -> None:
+        self.failure = self.failure or f'not recorded: {reason}'
 
     def _callback(self, topic: str, connection):
         counts, write = self.counts, self._write

@@ -22,8 +22,9 @@ one publisher matched on its topic (``get_publisher_count() == 1``; its GID from
 looked up once), and the rules above apply to that GID. While more than one publisher is
 matched on an input, whose a message is cannot be told: every message there is dropped and
 counted, each publisher logged once as a stranger, and ``on_ambiguous`` is called with the
-reason: the plant, in lockstep, then fails the run at once (on another node's input the run
-stalls, and the plant fails it after ``stall_timeout``). None of a stranger's messages is
+reason: the plant, in lockstep, then fails the run at once, and the recorder fails the
+recording (on another node's input a lockstep run stalls, and the plant fails it after
+``stall_timeout``). None of a stranger's messages is
 ever applied; a stranger on an input stops a run there instead of being left out of it.
 """
 from __future__ import annotations
@@ -37,7 +38,7 @@ from rclpy.node import Node
 
 from robot_2r import topics
 
-__all__ = ['Binding', 'publisher_role', 'with_message_info']
+__all__ = ['Binding', 'message_info_names_publisher', 'publisher_role', 'with_message_info']
 
 # rclpy calls a subscription callback with the message info when the callback's signature
 # takes two arguments: this one is built for it.
@@ -65,6 +66,14 @@ def with_message_info(callback: Callable[[object, bytes], object]) -> Callable:
         return callback(msg, None if gid is None else gid['data'])
     deliver.__signature__ = _WITH_INFO
     return deliver
+
+
+def message_info_names_publisher() -> bool:
+    """Whether this rclpy's MessageInfo names the message's publisher (its GID): Kilted's
+    does, Jazzy's (rclpy 7.1) does not, and a node there attributes a message by what is
+    matched (module doc)."""
+    from robot_2r.environment import ros_distro
+    return ros_distro() != 'jazzy'
 
 
 def publisher_role(topic: str) -> str | None:
@@ -99,6 +108,7 @@ class Binding:
         self._known: dict[str, set[bytes]] = {}  # topic -> every GID seen on it
         self._strays: set[bytes] = set()
         self._sole: dict[str, bytes] = {}         # Jazzy: topic -> GID of its one matched publisher
+        self._ambiguous: dict[str, tuple[int, float]] = {}  # Jazzy: topic -> (matched, when) last looked
         self._timer = None
 
     @property
@@ -137,32 +147,48 @@ class Binding:
     def _sole_publisher(self, topic: str, sub) -> bytes | None:
         """Jazzy, where a message names no publisher: the GID of the one publisher matched on
         ``topic`` (kept for the next messages), or None when whose the message is cannot be
-        told (it is then dropped, and counted)."""
+        told: it is then dropped and counted. The graph is looked at once for each matched
+        count (and again after RELOOK s while it does not show the one matched), so that a
+        stranger's flood costs a count a message, as on Kilted."""
         matched = sub.get_publisher_count()
-        self._sole.pop(topic, None)
-        graph = self._graph(topic)
-        gid = None
-        if matched == 1:
-            bound, role = self.bound.get(topic), self._of_role(topic, graph)
-            if bound in graph:  # others in the graph are not matched: they never deliver
-                gid = bound
-            elif len(role) == 1:
-                gid = next(iter(role))
-            elif len(graph) == 1:
-                gid = next(iter(graph))
-        if gid is not None:
-            self._sole[topic] = gid
-            return gid
-        reason = (f'{matched} publishers matched on {topic} and, on this rclpy (Jazzy), a message does not '
-                  'name its publisher: whose it is cannot be told')
-        self._rejections.reject(topic, reason)
+        now = time.monotonic()
+        seen = self._ambiguous.get(topic)
+        if seen is None or seen[0] != matched or (matched == 1 and now - seen[1] >= self.RELOOK):
+            self._ambiguous[topic] = (matched, now)
+            graph = self._graph(topic)
+            gid = self._matched_one(topic, graph) if matched == 1 else None
+            if gid is not None:
+                self._sole[topic] = gid
+                self._ambiguous.pop(topic, None)
+                return gid
+            if matched > 1:
+                self._cannot_tell(topic, matched, graph)
+        self._rejections.reject(topic, f'{matched} publishers matched and, on this rclpy (Jazzy), a message '
+                                       'does not name its publisher: whose it is cannot be told')
+        return None
+
+    def _matched_one(self, topic: str, graph: dict[bytes, str]) -> bytes | None:
+        """Jazzy: which publisher in ``graph`` is the one matched on ``topic`` (others there
+        are not matched, so never deliver): the bound one, else the suite node's, else the
+        only one; None when the graph cannot say."""
+        bound, role = self.bound.get(topic), self._of_role(topic, graph)
+        if bound in graph:
+            return bound
+        if len(role) == 1:
+            return next(iter(role))
+        return next(iter(graph)) if len(graph) == 1 else None
+
+    def _cannot_tell(self, topic: str, matched: int, graph: dict[bytes, str]) -> None:
+        """Jazzy, more than one publisher matched on ``topic``: each one not bound is logged
+        once as a stranger, and ``on_ambiguous`` told why."""
         for other in graph:
             if other != self.bound.get(topic):
                 self._note(topic, other, 'sends to this input; on Jazzy its messages cannot be told from the '
                                          "run's, so every message there is dropped")
         if self._on_ambiguous is not None:
-            self._on_ambiguous(f'{reason} ({", ".join(sorted(set(graph.values())))}); Kilted tells them apart')
-        return None
+            self._on_ambiguous(f'{matched} publishers matched on {topic} ({", ".join(sorted(set(graph.values())))})'
+                               ' and, on this rclpy (Jazzy), a message does not name its publisher: whose it is '
+                               'cannot be told; Kilted tells them apart')
 
     def _graph(self, topic: str) -> dict[bytes, str]:
         """The graph's publishers on ``topic`` (GID -> node name), the node's own left out."""

@@ -13,10 +13,11 @@ from robot_2r.errors import Robot2RError
 from robot_2r.run.result import RunResult, StopRequest, stop_reason
 from robot_2r.run.runfile import write_run_file
 
-__all__ = ['PROGRESS_PERIOD', 'SIGNAL_POLL', 'build_nodes', 'progress_line', 'run_in_process']
+__all__ = ['PROGRESS_PERIOD', 'RECORDER_GRACE', 'SIGNAL_POLL', 'build_nodes', 'progress_line', 'run_in_process']
 
 PROGRESS_PERIOD = 2.0  # s of wall time between progress lines
 SIGNAL_POLL = 0.1      # s of wall time between checks for a stop signal while spinning
+RECORDER_GRACE = 10.0  # s of wall time the recorder may take to catch up after the last step (both modes)
 
 
 def progress_line(sim_t: float, duration: float, wall: float) -> None:
@@ -123,11 +124,20 @@ def _spin_run(executor, context, plant, recorder, config, *, domain_id, quiet, s
     # so a wall-clock timer in the executor checks for a stop signal (the handler only
     # sets a flag) and prints the progress lines.
     next_report = [wall0 + PROGRESS_PERIOD]
+    finished_at = [0.0]   # when the plant was first seen finished
 
     def supervise() -> None:
         if stop_event is not None and stop_event.is_set():
             if not done.done():
                 done.set_result(True)
+        elif plant.finished and recorder is not None and not recorder.finished:
+            # as in --mode processes: the recorder gets RECORDER_GRACE s to catch up
+            finished_at[0] = finished_at[0] or time.monotonic()
+            if time.monotonic() - finished_at[0] > RECORDER_GRACE:
+                recorder.failure = recorder.failure or \
+                    f'bag_recorder still missing messages {RECORDER_GRACE:g} s after the last step'
+                if not done.done():
+                    done.set_result(True)
         elif time.monotonic() >= next_report[0]:
             if not quiet:
                 progress_line(plant.k * plant.settings.dt, duration, time.monotonic() - wall0)

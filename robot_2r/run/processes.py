@@ -27,14 +27,13 @@ from robot_2r import topics
 from robot_2r.domain import ros_environment
 from robot_2r.errors import Robot2RError
 from robot_2r.fastdds import fastdds_profile
-from robot_2r.run.in_process import PROGRESS_PERIOD, progress_line
+from robot_2r.run.in_process import PROGRESS_PERIOD, RECORDER_GRACE, progress_line
 from robot_2r.run.plan import WATCHDOG_COVERS
 from robot_2r.run.result import RunResult, StopRequest, stop_reason
 from robot_2r.run.runfile import read_json, write_run_file
 
 __all__ = ['RECORDER_GRACE', 'STOP_GRACE', 'executable', 'run_processes', 'stop_all']
 
-RECORDER_GRACE = 10.0  # s of wall time the recorder may take to catch up after the last step
 STOP_GRACE = 5.0       # s of wall time a node may take to stop on SIGINT before it gets SIGKILL
 POLL = 0.02            # s of wall time between checks of the node processes
 

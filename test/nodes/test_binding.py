@@ -18,6 +18,7 @@ from robot_2r import topics  # noqa: E402
 from robot_2r.model.arm import ArmParameters, gravity_vector  # noqa: E402
 from robot_2r.nodes.binding import Binding, publisher_role, with_message_info  # noqa: E402
 from robot_2r.nodes.plant import Plant  # noqa: E402
+from test.markers import NAMES_PUBLISHER, only_jazzy, per_message  # noqa: E402
 from test.nodes.test_plant import ARM, PLANT, Peer, assert_states_match, command, ns_of, reference  # noqa: E402
 
 IMPOSTOR_TAU = [5.0, -5.0]
@@ -42,7 +43,7 @@ def test_with_message_info_gives_the_publisher_gid_under_either_executor(ros_con
         pub.publish(Float64(data=2.5))
         assert spin_until(executor, lambda: got)
         gids = [bytes(i.endpoint_gid) for i in node.get_publishers_info_by_topic('/x')]
-        assert got == [(2.5, gids[0])] and len(gids) == 1
+        assert got == [(2.5, gids[0] if NAMES_PUBLISHER else None)] and len(gids) == 1
     finally:
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
@@ -65,6 +66,7 @@ def _impostor_first(peer, impostor_pub):
     return answer
 
 
+@per_message
 @pytest.mark.parametrize('name', ['impedance_controller', 'my_controller'])
 def test_the_plant_applies_only_the_bound_publishers_commands(make_node, probe, spin, name):
     """Bound to the suite's controller by name, or to an outside node (any name) by its
@@ -84,6 +86,26 @@ def test_the_plant_applies_only_the_bound_publishers_commands(make_node, probe, 
     assert_states_match(peer.states[:21], reference(params, 20), 1_000_000)  # not one impostor command
     assert plant.binding.count == 1
     assert plant.rejections.counts[topics.EFFORT_COMMAND] >= 20 - outside
+
+
+@only_jazzy
+@pytest.mark.parametrize('name', ['impedance_controller', 'my_controller'])
+def test_on_jazzy_the_plant_stops_at_an_input_whose_publisher_cannot_be_told(make_node, probe, spin, name):
+    """Jazzy: an impostor answering every step first, as above. While it and the
+    controller are both matched on /effort_command, whose a command is cannot be told: the
+    plant fails the run in one line, having applied not one of the impostor's commands."""
+    params = dict(PLANT, dt=0.001, expect_nodes=[name])
+    plant = make_node(Plant, duration=0.02, **params)
+    impostor = probe('impostor')
+    impostor_pub = impostor.pub(topics.EFFORT_COMMAND, JointState)
+    peer = Peer(probe, name=name)
+    peer.answer = _impostor_first(peer, impostor_pub)
+    spin(lambda: plant.finished, what='the run to stop')
+    assert plant.failure is not None and 'whose it is cannot be told' in plant.failure, plant.failure
+    assert '/effort_command' in plant.failure and plant.k < 20
+    states = [m for i, m in enumerate(peer.states) if i == 0 or ns_of(m) != ns_of(peer.states[i - 1])]
+    assert_states_match(states[:plant.k + 1], reference(params, plant.k), 1_000_000)
+    assert plant.binding.count >= 1 and plant.rejections.counts[topics.EFFORT_COMMAND] >= 1
 
 
 def test_a_publisher_joining_an_input_mid_run_is_counted_once(make_node, probe, spin):
@@ -112,6 +134,7 @@ def _law(q, qd, k):
     return gravity_vector(q, ArmParameters(**ARM)) - 2.0 * np.asarray(qd) + np.array([1.0, -0.5])
 
 
+@per_message
 def test_a_publisher_that_appears_after_the_start_is_never_bound(make_node, probe, spin):
     """Lockstep, an outside controller (no suite name): an impostor that joins after the
     plant started and answers t_0 first is dropped; the controller's answer binds."""
