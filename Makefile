@@ -3,7 +3,7 @@
 # ROS_DISTRO picks the distribution: kilted (the default, .venv) or jazzy (.venv-jazzy).
 DISTRO := $(or $(ROS_DISTRO),kilted)
 ifeq ($(filter $(DISTRO),kilted jazzy),)
-$(error ROS_DISTRO=$(DISTRO) is not supported: robot_2r runs on ROS 2 jazzy and kilted)
+$(error ROS_DISTRO=$(DISTRO) is not supported: robot_2r runs on ROS 2 jazzy (LTS, to May 2029) and kilted (to December 2026))
 endif
 VENV := $(if $(filter jazzy,$(DISTRO)),.venv-jazzy,.venv)
 ROS_REQUIREMENTS := $(if $(filter jazzy,$(DISTRO)),requirements-ros-jazzy.txt,requirements-ros.txt)

@@ -87,3 +87,49 @@ def test_simulate_refuses_a_middleware_that_is_not_installed(monkeypatch):
     monkeypatch.setenv('RMW_IMPLEMENTATION', 'rmw_nope')
     with pytest.raises(robot_2r.Robot2RError, match='RMW_IMPLEMENTATION=rmw_nope is not installed here'):
         robot_2r.simulate('free', duration=0.01, record=False)
+
+
+@pytest.mark.parametrize('command', ['robot-2r-sim', 'plant', 'bag_recorder', 'robot-2r-replay'])
+def test_an_unsupported_distribution_stops_every_command_in_one_line(tmp_path, command):
+    """A sourced ROS 2 Humble whose rclpy is the one in use (a Python without the ROS wheels,
+    robot_2r on its path): each command stops before any node starts, exit 2, one line
+    naming the supported distributions and their support dates."""
+    prefix = tmp_path / 'opt' / 'ros' / 'humble'
+    site = prefix / 'lib' / 'python3.10' / 'site-packages'
+    (site / 'rclpy').mkdir(parents=True)
+    (site / 'rclpy' / '__init__.py').write_text("raise SystemExit('rclpy of humble was loaded')\n")
+    base = Path(getattr(sys, '_base_executable', sys.executable))
+    assert not (Path(sys.base_prefix) / 'lib' / f'python{sys.version_info.major}.{sys.version_info.minor}'
+                / 'site-packages' / 'ros_wheels_bootstrapper.pth').exists()
+    script = tmp_path / 'bin' / command
+    script.parent.mkdir()
+    module = {'robot-2r-sim': 'robot_2r.sim', 'robot-2r-replay': 'robot_2r.replay.cli',
+              'plant': 'robot_2r.nodes.plant', 'bag_recorder': 'robot_2r.nodes.bag_recorder'}[command]
+    script.write_text(f'#!{base}\nimport sys\nfrom {module} import main\nsys.exit(main())\n')
+    script.chmod(0o755)
+    repo = Path(__file__).resolve().parents[1]
+    env = {'PATH': os.environ['PATH'], 'HOME': os.environ.get('HOME', '/tmp'), 'ROS_DISTRO': 'humble',
+           'AMENT_PREFIX_PATH': str(prefix), 'PYTHONPATH': os.pathsep.join([str(site), str(repo)])}
+    done = subprocess.run([str(script)], capture_output=True, text=True, env=env, timeout=60,
+                          stdin=subprocess.DEVNULL)
+    assert (done.returncode, done.stderr.splitlines()) == (2, [
+        f'{command}: error: ROS 2 humble is not supported: robot_2r runs on jazzy (LTS, to May 2029) '
+        'and kilted (to December 2026)'])
+
+
+def test_the_distribution_in_use_is_the_wheels_own():
+    from robot_2r.environment import SUPPORTED, ros_distro
+    assert ros_distro() in SUPPORTED
+    assert ros_distro({'ROS_DISTRO': 'humble'}) == ros_distro()  # the wheels' own, whatever is sourced
+
+
+@pytest.mark.parametrize('how', ['make', 'bootstrap'])
+def test_make_and_bootstrap_refuse_an_unsupported_distribution(tmp_path, how):
+    repo = Path(__file__).resolve().parents[1]
+    argv = ['make', '-s', '-C', str(repo), 'venv'] if how == 'make' else ['bash', str(repo / 'tools' / 'bootstrap.sh')]
+    env = {**os.environ, 'ROS_DISTRO': 'humble', 'VENV': str(tmp_path / 'never')}
+    done = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=60, stdin=subprocess.DEVNULL)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().endswith('ROS_DISTRO=humble is not supported: robot_2r runs on ROS 2 jazzy '
+                                        '(LTS, to May 2029) and kilted (to December 2026)' + ('.  Stop.' if how == 'make' else ''))
+    assert not (tmp_path / 'never').exists()

@@ -11,7 +11,7 @@ DISTRO=${ROS_DISTRO:-kilted}
 case "$DISTRO" in
   kilted) VENV=${VENV:-.venv}; ROS_REQUIREMENTS=requirements-ros.txt ;;
   jazzy)  VENV=${VENV:-.venv-jazzy}; ROS_REQUIREMENTS=requirements-ros-jazzy.txt ;;
-  *) echo "bootstrap: ROS_DISTRO=$DISTRO is not supported: robot_2r runs on ROS 2 jazzy and kilted" >&2; exit 2 ;;
+  *) echo "bootstrap: ROS_DISTRO=$DISTRO is not supported: robot_2r runs on ROS 2 jazzy (LTS, to May 2029) and kilted (to December 2026)" >&2; exit 2 ;;
 esac
 PY=${PYTHON:-python3}
 system_ros=0
