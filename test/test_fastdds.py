@@ -1,4 +1,5 @@
-"""robot_2r.fastdds: the short-heartbeat Fast DDS profile of the node processes."""
+"""robot_2r.fastdds: the Fast DDS profile of the suite's participants (short heartbeats,
+type information left out of discovery), in the form of the Fast DDS found here."""
 from __future__ import annotations
 
 import os
@@ -16,11 +17,19 @@ USERS_OWN = ({'FASTDDS_DEFAULT_PROFILES_FILE': '/mine.xml'}, {'FASTRTPS_DEFAULT_
              {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'})
 
 
-def heartbeat_of(path: Path) -> tuple[str, str]:
+def heartbeat_of(path: Path, element: str = 'heartbeat_period') -> tuple[str, str]:
     writer = ET.fromstring(path.read_text()).find('d:profiles/d:data_writer', NS)
     assert writer.get('is_default_profile') == 'true'
-    period = writer.find('d:times/d:heartbeat_period', NS)
+    period = writer.find(f'd:times/d:{element}', NS)
     return period.find('d:sec', NS).text, period.find('d:nanosec', NS).text
+
+
+def properties_of(path: Path) -> dict[str, str]:
+    """The properties of the default participant profile."""
+    participant = ET.fromstring(path.read_text()).find('d:profiles/d:participant', NS)
+    assert participant.get('is_default_profile') == 'true'
+    return {p.find('d:name', NS).text: p.find('d:value', NS).text
+            for p in participant.findall('d:rtps/d:propertiesPolicy/d:properties/d:property', NS)}
 
 
 def test_processes_get_a_profile_with_a_short_heartbeat_unless_the_user_has_one(tmp_path):
@@ -29,8 +38,9 @@ def test_processes_get_a_profile_with_a_short_heartbeat_unless_the_user_has_one(
     middleware, is left alone."""
     env = {'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
     path = fastdds.fastdds_profile(env, tmp_path)
-    assert env['FASTDDS_DEFAULT_PROFILES_FILE'] == str(path)
+    assert env == {'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp', 'FASTDDS_DEFAULT_PROFILES_FILE': str(path)}
     assert heartbeat_of(path) == ('0', '100000000')
+    assert properties_of(path) == {'fastdds.type_propagation': 'registration_only'}
     assert fastdds.fastdds_profile(dict(env, FASTDDS_DEFAULT_PROFILES_FILE=''), tmp_path) == path  # again: same file
     assert sorted(p.name for p in tmp_path.iterdir()) == ['fastdds_profile.xml']       # no partial left
     for own in USERS_OWN:
@@ -42,15 +52,16 @@ def test_a_node_started_on_its_own_uses_the_profile_from_a_folder_of_its_user(tm
     monkeypatch.setattr(fastdds.tempfile, 'tempdir', str(tmp_path))
     for name in ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'RMW_IMPLEMENTATION'):
         monkeypatch.delenv(name, raising=False)
-    path = fastdds.use_short_heartbeat()
+    path = fastdds.use_suite_profile()
     assert path == tmp_path / f'robot_2r-{os.getuid()}' / 'fastdds_profile.xml'
     assert os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] == str(path) and heartbeat_of(path) == ('0', '100000000')
+    assert fastdds.use_short_heartbeat is fastdds.use_suite_profile  # its former name
     for own in USERS_OWN:
         with monkeypatch.context() as m:
             for k, v in own.items():
                 m.setenv(k, v)
             before = dict(os.environ)
-            assert fastdds.use_short_heartbeat() is None and dict(os.environ) == before
+            assert fastdds.use_suite_profile() is None and dict(os.environ) == before
 
 
 def test_an_unwritable_temp_folder_leaves_the_environment_alone(tmp_path, monkeypatch):
@@ -59,7 +70,7 @@ def test_an_unwritable_temp_folder_leaves_the_environment_alone(tmp_path, monkey
     monkeypatch.setattr(fastdds.tempfile, 'tempdir', str(blocker))
     monkeypatch.delenv('FASTDDS_DEFAULT_PROFILES_FILE', raising=False)
     monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE', raising=False)
-    assert fastdds.use_short_heartbeat() is None
+    assert fastdds.use_suite_profile() is None
     assert 'FASTDDS_DEFAULT_PROFILES_FILE' not in os.environ
 
 
@@ -74,4 +85,46 @@ def test_the_console_script_of_a_node_sets_it_up_before_rclpy(tmp_path, node):
     proc = subprocess.run([str(script), '--ros-args', '-p', bad], env=env, capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode == 2, proc.stderr
-    assert heartbeat_of(tmp_path / f'robot_2r-{os.getuid()}' / 'fastdds_profile.xml') == ('0', '100000000')
+    path = tmp_path / f'robot_2r-{os.getuid()}' / 'fastdds_profile.xml'
+    assert heartbeat_of(path) == ('0', '100000000')
+    assert properties_of(path) == {'fastdds.type_propagation': 'registration_only'}
+
+
+def test_where_fast_dds_2_is_found_the_profile_is_in_its_form(tmp_path):
+    """Jazzy's Fast DDS 2.14 reads only FASTRTPS_DEFAULT_PROFILES_FILE and refuses the 3.x
+    heartbeat_period (and Fast DDS 3 its heartbeatPeriod); it has no type propagation to
+    turn off. The first library folder holding either library decides."""
+    jazzy, kilted = tmp_path / 'jazzy', tmp_path / 'kilted'
+    for folder, lib in ((jazzy, 'libfastrtps.so.2.14.5'), (kilted, 'libfastdds.so.3.2.2')):
+        folder.mkdir()
+        (folder / lib).write_text('')
+    assert fastdds.fastdds_major({'LD_LIBRARY_PATH': f'{jazzy}:{kilted}'}) == 2
+    assert fastdds.fastdds_major({'LD_LIBRARY_PATH': f'{kilted}:{jazzy}'}) == 3
+    assert fastdds.fastdds_major({'LD_LIBRARY_PATH': '', 'AMENT_PREFIX_PATH': str(tmp_path / 'none')}) == 3  # here
+    env = {'LD_LIBRARY_PATH': str(jazzy)}
+    path = fastdds.fastdds_profile(env, tmp_path)
+    assert path == tmp_path / 'fastrtps_profile.xml' and 'FASTDDS_DEFAULT_PROFILES_FILE' not in env
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(path)
+    assert heartbeat_of(path, 'heartbeatPeriod') == ('0', '100000000') and properties_of(path) == {}
+    assert 'heartbeat_period' not in path.read_text()
+
+
+def test_fast_dds_takes_the_profile_without_a_word(tmp_path):
+    """A participant of this environment's Fast DDS created with the profile: no XML or QoS
+    error (a misspelt element fails the whole profile, a wrong type_propagation value the
+    participant), and the participant is made."""
+    env = {k: v for k, v in os.environ.items() if 'PROFILES_FILE' not in k}
+    env['TMPDIR'] = str(tmp_path)
+    script = ('import rclpy\n'
+              'from robot_2r.fastdds import use_suite_profile\n'
+              'print(use_suite_profile())\n'
+              'rclpy.init(domain_id=0)\n'
+              'node = rclpy.create_node("profile_probe", start_parameter_services=False)\n'
+              'print(node.get_fully_qualified_name())\n'
+              'node.destroy_node()\n'
+              'rclpy.shutdown()\n')
+    proc = subprocess.run([sys.executable, '-c', script], env=dict(env, ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'),
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == [str(tmp_path / f'robot_2r-{os.getuid()}' / 'fastdds_profile.xml'), '/profile_probe']
+    assert 'Error' not in proc.stderr and 'XMLPARSER' not in proc.stderr, proc.stderr

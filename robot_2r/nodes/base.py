@@ -21,7 +21,7 @@ from rclpy.task import Future
 
 from robot_2r.environment import check_rmw
 from robot_2r.errors import Robot2RError
-from robot_2r.fastdds import use_short_heartbeat
+from robot_2r.fastdds import use_suite_profile
 
 __all__ = ['SuiteNode', 'TEARDOWN_LIMIT', 'make_executor', 'run', 'spin_until_quiet']
 
@@ -114,7 +114,7 @@ def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -
         print(f'{name}: error: {err}', file=sys.stderr)
         return 2
     argv = sys.argv if argv is None else argv
-    use_short_heartbeat()  # robot-2r-sim has set it up already for the nodes it starts
+    use_suite_profile()  # robot-2r-sim has set it up already for the nodes it starts
     context = rclpy.Context()
     rclpy.init(args=argv, context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     stop = {'signal': None}
