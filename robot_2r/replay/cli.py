@@ -48,6 +48,7 @@ import rclpy
 from robot_2r.analysis.bag import first_error_line
 from robot_2r.environment import check_rmw
 from robot_2r.errors import Robot2RError
+from robot_2r.fastdds import use_suite_profile
 from robot_2r.replay.bag import RecordedBag, open_bag
 from robot_2r.replay.check import check_controller
 from robot_2r.replay.player import FLUSH_TIMEOUT, BagReplayer, ReplaySummary
@@ -194,6 +195,7 @@ def _start_ros():
         domain_id = int(domain) if domain else 0
     except ValueError:
         return _error(f'ROS_DOMAIN_ID: expected an integer, got {domain!r}')
+    use_suite_profile()  # what the suite's nodes run with: any DDS hears the replay too
     context = rclpy.Context()
     try:
         rclpy.init(context=context, domain_id=domain_id,

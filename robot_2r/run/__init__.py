@@ -18,6 +18,7 @@ from robot_2r import topics
 from robot_2r.domain import DomainLock, RunLock, check_no_run
 from robot_2r.environment import check_rmw
 from robot_2r.errors import Robot2RError
+from robot_2r.fastdds import use_suite_profile
 from robot_2r.run.plan import awaited_topics, plan, prepare_bag, resolve
 from robot_2r.run.result import RunResult, StopRequest, stop_reason
 
@@ -73,6 +74,10 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
     check_rmw()  # before any Context: rcl exits the process on a middleware it lacks
     if mode not in MODES:
         raise Robot2RError(f'--mode: must be one of {", ".join(MODES)}, got {mode!r}')
+    if mode == 'in-process':
+        # Fast DDS reads its profile at this process's first participant, which may be
+        # check_no_run's: the run's nodes get it only if it is in os.environ by then.
+        use_suite_profile()
     if extra_nodes and mode != 'in-process':
         raise Robot2RError("extra_nodes: runs in the run's own executor, so needs mode='in-process'")
     config = resolve(scenario_or_config, duration=duration, real_time=real_time,

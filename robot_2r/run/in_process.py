@@ -10,6 +10,7 @@ from collections.abc import Callable, Mapping
 from robot_2r import config as cfg
 from robot_2r.domain import ros_environment
 from robot_2r.errors import Robot2RError
+from robot_2r.fastdds import use_suite_profile
 from robot_2r.run.result import RunResult, StopRequest, stop_reason
 from robot_2r.run.runfile import write_run_file
 
@@ -80,6 +81,7 @@ def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quie
 
     os.environ.update({k: v for k, v in ros_environment(domain_id).items()
                        if k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION')})
+    use_suite_profile()  # simulate() has, unless this is called on its own
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id)
     instances: dict = {}

@@ -31,7 +31,9 @@ def isolated_context() -> Iterator:
     import rclpy
 
     from robot_2r.domain import DomainLock
+    from robot_2r.fastdds import use_suite_profile
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    use_suite_profile()  # in effect if no participant of this process came first (the plugin)
     lock = DomainLock(use_env=False)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=lock.domain_id)

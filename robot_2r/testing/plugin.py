@@ -11,10 +11,21 @@ active wherever robot_2r is installed): fixtures for tests that spin real nodes.
         run = suite('free', duration=0.05, without=('impedance_controller',), record=False)
         executor.add_node(MyController(context=ros_context))
         assert run.spin_until_done(max_spins=20_000)
+
+At start-up it also points Fast DDS at the suite's profile (robot_2r.fastdds: short
+heartbeats, and type information left out of discovery so that another DDS hears the
+suite), unless you have a profile of your own: Fast DDS reads it once, at the test
+process's first participant, whichever test creates it.
 """
 from __future__ import annotations
 
 import pytest
+
+
+def pytest_configure(config):
+    """The suite's Fast DDS profile, before any test creates a participant."""
+    from robot_2r.fastdds import use_suite_profile
+    use_suite_profile()
 
 
 @pytest.fixture

@@ -20,7 +20,9 @@ class Peer:
     def __init__(self, domain_id: int, name: str):
         import rclpy
 
+        from robot_2r.fastdds import use_suite_profile
         from robot_2r.testing import make_executor
+        use_suite_profile()
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node(name, context=self.context)
