@@ -33,6 +33,7 @@ without a word, but its profile leaves it out.
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 import tempfile
@@ -81,9 +82,13 @@ _TYPE_PROPAGATION = f"""
 # Fast DDS 3 (Kilted and later) and Fast DDS 2 (Jazzy): see the module's docstring.
 FASTDDS_PROFILE = _PROFILE.format(properties=_TYPE_PROPAGATION, heartbeat='heartbeat_period')
 FASTRTPS_PROFILE = _PROFILE.format(properties='', heartbeat='heartbeatPeriod')
-# major version: (the variable it reads, file name, profile)
-_PROFILES = {3: ('FASTDDS_DEFAULT_PROFILES_FILE', 'fastdds_profile.xml', FASTDDS_PROFILE),
-             2: ('FASTRTPS_DEFAULT_PROFILES_FILE', 'fastrtps_profile.xml', FASTRTPS_PROFILE)}
+# major version: (the variable it reads, file name, profile). The name holds a digest of
+# the text: another version of the suite (another environment of the same user, say)
+# writes its own file beside it instead of rewriting this one under a starting node.
+_PROFILES = {major: (variable, f'{stem}-{hashlib.sha256(text.encode()).hexdigest()[:12]}.xml', text)
+             for major, variable, stem, text in (
+                 (3, 'FASTDDS_DEFAULT_PROFILES_FILE', 'fastdds_profile', FASTDDS_PROFILE),
+                 (2, 'FASTRTPS_DEFAULT_PROFILES_FILE', 'fastrtps_profile', FASTRTPS_PROFILE))}
 _USERS = ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE')  # either: the user's own
 
 

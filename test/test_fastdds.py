@@ -3,6 +3,7 @@ type information left out of discovery), in the form of the Fast DDS found here.
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -42,7 +43,8 @@ def test_processes_get_a_profile_with_a_short_heartbeat_unless_the_user_has_one(
     assert heartbeat_of(path) == ('0', '100000000')
     assert properties_of(path) == {'fastdds.type_propagation': 'registration_only'}
     assert fastdds.fastdds_profile(dict(env, FASTDDS_DEFAULT_PROFILES_FILE=''), tmp_path) == path  # again: same file
-    assert sorted(p.name for p in tmp_path.iterdir()) == ['fastdds_profile.xml']       # no partial left
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]                        # no partial left
+    assert re.fullmatch(r'fastdds_profile-[0-9a-f]{12}\.xml', path.name)  # named by its text: versions apart
     for own in USERS_OWN:
         env = dict(own)
         assert fastdds.fastdds_profile(env, tmp_path / 'other') is None and env == own
@@ -53,7 +55,7 @@ def test_a_node_started_on_its_own_uses_the_profile_from_a_folder_of_its_user(tm
     for name in ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'RMW_IMPLEMENTATION'):
         monkeypatch.delenv(name, raising=False)
     path = fastdds.use_suite_profile()
-    assert path == tmp_path / f'robot_2r-{os.getuid()}' / 'fastdds_profile.xml'
+    assert path.parent == tmp_path / f'robot_2r-{os.getuid()}' and path.name.startswith('fastdds_profile-')
     assert os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] == str(path) and heartbeat_of(path) == ('0', '100000000')
     assert fastdds.use_short_heartbeat is fastdds.use_suite_profile  # its former name
     for own in USERS_OWN:
@@ -85,7 +87,7 @@ def test_the_console_script_of_a_node_sets_it_up_before_rclpy(tmp_path, node):
     proc = subprocess.run([str(script), '--ros-args', '-p', bad], env=env, capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode == 2, proc.stderr
-    path = tmp_path / f'robot_2r-{os.getuid()}' / 'fastdds_profile.xml'
+    [path] = (tmp_path / f'robot_2r-{os.getuid()}').glob('fastdds_profile-*.xml')
     assert heartbeat_of(path) == ('0', '100000000')
     assert properties_of(path) == {'fastdds.type_propagation': 'registration_only'}
 
@@ -103,7 +105,7 @@ def test_where_fast_dds_2_is_found_the_profile_is_in_its_form(tmp_path):
     assert fastdds.fastdds_major({'LD_LIBRARY_PATH': '', 'AMENT_PREFIX_PATH': str(tmp_path / 'none')}) == 3  # here
     env = {'LD_LIBRARY_PATH': str(jazzy)}
     path = fastdds.fastdds_profile(env, tmp_path)
-    assert path == tmp_path / 'fastrtps_profile.xml' and 'FASTDDS_DEFAULT_PROFILES_FILE' not in env
+    assert path.name.startswith('fastrtps_profile-') and 'FASTDDS_DEFAULT_PROFILES_FILE' not in env
     assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(path)
     assert heartbeat_of(path, 'heartbeatPeriod') == ('0', '100000000') and properties_of(path) == {}
     assert 'heartbeat_period' not in path.read_text()
@@ -126,5 +128,6 @@ def test_fast_dds_takes_the_profile_without_a_word(tmp_path):
     proc = subprocess.run([sys.executable, '-c', script], env=dict(env, ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'),
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.split() == [str(tmp_path / f'robot_2r-{os.getuid()}' / 'fastdds_profile.xml'), '/profile_probe']
+    [path] = (tmp_path / f'robot_2r-{os.getuid()}').glob('fastdds_profile-*.xml')
+    assert proc.stdout.split() == [str(path), '/profile_probe']
     assert 'Error' not in proc.stderr and 'XMLPARSER' not in proc.stderr, proc.stderr
