@@ -13,15 +13,18 @@ discovery on this host (the test does).
 
     python cyclone_controller.py DOMAIN_ID [--timeout S]
 
-It prints ``ready`` once its reader and writer exist. It stops once the writer of the
-states it matched has gone (the run is over), or after ``--timeout`` s, and then prints a
-JSON report: the stamps it answered (ns), and how many writers its reader and readers its
+It prints ``ready`` once its reader and writer exist. It stops when its standard input
+ends (the test closes it once the run is over), once the writer of the states it matched
+has gone, or after ``--timeout`` s, and then prints a JSON report: the stamps it answered (ns), and how many writers its reader and readers its
 writer matched over its life. (No ``from __future__ import annotations`` here: cyclonedds
 resolves the field types of a struct from its annotations.)
 """
 import argparse
 import json
 import math
+import os
+import select
+import sys
 import time
 from dataclasses import dataclass
 
@@ -102,6 +105,8 @@ def main() -> None:
         heard = reader.get_subscription_matched_status()
         if heard.total_count > 0 and heard.current_count == 0:
             break  # the run's writer of the states has gone
+        if select.select([sys.stdin], [], [], 0)[0] and not os.read(sys.stdin.fileno(), 4096):
+            break  # told that the run is over
     print(json.dumps({'answered': answered,
                       'writers_heard': reader.get_subscription_matched_status().total_count,
                       'readers_reached': writer.get_publication_matched_status().total_count}), flush=True)

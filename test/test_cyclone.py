@@ -66,7 +66,7 @@ def start_controller(domain_id: int, limit: float = 60.0) -> subprocess.Popen:
     says its endpoints exist; its failure to start fails the test with its stderr."""
     env = dict(os.environ, CYCLONEDDS_URI=CYCLONE_LOCALHOST)
     proc = subprocess.Popen([sys.executable, str(CONTROLLER), str(domain_id)], env=env, text=True,
-                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     readable = select.select([proc.stdout], [], [], limit)[0]  # a line, or its end when it died
     line = proc.stdout.readline() if readable else ''
     if line.strip() != 'ready':
@@ -99,7 +99,7 @@ def test_a_cyclone_dds_controller_runs_a_lockstep_run_to_its_end(mode, tmp_path)
         try:
             result = robot_2r.simulate('free', mode=mode, duration=DURATION, bag=tmp_path / 'bag',
                                        without=('impedance_controller',), domain_id=lock.domain_id)
-            out, err = proc.communicate(timeout=30)  # it ends once the plant's writer has gone
+            out, err = proc.communicate(timeout=30)  # its stdin closed: the run is over
         finally:
             stop(proc)
     finally:
