@@ -152,8 +152,8 @@ def use_suite_profile() -> Path | None:
     (``robot_2r.simulate``) and the test helpers of ``robot_2r.testing``. Fast DDS reads its
     profile file once, when the process's first participant is created (rclpy creates
     one with a Context's first node): call this before the first ``rclpy.init``, later it
-    changes nothing for this process. None (and nothing changed) where the user has a profile or another
-    RMW, or the folder cannot be written."""
+    changes nothing for this process. None (and nothing changed) where the user has a
+    profile or another RMW, or the folder cannot be written."""
     folder = Path(tempfile.gettempdir()) / f'robot_2r-{os.getuid()}'
     try:
         folder.mkdir(mode=0o700, exist_ok=True)
