@@ -96,6 +96,9 @@ def _parts(value: str | None) -> list[str]:
     return [p for p in (value or '').split(os.pathsep) if p]
 
 
+_OURS = '_ROBOT_2R_PROFILE'  # the profile file the suite set in this environment, not the user's
+
+
 def fastdds_major(env: Mapping[str, str] | None = None) -> int:
     """The major version of the Fast DDS that rmw_fastrtps loads in ``env`` (default
     ``os.environ``): the first folder of ``LD_LIBRARY_PATH``, this environment's ``lib`` and
@@ -134,14 +137,19 @@ def fastdds_profile(env: MutableMapping[str, str], workdir: Path) -> Path | None
     participant): FASTDDS_PROFILE, or FASTRTPS_PROFILE where :func:`fastdds_major` is 2,
     written into ``workdir`` and named by the variable that version reads. Returns its path;
     None, and ``env`` left alone, when ``env`` names another middleware or a profile file of
-    the user's own."""
+    the user's own. A profile the suite set (``_ROBOT_2R_PROFILE`` names it: a process of
+    the other distribution's Fast DDS, say, started this one) is replaced by this one's."""
+    ours = env.get(_OURS)  # the suite's own, set by a process of another Fast DDS version, say
     if env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp' \
-            or any(env.get(v) for v in _USERS):
+            or any(env.get(v) and env.get(v) != ours for v in _USERS):
         return None
+    for v in _USERS:
+        if ours and env.get(v) == ours:
+            del env[v]
     variable, name, text = _PROFILES[fastdds_major(env)]
     path = workdir / name
     _write(path, text)
-    env[variable] = str(path)
+    env[variable] = env[_OURS] = str(path)
     return path
 
 

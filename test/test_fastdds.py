@@ -14,11 +14,17 @@ import pytest
 from robot_2r import fastdds
 
 NS = {'d': 'http://www.eprosima.com'}
+# The form of the profile for the Fast DDS here: 3 on Kilted, 2 (2.14) on Jazzy.
+MAJOR = fastdds.fastdds_major()
+VARIABLE = {3: 'FASTDDS_DEFAULT_PROFILES_FILE', 2: 'FASTRTPS_DEFAULT_PROFILES_FILE'}[MAJOR]
+STEM = {3: 'fastdds_profile', 2: 'fastrtps_profile'}[MAJOR]
+HEARTBEAT = {3: 'heartbeat_period', 2: 'heartbeatPeriod'}[MAJOR]
+PROPERTIES = {3: {'fastdds.type_propagation': 'registration_only'}, 2: {}}[MAJOR]
 USERS_OWN = ({'FASTDDS_DEFAULT_PROFILES_FILE': '/mine.xml'}, {'FASTRTPS_DEFAULT_PROFILES_FILE': '/mine.xml'},
              {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'})
 
 
-def heartbeat_of(path: Path, element: str = 'heartbeat_period') -> tuple[str, str]:
+def heartbeat_of(path: Path, element: str = HEARTBEAT) -> tuple[str, str]:
     writer = ET.fromstring(path.read_text()).find('d:profiles/d:data_writer', NS)
     assert writer.get('is_default_profile') == 'true'
     period = writer.find(f'd:times/d:{element}', NS)
@@ -39,12 +45,12 @@ def test_processes_get_a_profile_with_a_short_heartbeat_unless_the_user_has_one(
     middleware, is left alone."""
     env = {'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
     path = fastdds.fastdds_profile(env, tmp_path)
-    assert env == {'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp', 'FASTDDS_DEFAULT_PROFILES_FILE': str(path)}
+    assert env == {'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp', VARIABLE: str(path), '_ROBOT_2R_PROFILE': str(path)}
     assert heartbeat_of(path) == ('0', '100000000')
-    assert properties_of(path) == {'fastdds.type_propagation': 'registration_only'}
-    assert fastdds.fastdds_profile(dict(env, FASTDDS_DEFAULT_PROFILES_FILE=''), tmp_path) == path  # again: same file
+    assert properties_of(path) == PROPERTIES
+    assert fastdds.fastdds_profile(dict(env, **{VARIABLE: ''}), tmp_path) == path  # again: same file
     assert [p.name for p in tmp_path.iterdir()] == [path.name]                        # no partial left
-    assert re.fullmatch(r'fastdds_profile-[0-9a-f]{12}\.xml', path.name)  # named by its text: versions apart
+    assert re.fullmatch(STEM + r'-[0-9a-f]{12}\.xml', path.name)  # named by its text: versions apart
     for own in USERS_OWN:
         env = dict(own)
         assert fastdds.fastdds_profile(env, tmp_path / 'other') is None and env == own
@@ -54,9 +60,10 @@ def test_a_node_started_on_its_own_uses_the_profile_from_a_folder_of_its_user(tm
     monkeypatch.setattr(fastdds.tempfile, 'tempdir', str(tmp_path))
     for name in ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'RMW_IMPLEMENTATION'):
         monkeypatch.delenv(name, raising=False)
+    monkeypatch.delenv('_ROBOT_2R_PROFILE', raising=False)
     path = fastdds.use_suite_profile()
-    assert path.parent == tmp_path / f'robot_2r-{os.getuid()}' and path.name.startswith('fastdds_profile-')
-    assert os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] == str(path) and heartbeat_of(path) == ('0', '100000000')
+    assert path.parent == tmp_path / f'robot_2r-{os.getuid()}' and path.name.startswith(STEM + '-')
+    assert os.environ[VARIABLE] == str(path) and heartbeat_of(path) == ('0', '100000000')
     assert fastdds.use_short_heartbeat is fastdds.use_suite_profile  # its former name
     for own in USERS_OWN:
         with monkeypatch.context() as m:
@@ -87,9 +94,9 @@ def test_the_console_script_of_a_node_sets_it_up_before_rclpy(tmp_path, node):
     proc = subprocess.run([str(script), '--ros-args', '-p', bad], env=env, capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode == 2, proc.stderr
-    [path] = (tmp_path / f'robot_2r-{os.getuid()}').glob('fastdds_profile-*.xml')
+    [path] = (tmp_path / f'robot_2r-{os.getuid()}').glob(STEM + '-*.xml')
     assert heartbeat_of(path) == ('0', '100000000')
-    assert properties_of(path) == {'fastdds.type_propagation': 'registration_only'}
+    assert properties_of(path) == PROPERTIES
 
 
 def test_where_fast_dds_2_is_found_the_profile_is_in_its_form(tmp_path):
@@ -102,7 +109,7 @@ def test_where_fast_dds_2_is_found_the_profile_is_in_its_form(tmp_path):
         (folder / lib).write_text('')
     assert fastdds.fastdds_major({'LD_LIBRARY_PATH': f'{jazzy}:{kilted}'}) == 2
     assert fastdds.fastdds_major({'LD_LIBRARY_PATH': f'{kilted}:{jazzy}'}) == 3
-    assert fastdds.fastdds_major({'LD_LIBRARY_PATH': '', 'AMENT_PREFIX_PATH': str(tmp_path / 'none')}) == 3  # here
+    assert fastdds.fastdds_major({'LD_LIBRARY_PATH': '', 'AMENT_PREFIX_PATH': str(tmp_path / 'none')}) == MAJOR
     env = {'LD_LIBRARY_PATH': str(jazzy)}
     path = fastdds.fastdds_profile(env, tmp_path)
     assert path.name.startswith('fastrtps_profile-') and 'FASTDDS_DEFAULT_PROFILES_FILE' not in env
@@ -128,6 +135,19 @@ def test_fast_dds_takes_the_profile_without_a_word(tmp_path):
     proc = subprocess.run([sys.executable, '-c', script], env=dict(env, ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'),
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
-    [path] = (tmp_path / f'robot_2r-{os.getuid()}').glob('fastdds_profile-*.xml')
+    [path] = (tmp_path / f'robot_2r-{os.getuid()}').glob(STEM + '-*.xml')
     assert proc.stdout.split() == [str(path), '/profile_probe']
     assert 'Error' not in proc.stderr and 'XMLPARSER' not in proc.stderr, proc.stderr
+
+
+def test_the_profile_the_suite_set_for_the_other_fast_dds_is_replaced(tmp_path):
+    """A node of this distribution started by a process of the other one (a mixed run,
+    test/test_distributions.py) inherits that one's profile variable: the suite's own, so it
+    is replaced by this Fast DDS's form (Kilted's rmw would load a Fast DDS 2 profile and
+    refuse its heartbeatPeriod; Jazzy's would not read FASTDDS_DEFAULT_PROFILES_FILE)."""
+    other = {3: 'FASTRTPS_DEFAULT_PROFILES_FILE', 2: 'FASTDDS_DEFAULT_PROFILES_FILE'}[MAJOR]
+    env = {other: '/tmp/x/robot_2r-profile.xml', '_ROBOT_2R_PROFILE': '/tmp/x/robot_2r-profile.xml'}
+    path = fastdds.fastdds_profile(env, tmp_path)
+    assert path is not None and env == {VARIABLE: str(path), '_ROBOT_2R_PROFILE': str(path)}
+    users = {other: '/mine.xml', '_ROBOT_2R_PROFILE': '/tmp/x/robot_2r-profile.xml'}
+    assert fastdds.fastdds_profile(dict(users), tmp_path) is None  # the user's own: left alone

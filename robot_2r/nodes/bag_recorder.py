@@ -102,6 +102,7 @@ class BagRecorder(SuiteNode):
         self.repeats = 0
         self.last_clock_ns = -1
         self._closed = False
+        self._refusing = False  # Jazzy: a topic could not be attributed, nothing more is written
         self._store = store
         self._last_message = time.monotonic()
         self._clock_sub = None
@@ -130,7 +131,10 @@ class BagRecorder(SuiteNode):
             self.create_timer(0.1, self._check_run_over, clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
     def on_ambiguous_topic(self, reason: str) -> None:
+        """Jazzy: a topic whose messages cannot be attributed fails the recording, and
+        nothing more is written: the bag keeps what came before."""
         self.failure = self.failure or f'not recorded: {reason}'
+        self._refusing = True
 
     def _callback(self, topic: str, connection):
         counts, write = self.counts, self._write
@@ -270,6 +274,8 @@ class BagRecorder(SuiteNode):
         """Write one message (bag timestamp ``ns``, simulation time in ns); whether it was
         written. A failed write (a full disk, say) records :attr:`failure` and finishes the
         run (``on_finished``), keeping what is written."""
+        if self._refusing:
+            return False
         try:
             self._writer.write(connection, ns, data)
         except Exception as err:  # noqa: BLE001 - the writer's errors are not one type
