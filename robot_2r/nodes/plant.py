@@ -20,6 +20,8 @@ import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
+from rclpy.qos import QoSCompatibility, qos_check_compatible
+from rclpy.topic_endpoint_info import TopicEndpointTypeEnum
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -30,10 +32,10 @@ from robot_2r.errors import Robot2RError
 from robot_2r.model.closed_loop import PlantSettings, plant_step, safe_torque
 from robot_2r.model.simtime import step_ns
 from robot_2r.nodes.base import SuiteNode, run
-from robot_2r.nodes.binding import Binding
+from robot_2r.nodes.binding import Binding, publisher_role
 from robot_2r.nodes.common import Rejections, StepClock, declare_parameters
 from robot_2r.nodes.live import LiveParameters
-from robot_2r.topics import DATA_QOS, READY_QOS, READY_TOPIC
+from robot_2r.topics import DATA_QOS, LATCHED_QOS, READY_QOS, READY_TOPIC
 
 NODE_NAME = 'plant'
 PROGRESS_PERIOD = 2.0  # s of wall time between progress files (robot-2r-sim shows them)
@@ -46,6 +48,40 @@ RECORDER_WINDOW = 8    # steps the plant may run ahead of the recorder's reporte
 READY_HOLD_ALONE = 1.0
 # Contract inputs of the answering nodes: a reader of one of these with no writer would wait.
 _ANSWER_INPUTS = (topics.TARGET_POSE, topics.TARGET_TWIST)
+
+
+def can_match(info, topic: str) -> bool:
+    """Whether an endpoint of the ROS graph on ``topic`` (a TopicEndpointInfo) can ever
+    match the suite's endpoints there: the contract's message type (robot_2r.topics) and a
+    QoS that rclpy's check does not find incompatible with the contract's (a best-effort
+    writer of a reliable topic, a transient-local reader of a volatile one never match).
+    Another type or QoS on a topic never matches, so readiness cannot wait for it."""
+    kind = topics.TYPES.get(topic)
+    if kind is not None and info.topic_type != kind:
+        return False
+    ours = LATCHED_QOS if topic in topics.LATCHED_TOPICS else DATA_QOS
+    if info.endpoint_type == TopicEndpointTypeEnum.PUBLISHER:
+        verdict, _ = qos_check_compatible(info.qos_profile, ours)
+    else:
+        verdict, _ = qos_check_compatible(ours, info.qos_profile)
+    return verdict != QoSCompatibility.ERROR
+
+
+def writers_to_match(infos, topic: str, namespace: str = '/') -> list:
+    """Of the graph's writers on ``topic`` (TopicEndpointInfo), those a reader of the suite
+    must have matched before the first step: the ones that can match (:func:`can_match`)
+    and, when the graph shows the suite node that publishes the topic (topics.PUBLISHES,
+    in ``namespace``), only that node's. A stranger's writer (another node's, one whose
+    node is not known yet, another vendor's participant) need not be matched then: the
+    binding would drop its messages anyway (robot_2r.nodes.binding). Without that node
+    every writer that can match counts (a user's own node in its place)."""
+    found = [info for info in infos if can_match(info, topic)]
+    role = publisher_role(topic)
+    if role is None:
+        return found
+    name = f'{namespace.rstrip("/")}/{role}'
+    ours = [info for info in found if f'{info.node_namespace.rstrip("/")}/{info.node_name}' == name]
+    return ours or found
 
 
 def plant_settings(p: dict) -> PlantSettings:
@@ -142,6 +178,10 @@ class Plant(SuiteNode):
         reader the graph shows on its topic (at least one on ``/joint_states``), every
         target topic someone reads has a writer, and each node of ``expect_nodes`` has
         reported on ``/robot_2r/ready`` that its own endpoints match what the graph shows.
+        The graph's endpoints counted are those that can match the suite's
+        (:func:`can_match`: a writer of another type or an incompatible QoS would be
+        waited for in vain) and, of the writers, the suite node's own when the graph
+        shows it (:func:`writers_to_match`).
         Nothing but the first is asked of a node outside the suite; a sample it still
         misses is covered by announcing t_0 again (RESEND_FIRST)."""
         lockstep = self.rtf == 0.0  # free-running, the watchdog covers for missing inputs
@@ -151,11 +191,11 @@ class Plant(SuiteNode):
         reported = self._reported_readers()
         for pub in self._own_publishers():
             topic = pub.topic_name
-            readers = max(self.count_subscribers(topic), reported.get(topic, 0), int(pub is self.pub_state))
+            readers = max(self._readers(topic), reported.get(topic, 0), int(pub is self.pub_state))
             if pub.get_subscription_count() < readers:
                 return f'{topic} to reach its {readers} readers'
         for topic in _ANSWER_INPUTS if lockstep else ():
-            if self.count_subscribers(topic) > 0 and self.count_publishers(topic) == 0:
+            if self._readers(topic) > 0 and self._writers(topic) == 0:
                 return f'a publisher on {topic}'
         missing = [n for n in self.expect_nodes if n not in self.reports]
         if missing:
@@ -179,12 +219,21 @@ class Plant(SuiteNode):
         """What one of our nodes' reports shows unmatched against the graph (and against
         the readers the reports list, ``reported``), or None."""
         for topic, matched in report.get('matched', {}).items():
-            if matched < max(self.count_subscribers(topic), reported.get(topic, 0)):
+            if matched < max(self._readers(topic), reported.get(topic, 0)):
                 return f'{topic} to reach its readers'
         for topic, heard in report.get('heard', {}).items():
-            if heard < self.count_publishers(topic):
+            if heard < self._writers(topic):
                 return f'a match with the writers of {topic}'
         return None
+
+    def _readers(self, topic: str) -> int:
+        """Readers the graph shows on ``topic`` that a writer of the suite can match."""
+        return sum(can_match(info, topic) for info in self.get_subscriptions_info_by_topic(topic))
+
+    def _writers(self, topic: str) -> int:
+        """Writers the graph shows on ``topic`` that a reader of the suite must match
+        (:func:`writers_to_match`)."""
+        return len(writers_to_match(self.get_publishers_info_by_topic(topic), topic, self.get_namespace()))
 
     def poll(self) -> None:
         now = time.monotonic()

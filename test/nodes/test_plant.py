@@ -467,3 +467,101 @@ def test_without_diagnostics_no_external_effort_writer_and_a_peer_reading_it_doe
     spin(lambda: len(peer.states) == 2, what='the second state')
     assert_states_match(peer.states, ref, 1_000_000)
     assert peer.external == [] and plant.rejections.counts == {}
+
+
+# --- readiness: what the graph shows that can never match ------------------------------------
+def _endpoint(kind, topic_type, *, node='trajectory_generator', namespace='/', qos=None):
+    """A stand-in for rclpy's TopicEndpointInfo (the fields the plant reads)."""
+    from types import SimpleNamespace
+
+    from rclpy.topic_endpoint_info import TopicEndpointTypeEnum
+
+    from robot_2r.topics import DATA_QOS
+    endpoint = TopicEndpointTypeEnum.PUBLISHER if kind == 'writer' else TopicEndpointTypeEnum.SUBSCRIPTION
+    return SimpleNamespace(endpoint_type=endpoint, topic_type=topic_type, node_name=node, node_namespace=namespace,
+                           qos_profile=qos or DATA_QOS)
+
+
+def test_can_match_refuses_another_type_and_an_incompatible_qos():
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+
+    from robot_2r.nodes.plant import can_match
+    twist = 'geometry_msgs/msg/TwistStamped'
+    transient = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    assert can_match(_endpoint('writer', twist), topics.TARGET_TWIST)
+    assert can_match(_endpoint('writer', twist, qos=QoSProfile(depth=10)), topics.TARGET_TWIST)  # rclpy's default
+    assert not can_match(_endpoint('writer', twist, qos=qos_profile_sensor_data), topics.TARGET_TWIST)
+    assert not can_match(_endpoint('writer', 'std_msgs/msg/String'), topics.TARGET_TWIST)
+    assert can_match(_endpoint('reader', twist, qos=qos_profile_sensor_data), topics.TARGET_TWIST)
+    assert not can_match(_endpoint('reader', twist, qos=transient), topics.TARGET_TWIST)
+    # a latched topic's writer is transient local: such a reader matches it
+    markers = 'visualization_msgs/msg/MarkerArray'
+    assert can_match(_endpoint('reader', markers, qos=transient), topics.CONTACT_MARKERS)
+    assert not can_match(_endpoint('writer', markers, qos=QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)),
+                         topics.CONTACT_MARKERS)
+
+
+def test_writers_to_match_are_the_suite_nodes_when_the_graph_shows_it():
+    """With the trajectory generator in the graph, a stranger's writer on its topic (of any
+    name, or of a node not known yet) is no writer to wait for; without it, every writer
+    that can match is (a user's own node in its place); one that cannot never is."""
+    from rclpy.qos import qos_profile_sensor_data
+
+    from robot_2r.nodes.plant import writers_to_match
+    twist = 'geometry_msgs/msg/TwistStamped'
+    ours = _endpoint('writer', twist)
+    stranger = _endpoint('writer', twist, node='someone')
+    unknown = _endpoint('writer', twist, node='_NODE_NAME_UNKNOWN_', namespace='_NODE_NAMESPACE_UNKNOWN_')
+    deaf = _endpoint('writer', twist, node='someone', qos=qos_profile_sensor_data)
+    assert writers_to_match([stranger, ours, unknown, deaf], topics.TARGET_TWIST) == [ours]
+    assert writers_to_match([stranger, unknown, deaf], topics.TARGET_TWIST) == [stranger, unknown]
+    assert writers_to_match([ours], topics.TARGET_TWIST, '/elsewhere') == [ours]  # not the namespace's node
+    other_ns = _endpoint('writer', twist, namespace='/elsewhere')
+    assert writers_to_match([ours, other_ns], topics.TARGET_TWIST, '/elsewhere') == [other_ns]
+    assert writers_to_match([deaf], topics.TARGET_TWIST) == []
+    assert writers_to_match([stranger], topics.READY_TOPIC) == [stranger]  # no suite node publishes it
+
+
+@pytest.mark.parametrize('foreign', ['best-effort writer', 'writer of another type',
+                                     'transient-local reader of /joint_states',
+                                     'transient-local reader of /target_twist'])
+def test_an_endpoint_that_can_never_match_does_not_hold_the_start(ros_context, make_node, probe, spin, foreign):
+    """A stranger's endpoint on a run's topic that no endpoint of the suite can match (a
+    best-effort or other-typed writer of /target_twist, a reader asking for transient-local
+    samples of a volatile topic), on a participant of its own, is in the graph but never
+    matched: the start does not wait for it (it used to wait out start_timeout: "still
+    waiting for recorder: a match with the writers of /target_twist"). The recorder here is
+    a probe whose readiness report is the suite's own (ReadyReporter: heard = its reader's
+    matched writers)."""
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+    from std_msgs.msg import String
+
+    from robot_2r.nodes.common import ReadyReporter
+    from robot_2r.testing.stranger import Peer as OtherParticipant
+    transient = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    with OtherParticipant(ros_context.get_domain_id(), 'stranger') as stranger:
+        if foreign == 'best-effort writer':
+            stranger.node.create_publisher(TwistStamped, topics.TARGET_TWIST, qos_profile_sensor_data)
+        elif foreign == 'writer of another type':
+            stranger.node.create_publisher(String, topics.TARGET_TWIST, 10)
+        else:
+            stranger.node.create_subscription(TwistStamped if foreign.endswith('twist') else JointState,
+                                              foreign.rsplit(' ', 1)[1], lambda _msg: None, transient)
+        plant = make_node(Plant, duration=0.0, start_timeout=600.0,
+                          **dict(PLANT, expect_nodes=['test_peer', 'trajectory_generator', 'recorder']))
+        graph = (lambda: plant.count_publishers(topics.TARGET_TWIST) == 1) if 'writer' in foreign else \
+            (lambda: plant.count_subscribers(foreign.rsplit(' ', 1)[1]) == 1)
+        spin(graph, what='the stranger in the graph')
+        generator = probe('trajectory_generator')
+        twist = generator.pub(topics.TARGET_TWIST, TwistStamped)
+        generator.report_ready([], publishers=[twist])
+        recorder = probe('recorder')
+        recorder.listen(topics.TARGET_TWIST, TwistStamped)
+        ReadyReporter(recorder, [], [topics.TARGET_TWIST])
+        peer = Peer(probe)
+        spin(lambda: len(peer.states) == 1, max_spins=1500, what='the first step')
+        assert plant.failure is None and ns_of(peer.states[0]) == 0
+        assert recorder.subs[topics.TARGET_TWIST].get_publisher_count() == 1  # the generator's only
+        assert (plant.count_publishers(topics.TARGET_TWIST), plant.count_subscribers(topics.TARGET_TWIST)) == \
+            ((2, 1) if 'writer' in foreign else (1, 2) if foreign.endswith('twist') else (1, 1))
