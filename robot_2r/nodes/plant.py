@@ -241,7 +241,8 @@ class Plant(SuiteNode):
             self._next_progress = now + PROGRESS_PERIOD
             self.write_progress()
         if not self.started:
-            self.try_start(now)
+            if not self.finished:  # a start-up failure is final: no second look, no late start
+                self.try_start(now)
             return
         wait = RESEND_AFTER if self._answered else RESEND_FIRST
         if self.rtf == 0.0 and not self.finished and not self._held and now - self._last_progress > wait \

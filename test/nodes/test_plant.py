@@ -422,6 +422,22 @@ def test_start_timeout_names_the_missing_publisher(make_node, spin):
     assert not plant.started and plant.finished
 
 
+def test_a_start_up_failure_is_final(make_node, probe, spin, spin_idle):
+    """Once the start has timed out, the plant neither starts when the graph turns ready
+    later nor replaces its failure with what it would wait for next (it used to go on
+    looking every 10 ms, log a new failure each time the wait changed, and start)."""
+    plant = make_node(Plant, start_timeout=0.2, **PLANT)
+    spin(lambda: plant.failure is not None, what='the start timeout')
+    failure = plant.failure
+    assert failure == 'start-up: still waiting for a publisher on /effort_command after 0.2 s'
+    peer = Peer(probe)
+    spin(lambda: 'test_peer' in plant.reports and plant.pub_state.get_subscription_count() == 1,
+         what='the peer matched and reporting')
+    spin_idle(50)
+    assert plant.failure == failure and plant.summary()['failure'] == failure
+    assert not plant.started and peer.states == [] and peer.clocks == []
+
+
 def test_start_timeout_names_the_silent_node(make_node, probe, spin):
     plant = make_node(Plant, start_timeout=0.3, **dict(PLANT, expect_nodes=['nobody']))
     Peer(probe)
