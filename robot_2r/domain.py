@@ -10,6 +10,11 @@ Whatever the domain (``ROS_DOMAIN_ID`` too), a run also holds ``robot_2r-run-<N>
 (:class:`RunLock`, holding its pid), and before a run on a domain the user chose
 :func:`check_no_run` looks at the ROS graph: a second run on a domain that has one is
 refused before any node starts, naming the other run.
+
+In ``--mode processes`` each node process inherits both locks (:meth:`DomainLock.fileno`):
+a domain is free again only once the last process of its run has gone, not as soon as
+robot-2r-sim has (killed, its nodes take a moment to stop, and a run taking the domain
+then would share it with them).
 """
 from __future__ import annotations
 
@@ -63,10 +68,16 @@ class DomainLock:
         raise Robot2RError('no free ROS domain for an isolated run; set ROS_DOMAIN_ID')
 
     def release(self) -> None:
-        """Let the domain go (safe to call twice)."""
+        """Let the domain go (safe to call twice). A process that inherited the lock's
+        file (:meth:`fileno`) holds the domain until it exits."""
         if self._file is not None:
             self._file.close()
             self._file = None
+
+    def fileno(self) -> int | None:
+        """The lock's file descriptor, for a child process to inherit (``pass_fds``): the
+        ``flock`` holds while any process has it open. None for the user's ROS_DOMAIN_ID."""
+        return None if self._file is None else self._file.fileno()
 
     def __enter__(self) -> DomainLock:
         return self
@@ -101,10 +112,15 @@ class RunLock:
         self._file = f
 
     def release(self) -> None:
-        """Let the domain's run lock go (safe to call twice)."""
+        """Let the domain's run lock go (safe to call twice); see :meth:`fileno`."""
         if self._file is not None:
             self._file.close()
             self._file = None
+
+    def fileno(self) -> int | None:
+        """The lock's file descriptor, for a child process to inherit, as
+        :meth:`DomainLock.fileno`; None once released."""
+        return None if self._file is None else self._file.fileno()
 
 
 RUN_TOPICS = ('/clock', '/joint_states')  # what only a run (or a replay of one) publishes

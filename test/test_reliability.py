@@ -324,6 +324,34 @@ def test_a_killed_robot_2r_sim_leaves_no_node_behind(tmp_path):
     assert counts[topics.JOINT_STATES] == max(counts.values())
 
 
+def test_a_killed_robot_2r_sim_holds_its_domain_until_its_last_node_has_gone(tmp_path):
+    """SIGKILL robot-2r-sim while one of its nodes is stopped (SIGSTOP: it cannot act on
+    the SIGTERM the kernel sends it): the run's domain and run locks are still held, by the
+    nodes, so no other run takes the domain while a node of this one is on it; once the
+    node is let go and has exited, the domain is free. (The locks used to go with
+    robot-2r-sim, and the next run took the domain with the old run's nodes still on it.)"""
+    from robot_2r.domain import RunLock
+    from robot_2r.errors import Robot2RError
+    run = SimRun(tmp_path, 'run', '--scenario', 'free', '--duration', '30', '--mode', 'processes')
+    pids = run.nodes()
+    domain = json.loads(run.run_file.read_text())['domain_id']
+    run.wait_recorded(nbytes=1)
+    os.kill(pids['trajectory_generator'], signal.SIGSTOP)
+    try:
+        run.proc.kill()
+        assert run.finish() == -signal.SIGKILL
+        assert not gone(pids['trajectory_generator'])
+        with pytest.raises(Robot2RError, match='no free ROS domain'):
+            DomainLock(use_env=False, domains=[domain])
+        with pytest.raises(Robot2RError, match=f'ROS_DOMAIN_ID={domain} already has a run'):
+            RunLock(domain)
+    finally:
+        os.kill(pids['trajectory_generator'], signal.SIGCONT)
+    wait_until(lambda: all(gone(p) for p in pids.values()), STOP_WITHIN, 'every node to exit')
+    DomainLock(use_env=False, domains=[domain]).release()
+    RunLock(domain).release()
+
+
 # --- 3. SIGINT / SIGTERM to robot-2r-sim --------------------------------------------------------
 @pytest.mark.parametrize('mode', ['in-process', 'processes'])
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])

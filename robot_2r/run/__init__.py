@@ -111,9 +111,12 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
             if awaited and not extra_nodes:
                 print(f'robot-2r-sim: waiting for a publisher on {", ".join(awaited)}: start your '
                       f'{" and ".join(without)} on ROS_DOMAIN_ID={domain}', file=sys.stderr, flush=True)
+        extra = {'schedule': schedule} if schedule else {}
+        if mode == 'processes':  # the nodes inherit the locks: the domain is taken until they have gone
+            extra['locks'] = [held for held in (lock, run_lock) if held is not None]
         result = _run(config, nodes, mode, domain=domain, quiet=quiet, stop_event=stop_event,
                       run_file=run_file, node_classes=node_classes, executables=executables,
-                      extra_nodes=extra_nodes, **({'schedule': schedule} if schedule else {}))
+                      extra_nodes=extra_nodes, **extra)
     finally:
         if run_lock is not None:
             run_lock.release()

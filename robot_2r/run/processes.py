@@ -144,10 +144,13 @@ class _Supervisor:
 
 def run_processes(config: cfg.Config, nodes: list[str], *, domain_id: int, quiet: bool = False,
                   stop_event=None, run_file: str | None = None,
-                  executables: Mapping[str, Sequence[str]] | None = None) -> RunResult:
+                  executables: Mapping[str, Sequence[str]] | None = None, locks: Sequence = ()) -> RunResult:
     """Run the planned ``nodes`` as processes on ROS domain ``domain_id`` until the plant
     is done and the recorder has closed its bag, a node dies, or ``stop_event`` is set.
-    ``executables`` replaces a node's command (argv before ``--ros-args``)."""
+    ``executables`` replaces a node's command (argv before ``--ros-args``). Every node
+    inherits the file of each of ``locks`` (robot_2r.domain: the run's domain and run
+    locks), so the domain stays taken until the last node has exited, whatever befalls
+    the runner."""
     env = ros_environment(domain_id)
     workdir = Path(tempfile.mkdtemp(prefix='robot_2r-run-'))
     fastdds_profile(env, workdir)
@@ -163,11 +166,13 @@ def run_processes(config: cfg.Config, nodes: list[str], *, domain_id: int, quiet
     recovered = None
     preexec = _die_with_parent(os.getpid())
     commands = {n: list((executables or {}).get(n) or executable(n)) for n in nodes}
+    inherited = tuple(fd for fd in (lock.fileno() for lock in locks) if fd is not None)
     try:
         for name in nodes:
             procs[name] = subprocess.Popen(
                 commands[name] + ['--ros-args', '--params-file', str(params_file)],
-                env=env, stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=preexec)
+                env=env, stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=preexec,
+                pass_fds=inherited)
         write_run_file(run_file, mode='processes', domain_id=domain_id, bag=recorder_path,
                        nodes={n: p.pid for n, p in procs.items()}, workdir=str(workdir),
                        params_file=str(params_file))
