@@ -191,11 +191,12 @@ class Plant(SuiteNode):
         reported = self._reported_readers()
         for pub in self._own_publishers():
             topic = pub.topic_name
-            readers = max(self._readers(topic), reported.get(topic, 0), int(pub is self.pub_state))
-            if pub.get_subscription_count() < readers:
+            matched = pub.get_subscription_count()
+            readers = max(self._readers(topic, matched), reported.get(topic, 0), int(pub is self.pub_state))
+            if matched < readers:
                 return f'{topic} to reach its {readers} readers'
         for topic in _ANSWER_INPUTS if lockstep else ():
-            if self._readers(topic) > 0 and self._writers(topic) == 0:
+            if self.count_subscribers(topic) > 0 and self.count_publishers(topic) == 0:
                 return f'a publisher on {topic}'
         missing = [n for n in self.expect_nodes if n not in self.reports]
         if missing:
@@ -219,20 +220,29 @@ class Plant(SuiteNode):
         """What one of our nodes' reports shows unmatched against the graph (and against
         the readers the reports list, ``reported``), or None."""
         for topic, matched in report.get('matched', {}).items():
-            if matched < max(self._readers(topic), reported.get(topic, 0)):
+            if matched < max(self._readers(topic, matched), reported.get(topic, 0)):
                 return f'{topic} to reach its readers'
         for topic, heard in report.get('heard', {}).items():
-            if heard < self._writers(topic):
+            if heard < self._writers(topic, heard):
                 return f'a match with the writers of {topic}'
         return None
 
-    def _readers(self, topic: str) -> int:
-        """Readers the graph shows on ``topic`` that a writer of the suite can match."""
+    # The graph's endpoint lists cost ~20 times its counts (TopicEndpointInfo and QoS
+    # objects a call): they are read only when the count alone would be waited for.
+    def _readers(self, topic: str, matched: int) -> int:
+        """Readers the graph shows on ``topic`` that a writer of the suite can match
+        (:func:`can_match`); its plain count when ``matched`` reaches that."""
+        count = self.count_subscribers(topic)
+        if count <= matched:
+            return count
         return sum(can_match(info, topic) for info in self.get_subscriptions_info_by_topic(topic))
 
-    def _writers(self, topic: str) -> int:
+    def _writers(self, topic: str, heard: int) -> int:
         """Writers the graph shows on ``topic`` that a reader of the suite must match
-        (:func:`writers_to_match`)."""
+        (:func:`writers_to_match`); its plain count when ``heard`` reaches that."""
+        count = self.count_publishers(topic)
+        if count <= heard:
+            return count
         return len(writers_to_match(self.get_publishers_info_by_topic(topic), topic, self.get_namespace()))
 
     def poll(self) -> None:
