@@ -22,11 +22,15 @@ the median, 95th percentile and maximum start-up time; failed starts' stderr is 
 ``--keep`` (a temporary folder by default, named at the end). Exit 0 when no start failed.
 This script imports nothing of robot_2r, so it measures whichever robot_2r the Python that
 runs it imports (PYTHONPATH=<another checkout> measures that checkout's code).
+``--baseline CHECKOUT`` compares two codes on one machine at one time (its load varies):
+starts alternate in pairs between this Python's robot_2r and CHECKOUT's (PYTHONPATH), each
+pair one start with the hog and one without, and the figures are given for each code.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import shutil
 import statistics
@@ -41,9 +45,11 @@ DONE = re.compile(r'^\[INFO\] \[(\d+\.\d+)\] \[plant\]: done: (\d+) steps .* in 
 WAITING = re.compile(r'\[plant\]: waiting for (.*)$')
 
 
-def one_start(index: int, work: Path, args, hog: bool) -> dict:
-    """Run robot-2r-sim once; what happened, with the start-up time (s) when it ran."""
+def one_start(index: int, work: Path, args, hog: bool, baseline: bool = False) -> dict:
+    """Run robot-2r-sim once (on ``args.baseline``'s code if ``baseline``); what happened,
+    with the start-up time (s) when it ran."""
     bag = work / f'bag-{index}'
+    env = {**os.environ, 'PYTHONPATH': str(args.baseline)} if baseline else None
     err_path = work / f'start-{index}.err'
     hog_proc = subprocess.Popen([sys.executable, '-c', 'while 1: pass']) if hog else None
     try:
@@ -53,7 +59,7 @@ def one_start(index: int, work: Path, args, hog: bool) -> dict:
             done = subprocess.run([SIM, '--scenario', args.scenario, '--mode', 'processes',
                                    '--duration', str(args.duration), '--bag', str(bag), '--json'],
                                   stdout=subprocess.PIPE, stderr=err, stdin=subprocess.DEVNULL, text=True,
-                                  timeout=args.timeout, check=False)
+                                  timeout=args.timeout, check=False, env=env)
             elapsed = time.monotonic() - begun
         code = done.returncode
         out = done.stdout.strip().splitlines()
@@ -78,7 +84,7 @@ def one_start(index: int, work: Path, args, hog: bool) -> dict:
     waits = [m.group(1) for line in lines if (m := WAITING.search(line))]
     expected = round(args.duration * 1000)  # contact_wall: dt = 1 ms
     ok = code == 0 and summary.get('steps') == expected and startup is not None
-    result = {'index': index, 'hog': hog, 'ok': ok, 'code': code, 'startup': startup, 'elapsed': elapsed,
+    result = {'index': index, 'hog': hog, 'baseline': baseline, 'ok': ok, 'code': code, 'startup': startup, 'elapsed': elapsed,
               'domain': summary.get('domain_id'), 'failure': summary.get('failure'),
               'last_wait': waits[-1] if waits else None}
     if not ok or args.keep_all:
@@ -107,27 +113,35 @@ def main(argv=None) -> int:
     parser.add_argument('--keep', type=Path, help="folder for failed starts' stderr (default: a temporary one)")
     parser.add_argument('--keep-all', action='store_true', help="keep every start's stderr, not only failures'")
     parser.add_argument('--json', type=Path, help='write every start\'s figures to this file')
+    parser.add_argument('--baseline', type=Path, metavar='CHECKOUT',
+                        help="alternate with starts of CHECKOUT's robot_2r (PYTHONPATH) and compare")
     args = parser.parse_args(argv)
     args.keep = args.keep or Path(tempfile.mkdtemp(prefix='robot_2r-starts-logs-'))
     args.keep.mkdir(parents=True, exist_ok=True)
-    where = subprocess.run([sys.executable, '-c', 'import robot_2r; print(robot_2r.__file__)'], cwd=tempfile.gettempdir(),
-                           capture_output=True, text=True, check=False).stdout.strip()
-    print(f'robot_2r   {where}', flush=True)
+    for path in [None] + ([args.baseline] if args.baseline else []):
+        env = {**os.environ, 'PYTHONPATH': str(path)} if path else None
+        where = subprocess.run([sys.executable, '-c', 'import robot_2r; print(robot_2r.__file__)'], env=env,
+                               cwd=tempfile.gettempdir(), capture_output=True, text=True, check=False).stdout.strip()
+        print(f'robot_2r   {where}' + (' (baseline)' if path else ''), flush=True)
     results = []
     with tempfile.TemporaryDirectory(prefix='robot_2r-starts-') as tmp:
         for i in range(args.count):
-            r = one_start(i, Path(tmp), args, hog=i % 2 == 1)
+            r = one_start(i, Path(tmp), args, hog=i % 2 == 1, baseline=bool(args.baseline) and (i // 2) % 2 == 1)
             results.append(r)
             state = 'ok' if r['ok'] else f'FAILED ({r["code"]}: {r["failure"] or r["last_wait"]})'
             startup = f'{r["startup"]:.2f} s' if r['startup'] is not None else '-'
-            print(f'start {i + 1:4d}/{args.count} {"hog " if r["hog"] else "    "}domain {r["domain"]} '
-                  f'start-up {startup:>7} {state}', flush=True)
+            print(f'start {i + 1:4d}/{args.count} {"baseline " if r["baseline"] else ""}{"hog " if r["hog"] else "    "}'
+                  f'domain {r["domain"]} start-up {startup:>7} {state}', flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     print()
-    print(f'all        {figures(results)}')
-    print(f'no hog     {figures([r for r in results if not r["hog"]])}')
-    print(f'CPU hog    {figures([r for r in results if r["hog"]])}')
+    codes = [(' (this checkout)' if args.baseline else '', False)] + \
+        ([(f' (baseline {args.baseline})', True)] if args.baseline else [])
+    for label, baseline in codes:
+        ours = [r for r in results if r['baseline'] == baseline]
+        print(f'all        {figures(ours)}{label}')
+        print(f'no hog     {figures([r for r in ours if not r["hog"]])}{label}')
+        print(f'CPU hog    {figures([r for r in ours if r["hog"]])}{label}')
     print(f'logs       {args.keep}')
     return 0 if all(r['ok'] for r in results) else 1
 
