@@ -352,6 +352,50 @@ def test_a_killed_robot_2r_sim_holds_its_domain_until_its_last_node_has_gone(tmp
     RunLock(domain).release()
 
 
+_GHOST = """
+import sys, time, rclpy
+from geometry_msgs.msg import TwistStamped
+from robot_2r.topics import DATA_QOS
+rclpy.init(domain_id=int(sys.argv[1]))
+node = rclpy.create_node('trajectory_generator')
+node.create_publisher(TwistStamped, '/target_twist', DATA_QOS)
+print('up', flush=True)
+time.sleep(60)
+"""
+
+
+def test_a_start_beside_a_killed_writer_does_not_wait_for_it(tmp_path):
+    """A trajectory generator's writer of /target_twist on the domain, SIGKILLed (its
+    participant cannot say goodbye: a participant that saw it keeps it until its lease
+    ends, 20 s), and a run started at once on that domain beside such a participant: the
+    run's own, new participants never see the dead writer, so the start does not wait for
+    it (with start_timeout 10 s, shorter than the lease, a wait would fail the run)."""
+    from geometry_msgs.msg import TwistStamped
+
+    lock = DomainLock(use_env=False)
+    params = tmp_path / 'quick.yaml'
+    params.write_text('plant:\n  ros__parameters:\n    start_timeout: 10.0\n')
+    try:
+        with Peer(lock.domain_id, 'observer') as observer:
+            ghost = subprocess.Popen([sys.executable, '-c', _GHOST, str(lock.domain_id)], stdout=subprocess.PIPE,
+                                     text=True, env={**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+            try:
+                assert ghost.stdout.readline().strip() == 'up'
+                seen = observer.node.create_subscription(TwistStamped, topics.TARGET_TWIST, lambda _m: None, 10)
+                wait_until(lambda: seen.get_publisher_count() == 1, 20.0, 'the observer matched with the writer')
+            finally:
+                ghost.kill()
+                ghost.wait()
+            assert observer.node.count_publishers(topics.TARGET_TWIST) == 1  # dead, still in its graph
+            run = SimRun(tmp_path, 'run', '--scenario', 'contact_wall', '--duration', '0.2', '--mode', 'processes',
+                         '--params-file', str(params), env={**os.environ, 'ROS_DOMAIN_ID': str(lock.domain_id)})
+            code = run.finish()
+    finally:
+        lock.release()
+    assert code == 0, run.stderr
+    assert run.summary['steps'] == 200 and run.summary['strangers'] == 0
+
+
 # --- 3. SIGINT / SIGTERM to robot-2r-sim --------------------------------------------------------
 @pytest.mark.parametrize('mode', ['in-process', 'processes'])
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
