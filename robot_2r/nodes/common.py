@@ -101,13 +101,22 @@ class Rejections:
 
 
 class ReadyReporter:
-    """Publishes, until stopped, how many readers each of a node's publishers has matched."""
+    """Publishes, until stopped, how many readers each of a node's publishers has matched,
+    and which writers (GIDs) it has on each of their topics."""
 
     def __init__(self, node: Node, publishers: list, subscribes: list[str]):
         self._node = node
         self._publishers = publishers
         self._subscribes = list(subscribes)
+        before = _gids(node, READY_TOPIC)
         self._pub = node.create_publisher(String, READY_TOPIC, READY_QOS)
+        # The node's own writers (GIDs): the plant waits for readers to match these, not a
+        # writer of another process under the same name (another run's, a dead one's).
+        # A node's own endpoints are in its graph at once: the writer just made is ours,
+        # and its participant's GUID prefix (the GID's first 12 bytes) marks the others.
+        made = _gids(node, READY_TOPIC) - before
+        prefix = next(iter(made))[:24] if len(made) == 1 else None
+        self._writers = {p.topic_name: own_writers(node, p.topic_name, prefix) for p in publishers}
         self._timer = node.create_timer(0.02, self.report,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.report()
@@ -127,13 +136,30 @@ class ReadyReporter:
                 heard[sub.topic_name] = min(count, heard.get(sub.topic_name, count))
         self._pub.publish(String(data=json.dumps({
             'node': self._node.get_name(), 'matched': counts, 'subscribes': self._subscribes,
-            'heard': heard})))
+            'heard': heard, 'writers': self._writers})))
 
     def stop(self) -> None:
         if self._timer is not None:
             self._timer.cancel()
             self._node.destroy_timer(self._timer)
             self._timer = None
+
+
+def _gids(node: Node, topic: str) -> set[str]:
+    return {bytes(info.endpoint_gid).hex() for info in node.get_publishers_info_by_topic(topic)}
+
+
+def own_writers(node: Node, topic: str, prefix: str | None = None) -> list[str]:
+    """The GIDs (hex) of ``node``'s own writers on ``topic``, from its graph: of its name
+    and namespace and, given ``prefix`` (hex of its participant's GUID prefix), of its
+    participant."""
+    found = []
+    for info in node.get_publishers_info_by_topic(topic):
+        gid = bytes(info.endpoint_gid).hex()
+        if info.node_name == node.get_name() and info.node_namespace == node.get_namespace() \
+                and (prefix is None or gid.startswith(prefix)):
+            found.append(gid)
+    return found
 
 
 def flush_publishers(node: Node, limit: float = 2.0) -> None:

@@ -201,11 +201,20 @@ class Plant(SuiteNode):
         missing = [n for n in self.expect_nodes if n not in self.reports]
         if missing:
             return f'a readiness report from {", ".join(missing)}'
+        writers = self._reported_writers()
         for name in self.expect_nodes:
-            waits = self._report_waits(self.reports[name], reported)
+            waits = self._report_waits(self.reports[name], reported, writers)
             if waits:
                 return f'{name}: {waits}'
         return None
+
+    def _reported_writers(self) -> dict[str, set[str]]:
+        """The writers (GIDs) per topic that our nodes' reports say are theirs."""
+        writers: dict[str, set[str]] = {}
+        for name in self.expect_nodes:
+            for topic, gids in self.reports.get(name, {}).get('writers', {}).items():
+                writers.setdefault(topic, set()).update(gids)
+        return writers
 
     def _reported_readers(self) -> dict[str, int]:
         """Readers per topic as our own nodes' reports tell (each lists what it reads) and
@@ -216,14 +225,19 @@ class Plant(SuiteNode):
                 readers[topic] = readers.get(topic, 0) + 1
         return readers
 
-    def _report_waits(self, report: dict, reported: dict[str, int]) -> str | None:
+    def _report_waits(self, report: dict, reported: dict[str, int], writers: dict[str, set[str]]) -> str | None:
         """What one of our nodes' reports shows unmatched against the graph (and against
-        the readers the reports list, ``reported``), or None."""
+        the readers the reports list, ``reported``, and the writers they name as theirs,
+        ``writers``), or None. A reader must have matched as many writers as our nodes
+        report on its topic (none but theirs is waited for: not another run's, a dead
+        participant's or a stranger's of the same name), or, on a topic none of them
+        writes, the graph's writers that it should match (:func:`writers_to_match`)."""
         for topic, matched in report.get('matched', {}).items():
             if matched < max(self._readers(topic, matched), reported.get(topic, 0)):
                 return f'{topic} to reach its readers'
         for topic, heard in report.get('heard', {}).items():
-            if heard < self._writers(topic, heard):
+            ours = writers.get(topic)
+            if heard < (len(ours) if ours else self._writers(topic, heard)):
                 return f'a match with the writers of {topic}'
         return None
 

@@ -581,3 +581,55 @@ def test_an_endpoint_that_can_never_match_does_not_hold_the_start(ros_context, m
         assert recorder.subs[topics.TARGET_TWIST].get_publisher_count() == 1  # the generator's only
         assert (plant.count_publishers(topics.TARGET_TWIST), plant.count_subscribers(topics.TARGET_TWIST)) == \
             ((2, 1) if 'writer' in foreign else (1, 2) if foreign.endswith('twist') else (1, 1))
+
+
+_GHOST = """
+import sys, time, rclpy
+from geometry_msgs.msg import TwistStamped
+from robot_2r.topics import DATA_QOS
+rclpy.init(domain_id=int(sys.argv[1]))
+node = rclpy.create_node('trajectory_generator')
+node.create_publisher(TwistStamped, '/target_twist', DATA_QOS)
+print('up', flush=True)
+time.sleep(60)
+"""
+
+
+def test_a_dead_writer_of_the_same_name_does_not_hold_the_start(ros_context, make_node, probe, spin):
+    """A trajectory generator of another run (another process) writes /target_twist when
+    the plant starts up, and is SIGKILLed: the plant's graph keeps its writer until the
+    lease ends (20 s), under the very name of this run's trajectory generator. The recorder
+    (a participant of its own, created after the death) never sees it. The start waits
+    only for the writers this run's nodes report as theirs (ReadyReporter's GIDs), so it
+    comes at once, not after the lease."""
+    import os
+    import subprocess
+    import sys
+
+    from geometry_msgs.msg import TwistStamped
+
+    from robot_2r.nodes.common import ReadyReporter
+    from robot_2r.testing.stranger import Peer as OtherParticipant
+    plant = make_node(Plant, duration=0.0, start_timeout=600.0,
+                      **dict(PLANT, expect_nodes=['test_peer', 'trajectory_generator', 'recorder']))
+    ghost = subprocess.Popen([sys.executable, '-c', _GHOST, str(ros_context.get_domain_id())], stdout=subprocess.PIPE,
+                             text=True, env={**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    try:
+        assert ghost.stdout.readline().strip() == 'up'
+        spin(lambda: [i.node_name for i in plant.get_publishers_info_by_topic(topics.TARGET_TWIST)]
+             == ['trajectory_generator'], what='the other run\'s writer in the graph, by its name')
+    finally:
+        ghost.kill()
+        ghost.wait()
+    generator = probe('trajectory_generator')
+    twist = generator.pub(topics.TARGET_TWIST, TwistStamped)
+    ReadyReporter(generator, [twist], [])
+    other = OtherParticipant(ros_context.get_domain_id(), 'recorder')
+    heard = other.node.create_subscription(TwistStamped, topics.TARGET_TWIST, lambda _msg: None, topics.DATA_QOS)
+    ReadyReporter(other.node, [], [topics.TARGET_TWIST])
+    with other:
+        peer = Peer(probe)
+        spin(lambda: 'recorder' in plant.reports, max_spins=3000, what='the recorder\'s report')
+        spin(lambda: len(peer.states) == 1, max_spins=800, what='the first step')
+        assert plant.failure is None and heard.get_publisher_count() == 1
+        assert plant.count_publishers(topics.TARGET_TWIST) == 2  # the dead one still in the plant's graph
