@@ -178,8 +178,8 @@ class Plant(SuiteNode):
         reader the graph shows on its topic (at least one on ``/joint_states``), every
         target topic someone reads has a writer, and each node of ``expect_nodes`` has
         reported on ``/robot_2r/ready`` that its own endpoints match what the graph shows;
-        so must every other suite node that has reported (started by hand, with nothing
-        expected: a reader the plant's graph does not show yet still holds the start).
+        started by hand, with no node expected, so must every suite node that has reported
+        (a reader the plant's graph does not show yet still holds the start).
         The graph's endpoints counted are those that can match the suite's
         (:func:`can_match`: a writer of another type or an incompatible QoS would be
         waited for in vain) and, of the writers, the suite node's own when the graph
@@ -212,8 +212,10 @@ class Plant(SuiteNode):
 
     def _reporters(self) -> list[str]:
         """The nodes whose readiness reports hold the start: ``expect_nodes`` (each must
-        report), then every other node of the suite that has reported."""
-        return self.expect_nodes + [n for n in self.reports if n in cfg.NODES and n not in self.expect_nodes]
+        report); started by hand, told of none, every node of the suite that has reported."""
+        if self.expect_nodes:
+            return list(self.expect_nodes)
+        return [n for n in self.reports if n in cfg.NODES]
 
     def _reported_writers(self) -> dict[str, set[str]]:
         """The writers (GIDs) per topic that our nodes' reports say are theirs."""
