@@ -27,6 +27,23 @@ def Stranger(domain_id: int):  # noqa: N802 - the flood of robot_2r.testing.stra
 Stranger.PARAMS = _Stranger.PARAMS
 
 
+def run_beside_a_stranger(tmp_path, *args: str) -> tuple[SimRun, int, int, int]:
+    """A 1 s contact_wall run (``args`` added) with a Stranger flooding its domain: the
+    run, its exit code, and what the stranger sent (all, impostors)."""
+    lock = DomainLock(use_env=False)
+    try:
+        with Stranger(lock.domain_id) as stranger:
+            env = {**os.environ, 'ROS_DOMAIN_ID': str(lock.domain_id)}
+            params = tmp_path / 'stranger.yaml'
+            params.write_text(Stranger.PARAMS)
+            run = SimRun(tmp_path, 'run', '--scenario', 'contact_wall', '--duration', '1', *args,
+                         '--params-file', str(params), env=env)
+            code = run.finish()
+            return run, code, stranger.sent, stranger.impostors
+    finally:
+        lock.release()
+
+
 @pytest.fixture(scope='module')
 def clean_wall(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('clean_wall')
@@ -38,18 +55,7 @@ def clean_wall(tmp_path_factory):
 @per_message
 @pytest.mark.parametrize('mode', ['in-process', 'processes'])
 def test_a_stranger_flooding_every_input_changes_nothing(tmp_path, clean_wall, mode):
-    lock = DomainLock(use_env=False)
-    try:
-        with Stranger(lock.domain_id) as stranger:
-            env = {**os.environ, 'ROS_DOMAIN_ID': str(lock.domain_id)}
-            params = tmp_path / 'stranger.yaml'
-            params.write_text(Stranger.PARAMS)
-            run = SimRun(tmp_path, 'run', '--scenario', 'contact_wall', '--duration', '1', '--mode', mode,
-                         '--params-file', str(params), env=env)
-            code = run.finish()
-            sent, impostors = stranger.sent, stranger.impostors
-    finally:
-        lock.release()
+    run, code, sent, impostors = run_beside_a_stranger(tmp_path, '--mode', mode)
     assert code == 0, run.stderr[-10:]
     summary = run.summary
     assert summary['steps'] == 1000 and summary['failure'] is None
@@ -77,17 +83,7 @@ def test_on_jazzy_a_stranger_on_an_input_stops_the_run_in_one_line(tmp_path, cle
     an input is cannot be told, so the run ends, never stalled, failed (exit 1) with one
     line saying so; the bag holds nothing of the stranger's (in lockstep: the clean run's
     first steps)."""
-    lock = DomainLock(use_env=False)
-    try:
-        with Stranger(lock.domain_id):
-            env = {**os.environ, 'ROS_DOMAIN_ID': str(lock.domain_id)}
-            params = tmp_path / 'stranger.yaml'
-            params.write_text(Stranger.PARAMS)
-            run = SimRun(tmp_path, 'run', '--scenario', 'contact_wall', '--duration', '1', '--mode', mode,
-                         *pace, '--params-file', str(params), env=env)
-            code = run.finish()
-    finally:
-        lock.release()
+    run, code, _, _ = run_beside_a_stranger(tmp_path, '--mode', mode, *pace)
     assert code == 1, run.stderr[-10:]
     failure = run.summary['failure']
     assert 'whose it is cannot be told' in failure and 'Kilted tells them apart' in failure, failure
@@ -110,17 +106,7 @@ def bag_counts(bag):
 
 @per_message
 def test_free_running_with_a_stranger_never_stalls(tmp_path):
-    lock = DomainLock(use_env=False)
-    try:
-        with Stranger(lock.domain_id):
-            env = {**os.environ, 'ROS_DOMAIN_ID': str(lock.domain_id)}
-            params = tmp_path / 'stranger.yaml'
-            params.write_text(Stranger.PARAMS)
-            run = SimRun(tmp_path, 'run', '--scenario', 'contact_wall', '--duration', '1', '--real-time', '1',
-                         '--params-file', str(params), env=env)
-            code = run.finish()
-    finally:
-        lock.release()
+    run, code, _, _ = run_beside_a_stranger(tmp_path, '--real-time', '1')
     assert code == 0, run.stderr[-10:]
     summary = run.summary
     assert summary['steps'] == 1000

@@ -30,6 +30,7 @@ from robot_2r.model.simtime import NS_PER_S
 from robot_2r.testing import message_fields, read_bag_messages
 from robot_2r.testing.stranger import Peer
 from test.markers import per_message
+from test.nodes.test_plant import GHOST
 
 SIM = str(Path(sys.executable).parent / 'robot-2r-sim')
 DT_NS = 1_000_000
@@ -353,16 +354,6 @@ def test_a_killed_robot_2r_sim_holds_its_domain_until_its_last_node_has_gone(tmp
     RunLock(domain).release()
 
 
-_GHOST = """
-import sys, time, rclpy
-from geometry_msgs.msg import TwistStamped
-from robot_2r.topics import DATA_QOS
-rclpy.init(domain_id=int(sys.argv[1]))
-node = rclpy.create_node('trajectory_generator')
-node.create_publisher(TwistStamped, '/target_twist', DATA_QOS)
-print('up', flush=True)
-time.sleep(60)
-"""
 
 
 def test_a_start_beside_a_killed_writer_does_not_wait_for_it(tmp_path):
@@ -378,7 +369,7 @@ def test_a_start_beside_a_killed_writer_does_not_wait_for_it(tmp_path):
     params.write_text('plant:\n  ros__parameters:\n    start_timeout: 10.0\n')
     try:
         with Peer(lock.domain_id, 'observer') as observer:
-            ghost = subprocess.Popen([sys.executable, '-c', _GHOST, str(lock.domain_id)], stdout=subprocess.PIPE,
+            ghost = subprocess.Popen([sys.executable, '-c', GHOST, str(lock.domain_id)], stdout=subprocess.PIPE,
                                      text=True, env={**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
             try:
                 assert ghost.stdout.readline().strip() == 'up'

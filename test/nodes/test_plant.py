@@ -583,7 +583,8 @@ def test_an_endpoint_that_can_never_match_does_not_hold_the_start(ros_context, m
             ((2, 1) if 'writer' in foreign else (1, 2) if foreign.endswith('twist') else (1, 1))
 
 
-_GHOST = """
+# A trajectory generator's writer of /target_twist and nothing else (test_reliability kills it).
+GHOST = """
 import sys, time, rclpy
 from geometry_msgs.msg import TwistStamped
 from robot_2r.topics import DATA_QOS
@@ -612,7 +613,7 @@ def test_a_dead_writer_of_the_same_name_does_not_hold_the_start(ros_context, mak
     from robot_2r.testing.stranger import Peer as OtherParticipant
     plant = make_node(Plant, duration=0.0, start_timeout=600.0,
                       **dict(PLANT, expect_nodes=['test_peer', 'trajectory_generator', 'recorder']))
-    ghost = subprocess.Popen([sys.executable, '-c', _GHOST, str(ros_context.get_domain_id())], stdout=subprocess.PIPE,
+    ghost = subprocess.Popen([sys.executable, '-c', GHOST, str(ros_context.get_domain_id())], stdout=subprocess.PIPE,
                              text=True, env={**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
     try:
         assert ghost.stdout.readline().strip() == 'up'
