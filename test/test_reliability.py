@@ -350,8 +350,20 @@ def test_a_killed_robot_2r_sim_holds_its_domain_until_its_last_node_has_gone(tmp
     finally:
         os.kill(pids['trajectory_generator'], signal.SIGCONT)
     wait_until(lambda: all(gone(p) for p in pids.values()), STOP_WITHIN, 'every node to exit')
-    DomainLock(use_env=False, domains=[domain]).release()
-    RunLock(domain).release()
+    # Free now: taken (and let go) within a few seconds. Another test process on this machine
+    # may take the domain the moment it is free, and hold it for a test of its own.
+    wait_until(lambda: _takes(lambda: DomainLock(use_env=False, domains=[domain])), 10.0, 'the domain lock')
+    wait_until(lambda: _takes(lambda: RunLock(domain)), 10.0, 'the run lock')
+
+
+def _takes(take) -> bool:
+    """Whether the lock ``take()`` makes can be had now (it is let go at once)."""
+    from robot_2r.errors import Robot2RError
+    try:
+        take().release()
+    except Robot2RError:
+        return False
+    return True
 
 
 
