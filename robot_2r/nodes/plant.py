@@ -20,8 +20,6 @@ import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.qos import QoSCompatibility, qos_check_compatible
-from rclpy.topic_endpoint_info import TopicEndpointTypeEnum
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -32,10 +30,11 @@ from robot_2r.errors import Robot2RError
 from robot_2r.model.closed_loop import PlantSettings, plant_step, safe_torque
 from robot_2r.model.simtime import step_ns
 from robot_2r.nodes.base import SuiteNode, run
-from robot_2r.nodes.binding import Binding, publisher_role
+from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import Rejections, StepClock, declare_parameters
+from robot_2r.nodes.graph import can_match, writers_to_match
 from robot_2r.nodes.live import LiveParameters
-from robot_2r.topics import DATA_QOS, LATCHED_QOS, READY_QOS, READY_TOPIC
+from robot_2r.topics import DATA_QOS, READY_QOS, READY_TOPIC
 
 NODE_NAME = 'plant'
 PROGRESS_PERIOD = 2.0  # s of wall time between progress files (robot-2r-sim shows them)
@@ -48,40 +47,6 @@ RECORDER_WINDOW = 8    # steps the plant may run ahead of the recorder's reporte
 READY_HOLD_ALONE = 1.0
 # Contract inputs of the answering nodes: a reader of one of these with no writer would wait.
 _ANSWER_INPUTS = (topics.TARGET_POSE, topics.TARGET_TWIST)
-
-
-def can_match(info, topic: str) -> bool:
-    """Whether an endpoint of the ROS graph on ``topic`` (a TopicEndpointInfo) can ever
-    match the suite's endpoints there: the contract's message type (robot_2r.topics) and a
-    QoS that rclpy's check does not find incompatible with the contract's (a best-effort
-    writer of a reliable topic, a transient-local reader of a volatile one never match).
-    Another type or QoS on a topic never matches, so readiness cannot wait for it."""
-    kind = topics.TYPES.get(topic)
-    if kind is not None and info.topic_type != kind:
-        return False
-    ours = LATCHED_QOS if topic in topics.LATCHED_TOPICS else DATA_QOS
-    if info.endpoint_type == TopicEndpointTypeEnum.PUBLISHER:
-        verdict, _ = qos_check_compatible(info.qos_profile, ours)
-    else:
-        verdict, _ = qos_check_compatible(ours, info.qos_profile)
-    return verdict != QoSCompatibility.ERROR
-
-
-def writers_to_match(infos, topic: str, namespace: str = '/') -> list:
-    """Of the graph's writers on ``topic`` (TopicEndpointInfo), those a reader of the suite
-    must have matched before the first step: the ones that can match (:func:`can_match`)
-    and, when the graph shows the suite node that publishes the topic (topics.PUBLISHES,
-    in ``namespace``), only that node's. A stranger's writer (another node's, one whose
-    node is not known yet, another vendor's participant) need not be matched then: the
-    binding would drop its messages anyway (robot_2r.nodes.binding). Without that node
-    every writer that can match counts (a user's own node in its place)."""
-    found = [info for info in infos if can_match(info, topic)]
-    role = publisher_role(topic)
-    if role is None:
-        return found
-    name = f'{namespace.rstrip("/")}/{role}'
-    ours = [info for info in found if f'{info.node_namespace.rstrip("/")}/{info.node_name}' == name]
-    return ours or found
 
 
 def plant_settings(p: dict) -> PlantSettings:

@@ -501,7 +501,7 @@ def _endpoint(kind, topic_type, *, node='trajectory_generator', namespace='/', q
 def test_can_match_refuses_another_type_and_an_incompatible_qos():
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
-    from robot_2r.nodes.plant import can_match
+    from robot_2r.nodes.graph import can_match
     twist = 'geometry_msgs/msg/TwistStamped'
     transient = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     assert can_match(_endpoint('writer', twist), topics.TARGET_TWIST)
@@ -523,7 +523,7 @@ def test_writers_to_match_are_the_suite_nodes_when_the_graph_shows_it():
     that can match is (a user's own node in its place); one that cannot never is."""
     from rclpy.qos import qos_profile_sensor_data
 
-    from robot_2r.nodes.plant import writers_to_match
+    from robot_2r.nodes.graph import writers_to_match
     twist = 'geometry_msgs/msg/TwistStamped'
     ours = _endpoint('writer', twist)
     stranger = _endpoint('writer', twist, node='someone')
