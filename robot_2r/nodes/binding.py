@@ -38,7 +38,7 @@ from rclpy.node import Node
 
 from robot_2r import topics
 
-__all__ = ['Binding', 'message_info_names_publisher', 'publisher_role', 'with_message_info']
+__all__ = ['Binding', 'message_info_names_publisher', 'publisher_role', 'role_node', 'with_message_info']
 
 # rclpy calls a subscription callback with the message info when the callback's signature
 # takes two arguments: this one is built for it.
@@ -82,6 +82,13 @@ def publisher_role(topic: str) -> str | None:
         if topic in published:
             return node
     return None
+
+
+def role_node(topic: str, namespace: str = '/') -> str | None:
+    """The fully qualified name, in ``namespace``, of the suite node that publishes
+    ``topic`` (:func:`publisher_role`), or None."""
+    role = publisher_role(topic)
+    return None if role is None else f'{namespace.rstrip("/")}/{role}'
 
 
 class Binding:
@@ -128,8 +135,9 @@ class Binding:
             if gid is not None:
                 gid = gid['data']
             else:  # Jazzy: the topic's one matched publisher, if it has one
-                gid = self._sole.get(topic) if sub.get_publisher_count() == 1 else None
-                if gid is None and (gid := self._sole_publisher(topic, sub)) is None:
+                matched = sub.get_publisher_count()
+                gid = self._sole.get(topic) if matched == 1 else None
+                if gid is None and (gid := self._sole_publisher(topic, matched)) is None:
                     return
             own = bound.get(topic)
             if gid == own:
@@ -144,13 +152,13 @@ class Binding:
         self._subscriptions[topic] = sub
         return sub
 
-    def _sole_publisher(self, topic: str, sub) -> bytes | None:
+    def _sole_publisher(self, topic: str, matched: int) -> bytes | None:
         """Jazzy, where a message names no publisher: the GID of the one publisher matched on
         ``topic`` (kept for the next messages), or None when whose the message is cannot be
         told: it is then dropped and counted. The graph is looked at once for each matched
         count (and again after RELOOK s while it does not show the one matched), so that a
-        stranger's flood costs a count a message, as on Kilted."""
-        matched = sub.get_publisher_count()
+        stranger's flood costs a count a message, as on Kilted. ``matched``: the topic's
+        subscription's matched publishers now."""
         now = time.monotonic()
         seen = self._ambiguous.get(topic)
         if seen is None or seen[0] != matched or (matched == 1 and now - seen[1] >= self.RELOOK):
@@ -210,11 +218,8 @@ class Binding:
     def _of_role(self, topic: str, graph: dict[bytes, str]) -> set[bytes]:
         """The GIDs in ``graph`` of the suite node that publishes ``topic`` (in this node's
         namespace)."""
-        role = publisher_role(topic)
-        if role is None:
-            return set()
-        name = f'{self._node.get_namespace().rstrip("/")}/{role}'
-        return {gid for gid, node in graph.items() if node == name}
+        name = role_node(topic, self._node.get_namespace())
+        return set() if name is None else {gid for gid, node in graph.items() if node == name}
 
     def freeze(self) -> None:
         """From now on an unbound topic's candidates are only the publishers the graph

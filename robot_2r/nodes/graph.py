@@ -8,7 +8,7 @@ from rclpy.qos import QoSCompatibility, qos_check_compatible
 from rclpy.topic_endpoint_info import TopicEndpointTypeEnum
 
 from robot_2r import topics
-from robot_2r.nodes.binding import publisher_role
+from robot_2r.nodes.binding import role_node
 from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
 __all__ = ['can_match', 'writers_to_match']
@@ -40,9 +40,8 @@ def writers_to_match(infos, topic: str, namespace: str = '/') -> list:
     binding would drop its messages anyway (robot_2r.nodes.binding). Without that node
     every writer that can match counts (a user's own node in its place)."""
     found = [info for info in infos if can_match(info, topic)]
-    role = publisher_role(topic)
-    if role is None:
+    name = role_node(topic, namespace)
+    if name is None:
         return found
-    name = f'{namespace.rstrip("/")}/{role}'
     ours = [info for info in found if f'{info.node_namespace.rstrip("/")}/{info.node_name}' == name]
     return ours or found
