@@ -3,6 +3,8 @@
     robot-2r-analyze bags/free bags/wall                  # the table only
     robot-2r-analyze bags/free bags/wall --out report     # + metrics.json and PNGs
     robot-2r-analyze bags/wall --out report --gif         # + an animated GIF per bag
+    robot-2r-analyze bags/wall --export csv --export mat  # + wall_timeseries.csv, .mat here
+    robot-2r-analyze bags/wall --export wall.parquet      # + the table, to the file named
 
 For each bag: the end-effector path recomputed from the recorded joint states, the tracking
 error (whole run and after the transient), the time to converge, contact force and
@@ -16,20 +18,27 @@ Files written to --out: metrics.json; per bag <name>_tracking_error.png,
 <name>_torques.png, <name>_contact.png (contact runs), <name>_arm.gif (--gif); and
 fig3_3c.png (one pair) or fig3_3c_<contact name>.png (several).
 
-Exit codes: 0 done; 2 bad arguments or a path that is not a readable robot_2r bag
-(one line on stderr, nothing written).
+--export FORMAT (csv, parquet, mat; repeatable) writes each bag's time series, one row
+per step (robot_2r.analysis.export, columns with their units in the name), as
+<name>_timeseries.<ext> in --out DIR, or in the current folder without --out (then no
+report); --export FILE (a name ending .csv, .parquet or .mat, one bag only) writes it to
+that file. An existing file is replaced.
+
+Exit codes: 0 done; 2 bad arguments (an unknown export format, a folder that cannot be
+written) or a path that is not a readable robot_2r bag (one line on stderr, nothing written).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from robot_2r.analysis import metrics
+from robot_2r.analysis import export, metrics
 from robot_2r.analysis.bag import Run, load_run
 from robot_2r.errors import Robot2RError
 
@@ -50,6 +59,10 @@ def _parser() -> argparse.ArgumentParser:
                         help=f'tracking-error band in m (default {metrics.THRESHOLD:g})')
     parser.add_argument('--converge-tol', type=float, default=metrics.CONVERGE_TOL, metavar='M',
                         help=f'distance to the periodic steady state in m (default {metrics.CONVERGE_TOL:g})')
+    parser.add_argument('--export', action='append', default=[], metavar='FORMAT|FILE',
+                        help='also write each bag\'s per-step time series: csv, parquet or mat as '
+                             '<name>_timeseries.<ext> in --out DIR (default: the current folder), '
+                             'or to FILE (.csv, .parquet, .mat; one bag); repeatable')
     parser.add_argument('--json', action='store_true', help='print metrics as JSON instead of the table')
     return parser
 
@@ -151,10 +164,11 @@ def format_table(results: Sequence[dict[str, Any]], names: Sequence[str]) -> str
 
 # -- pairing and files ------------------------------------------------------------------------
 
-def _unique_names(runs: Sequence[Run]) -> list[str]:
+def _unique_names(bases: Sequence[str]) -> list[str]:
+    """The bags' names (their folder names), made unique with _2, _3, ..."""
     names: list[str] = []
-    for run in runs:
-        base = run.name or 'bag'
+    for base in bases:
+        base = base or 'bag'
         name, i = base, 2
         while name in names:
             name, i = f'{base}_{i}', i + 1
@@ -199,7 +213,8 @@ def _clean(value: Any) -> Any:
     return value
 
 
-def _check_args(args: argparse.Namespace) -> None:
+def _check_args(args: argparse.Namespace) -> list[tuple[int, str, Path]]:
+    """Reject bad arguments before anything is read; return the exports to write."""
     if args.gif and not args.out:
         raise Robot2RError('--gif: needs --out DIR to write the GIF to')
     for name in ('settle', 'threshold', 'converge_tol', 'gif_seconds'):
@@ -208,14 +223,64 @@ def _check_args(args: argparse.Namespace) -> None:
             raise Robot2RError(f'--{name.replace("_", "-")}: must be a non-negative number, got {value!r}')
     if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
         raise Robot2RError(f'--out: {args.out} exists and is not a folder')
+    return _export_plan(args)
+
+
+def _export_plan(args: argparse.Namespace) -> list[tuple[int, str, Path]]:
+    """(bag index, format, file) of each --export, its folder checked writable."""
+    plan: list[tuple[int, str, Path]] = []
+    names = _unique_names([Path(b).name for b in args.bags])
+    folder = Path(args.out or '.')
+    for value in args.export:
+        fmt = value.lower()
+        if fmt in export.FORMATS:
+            _check_writable(folder, '--out' if args.out else '--export')
+            plan += [(i, fmt, folder / f'{name}_timeseries{export.FORMATS[fmt]}')
+                     for i, name in enumerate(names)]
+            continue
+        if Path(value).suffix.lower() not in export.FORMATS.values():
+            raise Robot2RError(f'--export: unknown format {value!r}: expected '
+                               f'{", ".join(export.FORMATS)} or a file name ending '
+                               f'{", ".join(export.FORMATS.values())}')
+        if len(args.bags) > 1:
+            raise Robot2RError(f'--export {value}: a file name takes one bag, got {len(args.bags)}; '
+                               f'give a format ({", ".join(export.FORMATS)}) to export several')
+        path = Path(value)
+        if path.is_dir():
+            raise Robot2RError(f'--export: {value} is a folder')
+        if not path.parent.is_dir():
+            raise Robot2RError(f'--export: {path.parent} is not a folder')
+        _check_writable(path.parent, '--export')
+        plan.append((0, export.format_of(path), path))
+    return list(dict.fromkeys(plan))
+
+
+def _check_writable(folder: Path, option: str) -> None:
+    """The folder, or the nearest existing one above it (mkdir makes the rest), is writable."""
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise Robot2RError(f'{option}: {existing} is not a folder')
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise Robot2RError(f'{option}: {existing}: cannot write there (permission denied)')
 
 
 def run(args: argparse.Namespace) -> int:
-    _check_args(args)
+    exports = _check_args(args)
     runs = [load_run(path) for path in args.bags]
-    names = _unique_names(runs)
+    names = _unique_names([r.name for r in runs])
     results = [metrics.compute(r, settle=args.settle, threshold=args.threshold,
                                converge_tol=args.converge_tol) for r in runs]
+    exported, tables = [], {}
+    for i, fmt, path in exports:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise Robot2RError(f'{path.parent}: cannot create the folder: {err.strerror or err}') from err
+        if i not in tables:
+            tables[i] = export.time_series(runs[i])
+        exported.append(export.write(tables[i], path, fmt))
     pairs = pair_runs(runs)
     written: list[Path] = []
     pair_info = []
@@ -256,6 +321,9 @@ def run(args: argparse.Namespace) -> int:
         if written:
             print(f'\nwrote {len(written)} files to {args.out}: '
                   + ', '.join(p.name for p in written))
+        if exported:
+            print(('' if written else '\n') + 'exported the time series: '
+                  + ', '.join(str(p) for p in exported))
     return 0
 
 
