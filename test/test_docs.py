@@ -1,5 +1,6 @@
 """The documents in docs/ hold to the code: the topic table of docs/design.md is
-robot_2r.topics, its parameter table is robot_2r.config.SCHEMA, and no tracked file points
+robot_2r.topics, its parameter table is robot_2r.config.SCHEMA, its column table the
+export's (robot_2r.analysis.export.COLUMNS), and no tracked file points
 outside the repository. Pure Python, no ROS."""
 from __future__ import annotations
 
@@ -78,6 +79,15 @@ def test_topic_table_is_the_contract(design):
         assert code(row['type']) == topics.TYPES[topic], topic
         assert row['publisher'] == publisher_of[topic], topic
         assert row['units, frame, meaning'], topic
+
+
+def test_export_column_table_is_the_export(design):
+    from robot_2r.analysis import export
+    rows = table_with_header(design, 'column')
+    assert [code(r['column']) for r in rows] == [c.name for c in export.COLUMNS]
+    for row, column in zip(rows, export.COLUMNS):
+        source = 'derived' if row['from'] == 'derived' else code(row['from'])
+        assert (source, row['meaning']) == (column.source, column.meaning), column.name
 
 
 def test_parameter_table_is_the_generated_one(design):

@@ -21,11 +21,13 @@ fig3_3c.png (one pair) or fig3_3c_<contact name>.png (several).
 --export FORMAT (csv, parquet, mat; repeatable) writes each bag's time series, one row
 per step (robot_2r.analysis.export, columns with their units in the name), as
 <name>_timeseries.<ext> in --out DIR, or in the current folder without --out (then no
-report); --export FILE (a name ending .csv, .parquet or .mat, one bag only) writes it to
-that file. An existing file is replaced.
+report files); --export FILE (a name ending .csv, .parquet or .mat, one bag only) writes
+it to that file. An existing file is replaced. Columns, rows and NaN: docs/design.md
+section 8.
 
 Exit codes: 0 done; 2 bad arguments (an unknown export format, a folder that cannot be
-written) or a path that is not a readable robot_2r bag (one line on stderr, nothing written).
+written) or a path that is not a readable robot_2r bag (one line on stderr, nothing
+written); 2 also when a write fails (one line; the files written before it are kept).
 """
 from __future__ import annotations
 

@@ -226,6 +226,10 @@ def test_csv_text(bags, tmp_path):
     j = rows[0].index('q1_rad')
     assert [r[j] for r in rows[1:50]] == [repr(x) for x in frame['q1_rad'][:49]]
     assert rows[10][rows[0].index('penetration_m')] == 'NaN'
+    import pandas as pd
+    back = pd.read_csv(path)
+    for name in frame.columns:
+        assert_bits(back[name].to_numpy(), frame[name].to_numpy(), f'read_csv {name}')
 
 
 def test_column_names_are_matlab_names_with_units():
@@ -286,3 +290,9 @@ def test_help_documents_export(capsys):
     assert analyze(['--help']) == 0
     text = ' '.join(capsys.readouterr().out.split())
     assert '--export FORMAT|FILE' in text and '<name>_timeseries.<ext>' in text
+
+
+def test_module_doctests():
+    import doctest
+    result = doctest.testmod(export)
+    assert result.attempted >= 1 and result.failed == 0
