@@ -268,13 +268,9 @@ def _check_writable(folder: Path, option: str) -> None:
         raise Robot2RError(f'{option}: {existing}: cannot write there (permission denied)')
 
 
-def run(args: argparse.Namespace) -> int:
-    exports = _check_args(args)
-    runs = [load_run(path) for path in args.bags]
-    names = _unique_names([r.name for r in runs])
-    results = [metrics.compute(r, settle=args.settle, threshold=args.threshold,
-                               converge_tol=args.converge_tol) for r in runs]
-    exported, tables = [], {}
+def _write_exports(runs: Sequence[Run], exports: list[tuple[int, str, Path]]) -> list[Path]:
+    """Write each planned export (bag index, format, file); the files written."""
+    written, tables = [], {}
     for i, fmt, path in exports:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -282,7 +278,17 @@ def run(args: argparse.Namespace) -> int:
             raise Robot2RError(f'{path.parent}: cannot create the folder: {err.strerror or err}') from err
         if i not in tables:
             tables[i] = export.time_series(runs[i])
-        exported.append(export.write(tables[i], path, fmt))
+        written.append(export.write(tables[i], path, fmt))
+    return written
+
+
+def run(args: argparse.Namespace) -> int:
+    exports = _check_args(args)
+    runs = [load_run(path) for path in args.bags]
+    names = _unique_names([r.name for r in runs])
+    results = [metrics.compute(r, settle=args.settle, threshold=args.threshold,
+                               converge_tol=args.converge_tol) for r in runs]
+    exported = _write_exports(runs, exports)
     pairs = pair_runs(runs)
     written: list[Path] = []
     pair_info = []
