@@ -9,7 +9,9 @@ cannot be opened (another user's, say) counts as taken.
 Whatever the domain (``ROS_DOMAIN_ID`` too), a run also holds ``robot_2r-run-<N>.lock``
 (:class:`RunLock`, holding its pid), and before a run on a domain the user chose
 :func:`check_no_run` looks at the ROS graph: a second run on a domain that has one is
-refused before any node starts, naming the other run.
+refused before any node starts, naming the other run. :func:`running_runs` tells a user's
+tool which domains this machine's runs hold (from the kernel's table of held locks, without
+touching a lock), and :func:`user_context` joins ``ROS_DOMAIN_ID`` as a run's nodes do.
 
 In ``--mode processes`` each node process inherits both locks (:meth:`DomainLock.fileno`):
 a domain is free again only once the last process of its run has gone, not as soon as
@@ -25,7 +27,8 @@ from pathlib import Path
 
 from robot_2r.errors import Robot2RError
 
-__all__ = ['DOMAIN_RANGE', 'DomainLock', 'RunLock', 'check_no_run', 'lock_dir', 'ros_environment']
+__all__ = ['DOMAIN_RANGE', 'DomainLock', 'RunLock', 'check_no_run', 'lock_dir', 'ros_environment',
+           'running_runs', 'user_context', 'user_domain_id']
 
 DOMAIN_RANGE = range(100, 0, -1)
 
@@ -172,6 +175,64 @@ def _run_publisher(node, deadline: float) -> tuple[str, str] | None:
         if time.monotonic() >= deadline:
             return found
         time.sleep(0.05)
+
+
+def running_runs() -> list[tuple[int, int]]:
+    """(domain, pid) of every run of this machine that holds its ``robot_2r-run-<N>.lock``
+    now, by domain: the locks the kernel lists as held (``/proc/locks``) matched with the
+    lock files by inode, so looking never takes a lock a starting run might want. The pid
+    is the one the run wrote in its file. [] where ``/proc/locks`` cannot be read."""
+    try:
+        held = {int(fields[5].rsplit(':', 1)[1]) for fields in
+                (line.split() for line in Path('/proc/locks').read_text().splitlines())
+                if len(fields) > 5 and fields[1] == 'FLOCK' and ':' in fields[5]}
+    except (OSError, ValueError):
+        return []
+    runs = []
+    for path in lock_dir().glob('robot_2r-run-*.lock'):
+        domain = path.stem.rsplit('-', 1)[1]
+        try:
+            if domain.isdigit() and path.stat().st_ino in held:
+                pid = path.read_text().strip()
+                runs.append((int(domain), int(pid) if pid.isdigit() else 0))
+        except OSError:
+            continue
+    return sorted(runs)
+
+
+def user_domain_id(env: dict[str, str] | None = None) -> int:
+    """The ROS domain a user's tool joins: ``ROS_DOMAIN_ID`` (default 0, as in ROS 2).
+    Robot2RError for one that is not a whole number 0..232."""
+    value = (os.environ if env is None else env).get('ROS_DOMAIN_ID', '').strip()
+    if not value:
+        return 0
+    if not (value.isdigit() and 0 <= int(value) <= 232):
+        raise Robot2RError(f'ROS_DOMAIN_ID: must be a whole number 0..232, got {value!r}')
+    return int(value)
+
+
+def user_context():
+    """(an initialised rclpy Context on :func:`user_domain_id`, that domain id) for a
+    user's tool (robot-2r-replay, robot-2r-ros): discovery and middleware as
+    :func:`ros_environment` sets them for a run's nodes (``os.environ`` updated, the user's
+    own settings kept), the suite's Fast DDS profile, and no rclpy signal handlers (the
+    tool handles Ctrl-C). Robot2RError (one line) when ROS cannot start."""
+    import rclpy
+
+    from robot_2r.fastdds import use_suite_profile
+    domain_id = user_domain_id()
+    for key, value in ros_environment(domain_id).items():
+        if key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION'):
+            os.environ[key] = value
+    use_suite_profile()  # what the suite's nodes run with
+    context = rclpy.Context()
+    try:
+        rclpy.init(context=context, domain_id=domain_id,
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    except Exception as err:  # noqa: BLE001 - a bad domain id, an rmw that will not load
+        first = str(err).strip().splitlines()
+        raise Robot2RError(f'cannot start ROS: {first[0] if first else type(err).__name__}') from err
+    return context, domain_id
 
 
 def ros_environment(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:

@@ -45,10 +45,8 @@ from collections.abc import Sequence
 
 import rclpy
 
-from robot_2r.analysis.bag import first_error_line
 from robot_2r.environment import check_ros
 from robot_2r.errors import Robot2RError
-from robot_2r.fastdds import use_suite_profile
 from robot_2r.replay.bag import RecordedBag, open_bag
 from robot_2r.replay.check import check_controller
 from robot_2r.replay.player import FLUSH_TIMEOUT, BagReplayer, ReplaySummary
@@ -186,23 +184,11 @@ def _start_ros():
     """(an initialised rclpy Context on ROS_DOMAIN_ID, default 0, its domain id), with
     discovery and middleware as ``robot_2r.domain.ros_environment`` sets them; or the exit
     code 2 after a one-line error."""
-    from robot_2r.domain import ros_environment
-    env = ros_environment(0)
-    for key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION'):
-        os.environ[key] = env[key]
-    domain = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    from robot_2r.domain import user_context
     try:
-        domain_id = int(domain) if domain else 0
-    except ValueError:
-        return _error(f'ROS_DOMAIN_ID: expected an integer, got {domain!r}')
-    use_suite_profile()  # what the suite's nodes run with: any DDS hears the replay too
-    context = rclpy.Context()
-    try:
-        rclpy.init(context=context, domain_id=domain_id,
-                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    except Exception as err:  # noqa: BLE001 - a bad domain id, an rmw that will not load
-        return _error(f'cannot start ROS: {first_error_line(err)}')
-    return context, domain_id
+        return user_context()
+    except Robot2RError as err:
+        return _error(str(err))
 
 
 def _wait_for_subscribers(replayer: BagReplayer, executor, args, stop_event) -> bool:

@@ -1,0 +1,213 @@
+"""robot-2r-ros: the ``ros2`` verbs a user of a run needs, for an environment without
+ros2cli (the ROS wheels have none), spelled and printed as ``ros2``'s.
+
+    robot-2r-ros node list
+    robot-2r-ros topic list -t
+    robot-2r-ros topic echo /joint_states --once
+    robot-2r-ros topic hz /joint_states -s
+    robot-2r-ros param list /impedance_controller
+    robot-2r-ros param get /impedance_controller stiffness
+    robot-2r-ros param set /impedance_controller stiffness "[0.0, 0.0, 0.0, 0.0]"
+    robot-2r-ros param dump /impedance_controller
+
+Every verb works on ROS_DOMAIN_ID (default 0), with discovery on this machine unless
+ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise, as a run's nodes do: robot-2r-sim prints the
+ROS_DOMAIN_ID of its run as it starts (and writes it in its --run-file). With a sourced
+ROS 2, ``ros2 <the same verb>`` does the same.
+
+Exit codes: 0 done (echo and hz: also when stopped with Ctrl-C); 1 a node, topic or
+parameter not found, a parameter set refused (its reason on stderr), no message before
+--timeout with --once, or no answer from a node; 2 bad arguments or environment; 130
+stopped by Ctrl-C (or SIGTERM) while still waiting for the graph or an answer. Every
+failure is one line on stderr.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from robot_2r.errors import Robot2RError
+
+__all__ = ['PROG', 'main']
+
+PROG = 'robot-2r-ros'
+
+
+def _discovery(parser: argparse.ArgumentParser, *, sim_time: bool = False) -> None:
+    from robot_2r.rosctl.session import LIST_WAIT, LOOKUP_WAIT
+    parser.add_argument('--spin-time', type=float, default=None, metavar='S',
+                        help=f'seconds of discovery: a list waits this long (default {LIST_WAIT:g}), '
+                             f'a named topic is waited for up to this long (default {LOOKUP_WAIT:g})')
+    if sim_time:
+        parser.add_argument('-s', '--use-sim-time', action='store_true',
+                            help='the node\'s clock follows /clock (simulated time)')
+
+
+def _node_arguments(parser: argparse.ArgumentParser) -> None:
+    from robot_2r.rosctl.session import LOOKUP_WAIT
+    parser.add_argument('node_name', help='name of the ROS node (e.g. /impedance_controller)')
+    parser.add_argument('--timeout', metavar='N', type=float, default=LOOKUP_WAIT,
+                        help='wait up to N s for the node to appear (default %(default)g)')
+
+
+def _param_parsers(verbs) -> None:
+    param = verbs.add_parser('param', help='a node\'s parameters').add_subparsers(dest='verb', required=True,
+                                                                                metavar='VERB')
+    p = param.add_parser('list', help='output a list of available parameters')
+    p.add_argument('node_name', nargs='?', help='name of the ROS node (default: every node)')
+    p.add_argument('--timeout', metavar='N', type=float, default=None, help='wait up to N s for the node')
+    p.add_argument('--filter', metavar='REGEX', help='only parameters matching REGEX (Python re)')
+    p.add_argument('--param-prefixes', nargs='+', default=[], metavar='PREFIX',
+                   help='only parameters with these prefixes')
+    p.add_argument('--param-type', action='store_true', help='print each parameter\'s type')
+    _discovery(p)
+    p = param.add_parser('get', help='get a parameter')
+    _node_arguments(p)
+    p.add_argument('parameter_name', help='name of the parameter')
+    p.add_argument('--hide-type', action='store_true', help='print the value only')
+    p = param.add_parser('set', help='set a parameter')
+    _node_arguments(p)
+    p.add_argument('parameter_name', help='name of the parameter')
+    p.add_argument('value', help='value, as YAML: 5 an integer, 5.0 a double, "[0.0, 1.0]" a double array')
+    p = param.add_parser('dump', help='print every parameter of a node as a ROS 2 parameter file (YAML)')
+    _node_arguments(p)
+
+
+def _topic_parsers(verbs) -> None:
+    topic = verbs.add_parser('topic', help='topics').add_subparsers(dest='verb', required=True, metavar='VERB')
+    p = topic.add_parser('list', help='output a list of available topics')
+    p.add_argument('-t', '--show-types', action='store_true', help='also show each topic\'s type')
+    p.add_argument('-c', '--count-topics', action='store_true', help='only the number of topics')
+    p.add_argument('-v', '--verbose', action='store_true', help='publishers and subscribers of each')
+    p.add_argument('--include-hidden-topics', action='store_true', help='hidden topics as well')
+    _discovery(p)
+    p = topic.add_parser('echo', help='output messages from a topic')
+    p.add_argument('topic_name', help='topic to listen to (e.g. /joint_states)')
+    p.add_argument('message_type', nargs='?', help='its type (e.g. sensor_msgs/msg/JointState); '
+                   'default: the type the graph shows')
+    p.add_argument('--once', action='store_true', help='print the first message received and exit')
+    p.add_argument('--timeout', metavar='N', type=float, default=None, help='stop after N s')
+    p.add_argument('--field', help='print only this field (a.b for a sub-field)')
+    p.add_argument('--full-length', '-f', action='store_true', help='do not truncate arrays and strings')
+    p.add_argument('--truncate-length', '-l', type=int, default=128, metavar='N',
+                   help='truncate arrays and strings after N elements (default %(default)s)')
+    p.add_argument('--no-arr', action='store_true', help='do not print array fields')
+    p.add_argument('--no-str', action='store_true', help='do not print string fields')
+    p.add_argument('--flow-style', action='store_true', help='print collections in flow style')
+    p.add_argument('--qos-reliability', choices=('reliable', 'best_effort'))
+    p.add_argument('--qos-durability', choices=('volatile', 'transient_local'))
+    p.add_argument('--qos-depth', type=int, metavar='N')
+    _discovery(p, sim_time=True)
+    p = topic.add_parser('hz', help='print the average publishing rate')
+    p.add_argument('topic_name', nargs='+', help='topics to listen to')
+    p.add_argument('--window', '-w', dest='window_size', type=int, default=10000, metavar='WINDOW',
+                   help='messages to average over (default %(default)s)')
+    p.add_argument('--wall-time', action='store_true', help='measure in wall time whatever the node\'s clock')
+    _discovery(p, sim_time=True)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0],
+                                     epilog=__doc__.split('\n\n', 1)[1],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    verbs = parser.add_subparsers(dest='group', required=True, metavar='{node,param,topic}')
+    node = verbs.add_parser('node', help='nodes').add_subparsers(dest='verb', required=True, metavar='VERB')
+    p = node.add_parser('list', help='output a list of available nodes')
+    p.add_argument('-a', '--all', action='store_true', help='hidden nodes as well')
+    p.add_argument('-c', '--count-nodes', action='store_true', help='only the number of nodes')
+    _discovery(p)
+    _param_parsers(verbs)
+    _topic_parsers(verbs)
+    return parser
+
+
+def _check(args) -> None:
+    """Robot2RError for argument values argparse lets through."""
+    for name in ('spin_time', 'timeout'):
+        value = getattr(args, name, None)
+        if value is not None and not value >= 0:
+            raise Robot2RError(f'--{name.replace("_", "-")}: expected seconds >= 0, got {value:g}')
+    for name in ('truncate_length', 'qos_depth', 'window_size'):
+        value = getattr(args, name, None)
+        if value is not None and value < (0 if name == 'truncate_length' else 1):
+            raise Robot2RError(f'--{name.replace("_", "-")}: too small, got {value}')
+
+
+def _run(args, session) -> int:
+    from robot_2r.rosctl import param, topic
+    from robot_2r.rosctl.session import LIST_WAIT, LOOKUP_WAIT
+    spin = getattr(args, 'spin_time', None)
+    with session:
+        if args.group == 'node':
+            return topic.node_list(session, spin_time=LIST_WAIT if spin is None else spin,
+                                   all_=args.all, count=args.count_nodes)
+        if args.group == 'topic' and args.verb == 'list':
+            return topic.topic_list(session, spin_time=LIST_WAIT if spin is None else spin,
+                                    show_types=args.show_types, count=args.count_topics,
+                                    verbose=args.verbose, include_hidden=args.include_hidden_topics)
+        if args.group == 'topic' and args.verb == 'echo':
+            qos = {'reliability': args.qos_reliability, 'durability': args.qos_durability,
+                   'depth': args.qos_depth}
+            yaml_options = {'truncate_length': None if args.full_length else args.truncate_length,
+                            'no_arr': args.no_arr, 'no_str': args.no_str, 'flow_style': args.flow_style}
+            return topic.echo(session, args.topic_name, args.message_type,
+                              wait=LOOKUP_WAIT if spin is None else spin, once=args.once,
+                              timeout=args.timeout, field=args.field, qos=qos, yaml_options=yaml_options)
+        if args.group == 'topic':
+            return topic.hz(session, list(args.topic_name), wait=LOOKUP_WAIT if spin is None else spin,
+                            window=args.window_size, wall_time=args.wall_time)
+        if args.verb == 'list':
+            return param.list_(session, args.node_name, timeout=LOOKUP_WAIT if args.timeout is None
+                               else args.timeout, spin_time=LIST_WAIT if spin is None else spin,
+                               param_type=args.param_type, regex=args.filter, prefixes=args.param_prefixes)
+        if args.verb == 'get':
+            return param.get(session, args.node_name, args.parameter_name, timeout=args.timeout,
+                             hide_type=args.hide_type)
+        if args.verb == 'set':
+            return param.set_(session, args.node_name, args.parameter_name, args.value, timeout=args.timeout)
+        return param.dump(session, args.node_name, timeout=args.timeout)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The command line (see the module docstring); returns the exit code."""
+    import re
+
+    from robot_2r.rosctl.session import Session, Stopped
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:   # --help is 0, a usage error 2 (argparse printed it)
+        return int(exc.code or 0)
+    try:
+        _check(args)
+        if getattr(args, 'filter', None):
+            re.compile(args.filter)
+    except re.error as err:
+        print(f'{PROG}: error: --filter: not a regular expression: {err}', file=sys.stderr)
+        return 2
+    except Robot2RError as err:
+        print(f'{PROG}: error: {err}', file=sys.stderr)
+        return 2
+    try:
+        from robot_2r.environment import check_ros
+        check_ros()
+        session = Session(use_sim_time=getattr(args, 'use_sim_time', False))
+    except Robot2RError as err:
+        print(f'{PROG}: error: {err}', file=sys.stderr)
+        return 2
+    try:
+        return _run(args, session)
+    except Stopped as err:
+        print(f'{PROG}: {err}', file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # `| head`: the reader has gone, nothing more to say
+        sys.stderr.close()
+        return 0
+    except Robot2RError as err:
+        print(f'{PROG}: error: {" ".join(str(err).splitlines())}', file=sys.stderr)
+        return 1
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
