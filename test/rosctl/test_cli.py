@@ -1,0 +1,281 @@
+"""robot-2r-ros (robot_2r/rosctl/cli.py) against a live run: the installed command, as a
+real process, on the ROS_DOMAIN_ID a real robot-2r-sim run (its own process, free-running
+at 1x with the arm display, recording) wrote in its --run-file, as a user would find it.
+
+Each verb's output is read as ros2's shape and checked against the run: the suite's
+nodes, the contract's topics with their types, a message whose fields parse, the rate in
+simulated time, the parameters the run was configured with, a refused set, and an
+accepted set that the recorded run shows, step by step, from the step it applied."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip('rclpy')
+
+import robot_2r  # noqa: E402
+from robot_2r import topics  # noqa: E402
+
+BIN = Path(sys.executable).parent
+ROS = BIN / 'robot-2r-ros'
+RUN_WAIT = 120.0     # s for the run to start, loaded machine included
+CLI_TIMEOUT = 120.0  # s for one command, loaded machine included
+ZERO = [0.0, 0.0, 0.0, 0.0]
+
+
+class LiveRun:
+    """robot-2r-sim in a process of its own, free-running, until :meth:`stop`."""
+
+    def __init__(self, folder: Path):
+        self.bag = folder / 'bag'
+        self.run_file = folder / 'run.json'
+        env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}  # a domain of its own
+        self.proc = subprocess.Popen(
+            [str(BIN / 'robot-2r-sim'), '--scenario', 'free', '--real-time', '1.0', '--duration', '600',
+             '--display', '--bag', str(self.bag), '--run-file', str(self.run_file), '--quiet'],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + RUN_WAIT
+        info = {}
+        while info.get('state') != 'running':
+            assert self.proc.poll() is None, self.proc.communicate()
+            assert time.monotonic() < deadline, 'the run did not start'
+            time.sleep(0.1)
+            try:
+                info = json.loads(self.run_file.read_text())
+            except (OSError, ValueError):
+                info = {}
+        self.domain_id = info['domain_id']
+        self.code: int | None = None
+
+    def stop(self) -> tuple[int, str, str]:
+        """Ctrl-C, as a user stops it: (exit code, stdout, stderr)."""
+        if self.code is None:
+            self.proc.send_signal(signal.SIGINT)
+            self.out, self.err = self.proc.communicate(timeout=120)
+            self.code = self.proc.returncode
+        return self.code, self.out, self.err
+
+
+@pytest.fixture(scope='module')
+def run(tmp_path_factory):
+    live = LiveRun(tmp_path_factory.mktemp('rosctl'))
+    try:
+        yield live
+    finally:
+        if live.proc.poll() is None:
+            live.stop()
+
+
+def ros(run: LiveRun | int, *args: str, check: bool = True, env: dict | None = None):
+    """robot-2r-ros ARGS on the run's domain (or the domain given): (stdout, stderr, code).
+    Never a traceback; with ``check``, exit 0."""
+    domain = run if isinstance(run, int) else run.domain_id
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), **(env or {}))
+    done = subprocess.run([str(ROS), *args], env=env, capture_output=True, text=True, timeout=CLI_TIMEOUT)
+    assert 'Traceback' not in done.stderr, done.stderr
+    if check:
+        assert done.returncode == 0, (args, done.stdout, done.stderr)
+    return done.stdout, done.stderr, done.returncode
+
+
+def one_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def test_node_list_shows_the_suite_s_nodes_and_not_itself(run):
+    out, _, _ = ros(run, 'node', 'list', '--spin-time', '3')
+    names = out.split()
+    assert {'/plant', '/trajectory_generator', '/impedance_controller', '/arm_display',
+            '/bag_recorder'} <= set(names), out
+    assert names == sorted(names) and not any(n.split('/')[-1].startswith('_') for n in names)
+    count, _, _ = ros(run, 'node', 'list', '-c', '--spin-time', '3')
+    assert int(count) >= 5
+
+
+def test_topic_list_shows_the_contract_with_its_types(run):
+    out, _, _ = ros(run, 'topic', 'list', '-t', '--spin-time', '3')
+    lines = set(out.splitlines())
+    expected = topics.STEP_TOPICS_CORE + topics.STEP_TOPICS_DIAGNOSTICS + (
+        topics.ARM_MARKERS, topics.TARGET_MARKERS, topics.PARAMETER_CHANGES)
+    for topic in expected:
+        assert f'{topic} [{topics.TYPES[topic]}]' in lines, (topic, out)
+    plain, _, _ = ros(run, 'topic', 'list', '--spin-time', '3')
+    assert set(topics.CONTRACT) - {topics.CONTACT_WRENCH} <= set(plain.split())
+
+
+def test_echo_once_prints_a_joint_state_whose_fields_parse(run):
+    out, _, _ = ros(run, 'topic', 'echo', topics.JOINT_STATES, '--once')
+    body, end = out.rsplit('---\n', 1)
+    assert end == ''
+    msg = yaml.safe_load(body)
+    assert list(msg) == ['header', 'name', 'position', 'velocity', 'effort']
+    assert msg['name'] == ['joint1', 'joint2']
+    for field in ('position', 'velocity', 'effort'):
+        assert len(msg[field]) == 2 and all(math.isfinite(v) for v in msg[field])
+    stamp = msg['header']['stamp']
+    assert stamp['sec'] >= 0 and stamp['nanosec'] % 1_000_000 == 0   # on the 1 ms step grid
+    field, _, _ = ros(run, 'topic', 'echo', topics.TARGET_POSE, '--once', '--field', 'pose.position')
+    position = yaml.safe_load(field.rsplit('---\n', 1)[0])
+    assert set(position) == {'x', 'y', 'z'} and position['z'] == 0.0
+
+
+def test_echo_once_gets_a_latched_topic_s_last_message(run):
+    out, _, _ = ros(run, 'topic', 'echo', topics.TARGET_MARKERS, '--once', '--no-arr')
+    assert yaml.safe_load(out.rsplit('---\n', 1)[0]) == {
+        'markers': '<sequence type: visualization_msgs/msg/Marker, length: 1>'}
+
+
+def _rates(out: str) -> list[tuple[float, int]]:
+    """(rate, window) of each report of ros2's shape."""
+    lines = out.splitlines()
+    found = []
+    for first, second in zip(lines, lines[1:]):
+        if first.startswith('average rate: '):
+            assert second.startswith('\tmin: ') and ' std dev: ' in second, second
+            found.append((float(first.split()[-1]), int(second.split()[-1])))
+    return found
+
+
+def _hz(run: LiveRun, *args: str, reports: int = 4) -> list[tuple[float, int]]:
+    """robot-2r-ros topic hz ARGS until ``reports`` reports, then Ctrl-C (exit 0)."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(run.domain_id))
+    proc = subprocess.Popen([str(ROS), 'topic', 'hz', *args], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    lines = []
+    try:
+        deadline = time.monotonic() + CLI_TIMEOUT
+        while sum(line.startswith('average rate') for line in lines) < reports:
+            assert time.monotonic() < deadline and proc.poll() is None, (lines, proc.poll())
+            lines.append(proc.stdout.readline())
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=30)
+        # read on from the same buffered reader (communicate() would skip what it holds)
+        out, err = proc.stdout.read(), proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0 and 'Traceback' not in err, err
+    return _rates(''.join(lines) + out)
+
+
+def test_hz_in_simulated_time_gives_the_step_rate(run):
+    """-s: /joint_states once a step, dt = 1 ms of simulated time, however fast the run."""
+    rate, window = _hz(run, topics.JOINT_STATES, '-s')[-1]
+    assert window > 500
+    assert rate == pytest.approx(1000.0, rel=0.05)
+
+
+def test_hz_of_the_arm_display_is_30_hz_of_simulated_time(run):
+    rate, window = _hz(run, topics.ARM_MARKERS, '-s', reports=3)[-1]
+    assert window >= 20
+    assert rate == pytest.approx(1000.0 / 33, rel=0.05)   # every 33rd step of 1 ms
+
+
+def test_param_list_get_and_dump_give_the_run_s_configuration(run):
+    loaded = robot_2r.load(scenario='free')
+    config = {**loaded['/**'], **loaded['impedance_controller']}   # its own and the shared ones
+    out, _, _ = ros(run, 'param', 'list', '/impedance_controller')
+    names = [line.strip() for line in out.splitlines()]
+    assert all(line.startswith('  ') for line in out.splitlines())
+    assert set(config) <= set(names) and names == sorted(names)
+    typed, _, _ = ros(run, 'param', 'list', '/impedance_controller', '--param-type')
+    assert '  stiffness (type: double array)' in typed.splitlines()
+    assert '  publish_diagnostics (type: boolean)' in typed.splitlines()
+    out, _, _ = ros(run, 'param', 'get', '/impedance_controller', 'stiffness')
+    assert out == f'Double values are: {[float(v) for v in config["stiffness"]]}\n'
+    out, _, _ = ros(run, 'param', 'get', 'impedance_controller', 'm1')   # ros2 takes it without a slash
+    assert out == f'Double value is: {float(config["m1"])}\n'
+    out, _, _ = ros(run, 'param', 'get', '/impedance_controller', 'publish_diagnostics', '--hide-type')
+    assert out == 'True\n'
+    dumped, _, _ = ros(run, 'param', 'dump', '/impedance_controller')
+    tree = yaml.safe_load(dumped)
+    assert list(tree) == ['/impedance_controller'] and list(tree['/impedance_controller']) == ['ros__parameters']
+    values = tree['/impedance_controller']['ros__parameters']
+    assert {k: values[k] for k in config} == {k: v for k, v in config.items()}
+    assert values['use_sim_time'] is True
+
+
+def test_unknown_node_topic_and_parameter_are_one_line_and_exit_1(run, tmp_path):
+    _, err, code = ros(run, 'param', 'get', '/no_such_node', 'm1', '--timeout', '1', check=False)
+    assert code == 1 and 'node /no_such_node not found' in one_line(err) and '/plant' in err
+    _, err, code = ros(run, 'param', 'get', '/plant', 'no_such_parameter', check=False)
+    assert code == 1 and one_line(err) == 'robot-2r-ros: error: node /plant has no parameter no_such_parameter'
+    _, err, code = ros(run, 'topic', 'echo', '/no_such_topic', '--spin-time', '1', check=False)
+    assert code == 1 and 'topic /no_such_topic not found' in one_line(err)
+    _, err, code = ros(run, 'topic', 'echo', topics.JOINT_STATES, '--once', '--field', 'nope', check=False)
+    assert code == 1 and "invalid field 'nope'" in one_line(err)
+
+
+def test_on_an_empty_domain_the_error_names_the_run_s_domain(run):
+    """A user on the wrong ROS_DOMAIN_ID is told where this machine's run is."""
+    from robot_2r.domain import DomainLock
+    with DomainLock(use_env=False) as empty:
+        _, err, code = ros(empty.domain_id, 'param', 'get', '/plant', 'm1', '--timeout', '1', check=False)
+    assert code == 1
+    line = one_line(err)
+    assert f'not found on ROS_DOMAIN_ID={empty.domain_id}' in line
+    assert f'ROS_DOMAIN_ID={run.domain_id} (pid {run.proc.pid})' in line
+
+
+@pytest.mark.parametrize('args, env, message', [
+    (('topic', 'hz'), {}, 'the following arguments are required'),
+    (('node', 'list', '--spin-time', '-1'), {}, '--spin-time: expected seconds >= 0'),
+    (('param', 'list', '--filter', '('), {}, '--filter: not a regular expression'),
+    (('node', 'list'), {'ROS_DOMAIN_ID': 'abc'}, 'ROS_DOMAIN_ID: must be a whole number'),
+])
+def test_bad_arguments_exit_2(args, env, message):
+    done = subprocess.run([str(ROS), *args], env=dict(os.environ, **env), capture_output=True,
+                          text=True, timeout=CLI_TIMEOUT)
+    assert done.returncode == 2 and message in done.stderr and 'Traceback' not in done.stderr, done.stderr
+
+
+def _forces_without_stiffness(run_data) -> np.ndarray:
+    """F = D (v~ - v) of eq. 3.11 with K = 0, at every step, from the recorded states."""
+    from robot_2r.model.arm import jacobian
+    D = np.diag([100.0, 100.0])
+    v = np.array([jacobian(q, run_data.arm) @ qd for q, qd in zip(run_data.q, run_data.qd)])
+    return (D @ (run_data.v_target - v).T).T
+
+
+def test_param_set_refuses_read_only_and_bad_values_and_applies_a_live_one(run):
+    """The refused sets change nothing; the accepted one applies from one step on, and the
+    recorded run shows it (the change on /robot_2r/parameter_changes, then the K = 0 law)."""
+    _, err, code = ros(run, 'param', 'set', '/plant', 'm1', '5.0', check=False)
+    assert code == 1 and one_line(err).startswith('Setting parameter failed: ') and 'read-only' in err
+    _, err, code = ros(run, 'param', 'set', '/impedance_controller', 'damping', '[-1.0, 0.0, 0.0, -1.0]',
+                       check=False)
+    assert code == 1 and 'must be positive definite' in one_line(err)
+    assert ros(run, 'param', 'get', '/plant', 'm1')[0] == 'Double value is: 2.0\n'
+    out, _, _ = ros(run, 'param', 'set', '/impedance_controller', 'stiffness', '[0.0, 0.0, 0.0, 0.0]')
+    assert out == 'Set parameter successful\n'
+    assert ros(run, 'param', 'get', '/impedance_controller', 'stiffness')[0] == f'Double values are: {ZERO}\n'
+    out, _, _ = ros(run, 'topic', 'echo', topics.JOINT_STATES, '--once')   # the run goes on
+    code, _, err = run.stop()
+    assert code == 130, err
+
+    from robot_2r.analysis.bag import load_run
+    data = load_run(run.bag)
+    [change] = [c for c in data.parameter_changes if c['node'] == 'impedance_controller']
+    assert (change['name'], change['new']) == ('stiffness', ZERO)
+    assert not any(c['node'] == 'plant' or c['name'] == 'damping' for c in data.parameter_changes)
+    k = change['step']
+    assert 0 < k < data.n - 1
+    after = _forces_without_stiffness(data)
+    answered = np.isfinite(data.force).all(axis=1)   # free-running: a step the controller missed
+    assert answered[k:].sum() > 0.9 * (data.n - k)
+    np.testing.assert_allclose(data.force[k:][answered[k:]], after[k:][answered[k:]], rtol=0, atol=1e-9)
+    before = answered[:k]
+    assert np.abs(data.force[:k][before] - after[:k][before]).max() > 1e-3   # there K = 600 held
