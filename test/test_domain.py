@@ -51,3 +51,30 @@ def test_ros_environment_keeps_the_users_choices():
     env = domain.ros_environment(7, {'RMW_IMPLEMENTATION': 'rmw_other', 'PATH': '/bin'})
     assert env == {'RMW_IMPLEMENTATION': 'rmw_other', 'PATH': '/bin', 'ROS_DOMAIN_ID': '7',
                    'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+
+
+def test_running_runs_lists_the_held_run_locks_and_takes_none(lock_folder):
+    """A held run lock shows with its domain and pid; looking takes no lock (a run can
+    start on that domain right after), and a released one (its file left) is gone."""
+    import os
+    held = domain.RunLock(7)
+    (lock_folder / 'robot_2r-run-8.lock').write_text('12345')   # a finished run's file
+    try:
+        assert domain.running_runs() == [(7, os.getpid())]
+    finally:
+        held.release()
+    assert domain.running_runs() == []
+    again = domain.RunLock(8)   # nothing was left holding it
+    again.release()
+
+
+@pytest.mark.parametrize('value, expected', [(None, 0), ('', 0), (' 42 ', 42), ('232', 232)])
+def test_user_domain_id_is_ros_domain_id_or_0(value, expected):
+    env = {} if value is None else {'ROS_DOMAIN_ID': value}
+    assert domain.user_domain_id(env) == expected
+
+
+@pytest.mark.parametrize('value', ['abc', '-1', '233', '1.5'])
+def test_a_bad_ros_domain_id_is_one_line(value):
+    with pytest.raises(Robot2RError, match=f"ROS_DOMAIN_ID: must be a whole number 0..232, got '{value}'"):
+        domain.user_domain_id({'ROS_DOMAIN_ID': value})

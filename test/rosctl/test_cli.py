@@ -148,15 +148,16 @@ def _rates(out: str) -> list[tuple[float, int]]:
     return found
 
 
-def _hz(run: LiveRun, *args: str, reports: int = 4) -> list[tuple[float, int]]:
-    """robot-2r-ros topic hz ARGS until ``reports`` reports, then Ctrl-C (exit 0)."""
+def _hz(run: LiveRun, *args: str, window: int) -> tuple[float, int]:
+    """robot-2r-ros topic hz ARGS until a report over at least ``window`` intervals (a
+    report a second: slower on a loaded machine), then Ctrl-C (exit 0): its (rate, window)."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(run.domain_id))
     proc = subprocess.Popen([str(ROS), 'topic', 'hz', *args], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     lines = []
     try:
         deadline = time.monotonic() + CLI_TIMEOUT
-        while sum(line.startswith('average rate') for line in lines) < reports:
+        while not any(n >= window for _, n in _rates(''.join(lines))):
             assert time.monotonic() < deadline and proc.poll() is None, (lines, proc.poll())
             lines.append(proc.stdout.readline())
         proc.send_signal(signal.SIGINT)
@@ -168,19 +169,19 @@ def _hz(run: LiveRun, *args: str, reports: int = 4) -> list[tuple[float, int]]:
             proc.kill()
             proc.wait()
     assert proc.returncode == 0 and 'Traceback' not in err, err
-    return _rates(''.join(lines) + out)
+    rates = _rates(''.join(lines) + out)
+    assert rates == sorted(rates, key=lambda r: r[1])   # the window grows, report by report
+    return next(r for r in rates if r[1] >= window)
 
 
 def test_hz_in_simulated_time_gives_the_step_rate(run):
     """-s: /joint_states once a step, dt = 1 ms of simulated time, however fast the run."""
-    rate, window = _hz(run, topics.JOINT_STATES, '-s')[-1]
-    assert window > 500
+    rate, _ = _hz(run, topics.JOINT_STATES, '-s', window=2000)
     assert rate == pytest.approx(1000.0, rel=0.05)
 
 
 def test_hz_of_the_arm_display_is_30_hz_of_simulated_time(run):
-    rate, window = _hz(run, topics.ARM_MARKERS, '-s', reports=3)[-1]
-    assert window >= 20
+    rate, _ = _hz(run, topics.ARM_MARKERS, '-s', window=60)
     assert rate == pytest.approx(1000.0 / 33, rel=0.05)   # every 33rd step of 1 ms
 
 
