@@ -108,8 +108,9 @@ def _topic_parsers(verbs) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0],
-                                     epilog=__doc__.split('\n\n', 1)[1],
+    text = __doc__.replace('``', '')   # the help shows plain text, not reStructuredText
+    parser = argparse.ArgumentParser(prog=PROG, description=text.split('\n\n')[0],
+                                     epilog=text.split('\n\n', 1)[1],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     verbs = parser.add_subparsers(dest='group', required=True, metavar='{node,param,topic}')
     node = verbs.add_parser('node', help='nodes').add_subparsers(dest='verb', required=True, metavar='VERB')
