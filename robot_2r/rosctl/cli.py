@@ -203,7 +203,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'{PROG}: {err}', file=sys.stderr)
         return 130
     except BrokenPipeError:  # `| head`: the reader has gone, nothing more to say
-        sys.stderr.close()
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
         return 0
     except Robot2RError as err:
         print(f'{PROG}: error: {" ".join(str(err).splitlines())}', file=sys.stderr)

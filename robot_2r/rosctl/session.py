@@ -32,7 +32,8 @@ class Stopped(Robot2RError):
 
 
 def absolute_name(name: str) -> str:
-    """``name`` with a leading slash, as ros2 takes node names: ``plant`` -> ``/plant``."""
+    """``name`` with a leading slash, as ros2 takes node and topic names (the command's
+    node is in the root namespace): ``plant`` -> ``/plant``."""
     return name if name.startswith('/') else '/' + name
 
 

@@ -33,7 +33,7 @@ import sys
 
 from robot_2r.errors import Robot2RError
 from robot_2r.rosctl.msgyaml import message_to_yaml
-from robot_2r.rosctl.session import Session
+from robot_2r.rosctl.session import Session, absolute_name
 
 __all__ = ['HZ_WINDOW', 'RateWindow', 'echo', 'echo_qos', 'hz', 'node_list', 'topic_list']
 
@@ -122,6 +122,7 @@ def echo(session: Session, topic: str, type_name: str | None, *, wait: float, on
     """``topic echo TOPIC [TYPE]``: each message as YAML, then ``---``; ``--once`` the
     first only; ``--field a.b`` that field only; ``--timeout S`` stop after S s. 0, or 1
     when ``--once`` saw no message before ``--timeout``."""
+    topic = absolute_name(topic)
     path = [p for p in (field or '').split('.') if p]
     if field is not None and not path:
         raise Robot2RError(f"--field: invalid field value '{field}'")
@@ -139,12 +140,13 @@ def echo(session: Session, topic: str, type_name: str | None, *, wait: float, on
         else:
             print(value, end='\n---\n', flush=True)
         printed[0] += 1
-    failed: list[Robot2RError] = []
+    failed: list[Exception] = []  # raised here, not in the executor (which would only log it)
 
     def guarded(msg) -> None:
         try:
-            on_message(msg)
-        except Robot2RError as err:
+            if not failed:
+                on_message(msg)
+        except (Robot2RError, BrokenPipeError) as err:
             failed.append(err)
     session.node.create_subscription(msg_class, topic, guarded, echo_qos(session, topic, **(qos or {})))
     session.spin_until(lambda: bool(failed) or (once and printed[0] > 0), timeout)
@@ -224,6 +226,7 @@ def hz(session: Session, topics: list[str], *, wait: float, window: int = HZ_WIN
     from rclpy.clock import Clock, ClockType
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
     clock = Clock(clock_type=ClockType.SYSTEM_TIME) if wall_time else session.node.get_clock()
+    topics = [absolute_name(t) for t in topics]
     windows = {t: RateWindow(window) for t in topics}
     # ros2's sensor-data QoS (best effort), with a deeper queue: a burst is counted, not dropped
     qos = QoSProfile(history=qos_profile_sensor_data.history, depth=1000,
