@@ -202,6 +202,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Stopped as err:
         print(f'{PROG}: {err}', file=sys.stderr)
         return 130
+    except KeyboardInterrupt:  # Ctrl-C before the session's own handler was in place
+        print(f'{PROG}: stopped by a signal', file=sys.stderr)
+        return 130
     except BrokenPipeError:  # `| head`: the reader has gone, nothing more to say
         import os
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
