@@ -172,6 +172,14 @@ def _run(args, session) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line (see the module docstring); returns the exit code."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # Ctrl-C before the session's own handler is in place
+        print(f'{PROG}: stopped by a signal', file=sys.stderr)
+        return 130
+
+
+def _main(argv: Sequence[str] | None) -> int:
     import re
 
     from robot_2r.rosctl.session import Session, Stopped
@@ -201,9 +209,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _run(args, session)
     except Stopped as err:
         print(f'{PROG}: {err}', file=sys.stderr)
-        return 130
-    except KeyboardInterrupt:  # Ctrl-C before the session's own handler was in place
-        print(f'{PROG}: stopped by a signal', file=sys.stderr)
         return 130
     except BrokenPipeError:  # `| head`: the reader has gone, nothing more to say
         import os
