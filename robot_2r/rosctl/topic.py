@@ -17,14 +17,19 @@
 
 (ros2 starts the second line of a rate with a tab.)
 
-``echo`` subscribes with the message class of the topic's type (or the type given), with
-``ros2``'s QoS choice: best effort, depth 5, unless every publisher is reliable (then
-reliable) or transient local (then that too, so a latched topic's last message comes);
-``--qos-*`` override. ``hz`` takes each message's arrival time on the node's clock, wall
-time by default: a lockstep run's ``/joint_states`` then shows how fast the run goes
-(about 3000 Hz on 2 cores for 1 kHz of simulated time), and ``-s`` (``--use-sim-time``)
-counts in simulated time, the ``/clock`` the plant publishes: 1000 Hz for ``dt`` = 1 ms.
-A rate is printed every second of wall time until Ctrl-C.
+``echo`` subscribes with the message class of the topic's type (or the type given), best
+effort, depth 5, unless every publisher is reliable and transient local (a latched topic:
+then so is the echo, and the last message comes at once); ``--qos-*`` override. Unlike
+``ros2 topic echo``, which reads a reliable topic reliably, a run's step topics are read
+best effort: their writers keep every sample until each reliable reader has acknowledged
+it, so an echo stopped with Ctrl-Z would hold them up, within seconds fail the plant's
+publish and so the run. ``--qos-reliability reliable`` asks for every message all the same.
+
+``hz`` (best effort, as ros2's) takes each message's arrival time on the node's clock,
+wall time by default: a lockstep run's ``/joint_states`` then shows how fast the run goes
+(1000 Hz times its real-time factor), and ``-s`` (``--use-sim-time``) counts in simulated
+time, the ``/clock`` the plant publishes: 1000 Hz for ``dt`` = 1 ms. A rate is printed
+every second of wall time until Ctrl-C.
 """
 from __future__ import annotations
 
@@ -93,9 +98,9 @@ def echo_qos(session: Session, topic: str, *, reliability: str | None = None,
     qos = QoSProfile(history=qos_profile_sensor_data.history, depth=qos_profile_sensor_data.depth,
                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
     infos = session.node.get_publishers_info_by_topic(topic)
-    if infos and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos):
+    if infos and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos) \
+            and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos):
         qos.reliability = ReliabilityPolicy.RELIABLE
-    if infos and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos):
         qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
     if reliability:
         qos.reliability = ReliabilityPolicy.RELIABLE if reliability == 'reliable' else ReliabilityPolicy.BEST_EFFORT

@@ -137,6 +137,30 @@ def test_echo_once_gets_a_latched_topic_s_last_message(run):
         'markers': '<sequence type: visualization_msgs/msg/Marker, length: 1>'}
 
 
+def test_a_stopped_echo_does_not_hold_up_the_run(run):
+    """An echo stopped with Ctrl-Z (SIGSTOP) acknowledges nothing: read reliably, as
+    ``ros2 topic echo`` reads a reliable topic, it fills the plant's keep-all writer within
+    seconds and its publish fails the run. Read best effort, the run goes on."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(run.domain_id))
+    proc = subprocess.Popen([str(ROS), 'topic', 'echo', topics.JOINT_STATES, '--no-arr'], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline() == 'header:\n'   # it is reading
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(10.0)   # what a stopped reliable reader takes to fail a run, and more
+        assert run.proc.poll() is None, run.stop()
+        out, _, _ = ros(run, 'topic', 'echo', topics.CLOCK, '--once')
+        assert yaml.safe_load(out.rsplit('---\n', 1)[0])['clock']['sec'] >= 0
+        proc.send_signal(signal.SIGCONT)
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, proc.stderr.read()
+
+
 def _rates(out: str) -> list[tuple[float, int]]:
     """(rate, window) of each report of ros2's shape."""
     lines = out.splitlines()
