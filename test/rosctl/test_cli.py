@@ -113,6 +113,12 @@ def test_topic_list_shows_the_contract_with_its_types(run):
         assert f'{topic} [{topics.TYPES[topic]}]' in lines, (topic, out)
     plain, _, _ = ros(run, 'topic', 'list', '--spin-time', '3')
     assert set(topics.CONTRACT) - {topics.CONTACT_WRENCH} <= set(plain.split())
+    verbose, _, _ = ros(run, 'topic', 'list', '-v', '--spin-time', '3')
+    published, subscribed = verbose.split('Subscribed topics:\n')
+    assert published.startswith('Published topics:\n')
+    assert f' * {topics.CLOCK} [{topics.TYPES[topics.CLOCK]}] 1 publisher' in published.splitlines()
+    assert f' * {topics.EFFORT_COMMAND} [{topics.TYPES[topics.EFFORT_COMMAND]}] 2 subscribers' in \
+        subscribed.splitlines()   # the plant and the recorder
 
 
 def test_echo_once_prints_a_joint_state_whose_fields_parse(run):
@@ -216,6 +222,9 @@ def test_param_list_get_and_dump_give_the_run_s_configuration(run):
     names = [line.strip() for line in out.splitlines()]
     assert all(line.startswith('  ') for line in out.splitlines())
     assert set(config) <= set(names) and names == sorted(names)
+    every, _, _ = ros(run, 'param', 'list', '--filter', 'stiff')   # every node's, each under its name
+    assert every.split('\n/')[0].startswith('/') and '/impedance_controller:\n  stiffness\n' in every
+    assert '/plant:' not in every   # no parameter of its matches
     typed, _, _ = ros(run, 'param', 'list', '/impedance_controller', '--param-type')
     assert '  stiffness (type: double array)' in typed.splitlines()
     assert '  publish_diagnostics (type: boolean)' in typed.splitlines()
