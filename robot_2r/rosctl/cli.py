@@ -170,6 +170,22 @@ def _run(args, session) -> int:
         return param.dump(session, args.node_name, timeout=args.timeout)
 
 
+def _own_stdout() -> None:
+    """Keep stdout for what the command prints: the process's file descriptor 1 goes to
+    stderr from now on, and ``sys.stdout`` to a copy of the real one. Fast DDS 2 (Jazzy)
+    writes its own error lines (a shared-memory port it cannot lock, say) to descriptor
+    1, and they would land in the middle of an echo's YAML."""
+    import os
+    try:
+        sys.stdout.flush()
+        ours = os.dup(sys.stdout.fileno())
+        os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # no real descriptors (captured, say)
+        return
+    sys.stdout = os.fdopen(ours, 'w', buffering=1 if os.isatty(ours) else -1,
+                           encoding=sys.stdout.encoding, errors=sys.stdout.errors)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line (see the module docstring); returns the exit code."""
     try:
@@ -198,6 +214,8 @@ def _main(argv: Sequence[str] | None) -> int:
     except Robot2RError as err:
         print(f'{PROG}: error: {err}', file=sys.stderr)
         return 2
+    if argv is None:   # the command itself, not a call from a program of the user's
+        _own_stdout()
     try:
         from robot_2r.environment import check_ros
         check_ros()
