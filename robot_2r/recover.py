@@ -1,17 +1,21 @@
-"""Rebuild a bag whose recorder was killed before it could close it (SIGKILL, OOM, power).
+"""robot-2r-recover: rebuild a damaged bag from the complete chunks of its mcap file.
 
-rosbags writes an mcap bag as 1 MiB chunks and adds the summary, the footer and
-``metadata.yaml`` only when it closes the bag; a recorder that dies without closing leaves
-an mcap file that no rosbag2 reader opens (no footer, no metadata). What it wrote is still
-there: every complete chunk holds its schemas, channels and messages. This module reads the
-complete records of such a file with the ``mcap`` library, skips the torn tail, and writes
-them to a fresh, closed bag at the same path (same file name, ``metadata.yaml`` and all), so
-``rosbags`` / ``ros2 bag`` read it. Messages the recorder held in memory (the chunk it was
-filling, at most 1 MiB: about a second of simulated time for the suite at 1 kHz) are lost.
+Two kinds of damage: a recorder killed before it could close its bag (SIGKILL, OOM, power)
+leaves an mcap file without summary, footer or ``metadata.yaml``; a bag copied or written
+to a full disk can have its mcap cut short under an intact ``metadata.yaml``. Either way no
+rosbag2 reader opens it (``File end magic is invalid``), but what was written is still there:
+every complete 1 MiB chunk holds its schemas, channels and messages. This reads the complete
+records with the ``mcap`` library, skips the torn tail, and writes them to a fresh, closed
+bag at the same path (same file name, a new ``metadata.yaml``), so ``rosbags``,
+``robot-2r-analyze`` and ``ros2 bag`` read it. An intact old ``metadata.yaml`` is kept aside
+as ``metadata.yaml.before-recovery``, and its custom data (the run's configuration) is carried
+over. What the torn tail held is lost: at most 1 MiB, about a second of simulated time for
+the suite at 1 kHz. The line printed says how many steps survive.
 
-``robot-2r-sim`` calls this itself when its recorder dies; by hand:
+    robot-2r-recover bags/free-20250101-120000
 
-    python -m robot_2r.recover bags/free-20250101-120000
+``robot-2r-sim`` does this itself when its recorder dies; ``python -m robot_2r.recover BAG``
+is the same command.
 """
 from __future__ import annotations
 
@@ -23,11 +27,15 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from robot_2r import topics
+from robot_2r.arguments import plain_help
 from robot_2r.errors import Robot2RError
 from robot_2r.msgtypes import typestore
 
 MAGIC = b'\x89MCAP0\r\n'
 RECOVERED_KEY = 'robot_2r.recovered'
+KEPT_METADATA = 'metadata.yaml.before-recovery'
+PROG = 'robot-2r-recover'
 _CHUNK, _FOOTER, _DATA_END = 0x06, 0x02, 0x0F
 
 
@@ -37,6 +45,8 @@ class Recovered:
     messages: int
     counts: dict[str, int] = field(default_factory=dict)
     lost_bytes: int = 0           # bytes of the torn tail that were skipped
+    steps_before: int | None = None  # /clock messages the kept-aside metadata.yaml counted
+    last_s: float | None = None   # the last recovered message's time, s from the first
 
 
 def record_spans(data: bytes):
@@ -98,19 +108,51 @@ def read_complete_records(data: bytes):
     return channels, messages
 
 
+def _old_metadata(bag: Path) -> dict:
+    """The bag's metadata.yaml as rosbag2 wrote it (its ``rosbag2_bagfile_information``),
+    or {} when there is none or it is unreadable."""
+    import yaml
+    try:
+        info = yaml.safe_load((bag / 'metadata.yaml').read_text())
+        return dict(info['rosbag2_bagfile_information'])
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):
+        return {}
+
+
+def _old_steps(info: dict) -> int | None:
+    """The ``/clock`` messages the old metadata counted, or None."""
+    for entry in info.get('topics_with_message_count') or ():
+        try:
+            if entry['topic_metadata']['name'] == topics.CLOCK:
+                return int(entry['message_count'])
+        except (KeyError, TypeError, ValueError):
+            return None
+    return None
+
+
 def recover_bag(bag: Path | str, *, custom_data: dict[str, str] | None = None,
                 reason: str = 'the recorder died before closing the bag') -> Recovered:
-    """Rewrite the unclosed mcap bag at ``bag`` as a closed, readable bag in place."""
+    """Rewrite the damaged mcap bag at ``bag`` as a closed, readable bag in place: one whose
+    recorder died before writing the footer and metadata.yaml, or one whose mcap was cut
+    short under an intact metadata.yaml (that file is kept aside as
+    ``metadata.yaml.before-recovery`` and its custom data, the run's configuration, carried
+    over). Raises Robot2RError when the bag is complete already or is no mcap bag."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     bag = Path(bag)
-    if (bag / 'metadata.yaml').is_file():
-        raise Robot2RError(f'{bag}: has metadata.yaml already; nothing to recover')
+    if not bag.is_dir():
+        raise Robot2RError(f'{bag}: no such bag folder' if not bag.exists() else f'{bag}: not a bag folder')
     files = sorted(bag.glob('*.mcap'))
     if len(files) != 1:
         raise Robot2RError(f'{bag}: expected one .mcap file, found {len(files)}')
     data = files[0].read_bytes()
-    end, _ = complete_prefix(data)
+    end, complete = complete_prefix(data)
+    old = _old_metadata(bag) if (bag / 'metadata.yaml').is_file() else None
+    if old is not None and complete:
+        raise Robot2RError(f'{bag}: {files[0].name} is complete and has its metadata.yaml; nothing to recover')
+    if old:
+        custom_data = {**(old.get('custom_data') or {}), **(custom_data or {})}
+        reason = f'{files[0].name} was cut short ({len(data)} bytes), metadata.yaml intact'
     channels, messages = read_complete_records(data)
     staging = bag.parent / f'.{bag.name}.recovering'
     shutil.rmtree(staging, ignore_errors=True)
@@ -120,7 +162,8 @@ def recover_bag(bag: Path | str, *, custom_data: dict[str, str] | None = None,
     counts: dict[str, int] = {}
     with Writer(rebuilt, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         for key, value in (custom_data or {}).items():
-            writer.set_custom_data(key, value)
+            if key != RECOVERED_KEY:
+                writer.set_custom_data(key, value)
         writer.set_custom_data(RECOVERED_KEY, f'{reason}; rebuilt from the complete chunks of '
                                               f'{files[0].name}, {len(data) - end} bytes of torn tail dropped')
         conns = {}
@@ -130,26 +173,44 @@ def recover_bag(bag: Path | str, *, custom_data: dict[str, str] | None = None,
         for cid, ns, raw in messages:
             writer.write(conns[cid], ns, raw)
             counts[channels[cid][0]] += 1
-    (staging / 'original').mkdir()
-    for item in bag.iterdir():
-        item.rename(staging / 'original' / item.name)
+    if old is not None:
+        (bag / 'metadata.yaml').rename(bag / KEPT_METADATA)
+    files[0].unlink()
     for item in rebuilt.iterdir():
         item.rename(bag / item.name)
     shutil.rmtree(staging)
-    return Recovered(path=bag, messages=len(messages), counts=counts, lost_bytes=len(data) - end)
+    return Recovered(path=bag, messages=len(messages), counts=counts, lost_bytes=len(data) - end,
+                     steps_before=None if old is None else _old_steps(old),
+                     last_s=max(ns for _, ns, _ in messages) * 1e-9 if messages else None)
+
+
+def describe(result: Recovered) -> str:
+    """What a recovery kept, in one line: steps (``/clock`` messages: t_0 .. t_n is n + 1)
+    and messages."""
+    steps = result.counts.get(topics.CLOCK, 0)
+    of = '' if result.steps_before is None else f' of {result.steps_before}'
+    kept = f'{result.path}: recovered {steps}{of} steps ({result.messages} messages'
+    if result.last_s is not None:
+        kept += f', t = 0 .. {result.last_s:.3f} s'
+    return kept + f'); {result.lost_bytes} bytes of torn tail dropped'
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog='python -m robot_2r.recover', description=__doc__.split('\n\n')[0])
-    parser.add_argument('bag', help='bag folder whose metadata.yaml is missing')
-    args = parser.parse_args(argv)
+    """robot-2r-recover BAG: 0 recovered, 2 not a recoverable bag (one line on stderr)."""
+    parser = argparse.ArgumentParser(prog=PROG, description=plain_help(__doc__.split('\n\n')[0]),
+                                     epilog='Exit codes: 0 recovered; 2 not a bag this can recover '
+                                            '(complete already, not mcap, unreadable), in one line.')
+    parser.add_argument('bag', metavar='BAG', help='bag folder whose .mcap was cut short or never closed')
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:   # --help 0, a usage error 2 (argparse printed it)
+        return int(exc.code or 0)
     try:
         result = recover_bag(args.bag)
     except (Robot2RError, OSError) as err:
-        print(f'robot_2r.recover: error: {err}', file=sys.stderr)
-        return 1
-    print(f'{result.path}: recovered {result.messages} messages {result.counts} '
-          f'({result.lost_bytes} bytes of torn tail dropped)')
+        print(f'{PROG}: error: {" ".join(str(err).split())}', file=sys.stderr)
+        return 2
+    print(describe(result))
     return 0
 
 

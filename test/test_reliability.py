@@ -710,5 +710,6 @@ def test_recover_command_line(tmp_path, clean_run):
     check_bag(broken)
     again = subprocess.run([sys.executable, '-m', 'robot_2r.recover', str(broken)],
                            capture_output=True, text=True, timeout=60)
-    assert again.returncode == 1
-    assert again.stderr.splitlines() == [f'robot_2r.recover: error: {broken}: has metadata.yaml already; nothing to recover']
+    assert again.returncode == 2
+    assert again.stderr.splitlines() == [f'robot-2r-recover: error: {broken}: broken.mcap is complete and '
+                                         'has its metadata.yaml; nothing to recover']

@@ -218,6 +218,9 @@ def bag_folder(path: Path) -> Path:
             return path
         raise Robot2RError(f'{path}: not a rosbag2 bag (expected a bag folder or .mcap file)')
     if not (path / 'metadata.yaml').is_file():
+        if any(path.glob('*.mcap')):
+            raise Robot2RError(f'{path}: not a closed bag (no metadata.yaml; if its recorder was killed, '
+                               f'robot-2r-recover {path} rebuilds it from its complete chunks)')
         raise Robot2RError(f'{path}: not a rosbag2 bag (no metadata.yaml)')
     return path
 
@@ -276,11 +279,20 @@ def _read_decoded(path: Path) -> tuple[dict[str, str], dict[str, cdr.Decoded], d
             return custom, decoded, {t: np.frombuffer(a, dtype=np.int64) for t, a in stamps.items()}, \
                 counts, msgtypes
     except (AnyReaderError, ReaderError) as err:
-        raise Robot2RError(f'{path}: cannot read bag: {first_error_line(err)}') from err
+        raise unreadable(path, err) from err
     except (OSError, ValueError, KeyError, IndexError, TypeError, EOFError, AssertionError,
             struct.error) as err:
         # A damaged file surfaces from deep inside the reader as any of these.
-        raise Robot2RError(f'{path}: cannot read bag: {type(err).__name__}: {first_error_line(err)}') from err
+        raise unreadable(path, err, named=True) from err
+
+
+def unreadable(path: Path, err: BaseException, *, named: bool = False) -> Robot2RError:
+    """The one-line error for a bag no reader opens, naming the command that rebuilds a
+    bag whose mcap was cut short (robot_2r.recover)."""
+    what = f'{type(err).__name__}: ' if named else ''
+    folder = path if path.is_dir() else path.parent
+    return Robot2RError(f'{path}: cannot read bag: {what}{first_error_line(err)} (if its mcap was cut '
+                        f'short, robot-2r-recover {folder} rebuilds it from its complete chunks)')
 
 
 def read_parameter_changes(path: Path) -> list[dict[str, Any]]:
@@ -454,4 +466,5 @@ def seconds(ns: int) -> float:
 
 
 __all__ = ['Run', 'TopicInfo', 'load_run', 'default_config', 'seconds', 'contact_state_from_q',
-           'bag_folder', 'custom_data', 'config_from_custom', 'first_error_line', 'lenient_deserializer']
+           'bag_folder', 'custom_data', 'config_from_custom', 'first_error_line', 'lenient_deserializer',
+           'unreadable']

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from robot_2r.analysis.bag import bag_folder, config_from_custom, custom_data, first_error_line
+from robot_2r.analysis.bag import bag_folder, config_from_custom, custom_data, unreadable
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import NS_PER_S
 from robot_2r.msgtypes import topic_types, typestore
@@ -59,8 +59,7 @@ class RecordedBag:
         except Robot2RError:
             raise
         except Exception as err:  # noqa: BLE001 - a damaged file surfaces as anything
-            raise Robot2RError(f'{self.path}: cannot read bag: {type(err).__name__}: '
-                               f'{first_error_line(err)}') from err
+            raise unreadable(self.path, err, named=True) from err
 
 
 def open_bag(path: str | Path) -> RecordedBag:
@@ -80,7 +79,7 @@ def open_bag(path: str | Path) -> RecordedBag:
             custom = custom_data(reader, folder)
             start, end = reader.start_time, reader.end_time
     except Exception as err:  # noqa: BLE001 - AnyReaderError, ReaderError, OSError, ...
-        raise Robot2RError(f'{path}: cannot read bag: {first_error_line(err)}') from err
+        raise unreadable(path, err) from err
     if not counts or not sum(counts.values()):
         raise Robot2RError(f'{path}: the bag holds no messages')
     return RecordedBag(path=path, folder=folder, msgtypes=msgtypes, counts=counts,
