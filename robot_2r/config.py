@@ -180,12 +180,16 @@ def scenarios() -> list[str]:
     return sorted(p.stem for p in config_dir().glob('*.yaml') if p.stem != 'robot_2r')
 
 
+def _not_a_file(path: Path) -> str:
+    return 'not a file, a folder:' if path.is_dir() else 'no such file'
+
+
 def scenario_path(name_or_file: str) -> Path:
     """The YAML file of a scenario name, or the file given; Robot2RError naming --scenario if none."""
     path = Path(name_or_file)
     if path.suffix in ('.yaml', '.yml') or os.sep in name_or_file:
         if not path.is_file():
-            raise Robot2RError(f'--scenario: no such file {name_or_file!r}')
+            raise Robot2RError(f'--scenario: {_not_a_file(path)} {name_or_file!r}')
         return path
     path = config_dir() / f'{name_or_file}.yaml'
     if not path.is_file():
@@ -412,7 +416,7 @@ def load(*, scenario: str | None = None, params_files: tuple[str, ...] | list[st
         layers.append(read_params_file(scenario_path(scenario), '--scenario'))
     for path in params_files:
         if not Path(path).is_file():
-            raise Robot2RError(f'--params-file: no such file {str(path)!r}')
+            raise Robot2RError(f'--params-file: {_not_a_file(Path(path))} {str(path)!r}')
         layers.append(read_params_file(Path(path), '--params-file'))
     if overrides:
         layers.append(overrides)

@@ -31,13 +31,14 @@ from typing import Any
 
 from robot_2r.analysis import metrics
 from robot_2r.analysis.bag import Run, load_run
+from robot_2r.arguments import plain_help, writable_folder
 from robot_2r.errors import Robot2RError
 
 PROG = 'robot-2r-analyze'
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0],
+    parser = argparse.ArgumentParser(prog=PROG, description=plain_help(__doc__.split('\n\n')[0]),
                                      epilog='Definitions: see robot_2r/analysis/metrics.py.')
     parser.add_argument('bags', nargs='+', metavar='BAG', help='rosbag2 bag folder (or its .mcap)')
     parser.add_argument('--out', metavar='DIR', help='write metrics.json and the figures here')
@@ -206,8 +207,8 @@ def _check_args(args: argparse.Namespace) -> None:
         value = getattr(args, name)
         if not math.isfinite(value) or value < 0:
             raise Robot2RError(f'--{name.replace("_", "-")}: must be a non-negative number, got {value!r}')
-    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
-        raise Robot2RError(f'--out: {args.out} exists and is not a folder')
+    if args.out:
+        writable_folder('--out', args.out)   # tried, and left as it was: nothing written yet
 
 
 def run(args: argparse.Namespace) -> int:

@@ -11,7 +11,6 @@ import collections
 import json
 import struct
 import time
-from pathlib import Path
 
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
@@ -19,6 +18,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosgraph_msgs.msg import Clock
 
 from robot_2r import topics, wire
+from robot_2r.arguments import writable_folder
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import step_ns
 from robot_2r.msgtypes import message_class, typestore
@@ -81,10 +81,9 @@ class BagRecorder(SuiteNode):
         self.expected = p['expected_steps']
         self.step_topics = [t for t in self.topics
                             if t not in topics.LATCHED_TOPICS and t not in topics.EVENT_TOPICS]
-        path = Path(p['bag_path'] or f'bags/run-{time.strftime("%Y%m%d-%H%M%S")}')
-        if path.exists():
-            raise Robot2RError(f'bag_recorder.bag_path: {path} exists already')
-        path.parent.mkdir(parents=True, exist_ok=True)
+        path = writable_folder('bag_recorder.bag_path',
+                               p['bag_path'] or f'bags/run-{time.strftime("%Y%m%d-%H%M%S")}', new=True)
+        path.parent.mkdir(parents=True, exist_ok=True)   # tried just now
         self.path = path
         store = typestore()
         plugin = StoragePlugin.MCAP if p['storage'] == 'mcap' else StoragePlugin.SQLITE3

@@ -26,6 +26,7 @@ from std_msgs.msg import String
 
 from robot_2r import config as cfg
 from robot_2r import topics, wire
+from robot_2r.arguments import writable_file
 from robot_2r.errors import Robot2RError
 from robot_2r.model.closed_loop import PlantSettings, plant_step, safe_torque
 from robot_2r.model.simtime import step_ns
@@ -78,6 +79,8 @@ class Plant(SuiteNode):
         # Standalone (ros2 run) the plant exits once done and acknowledged; under
         # robot-2r-sim (summary_path set) it lingers until stopped, writers alive.
         self.LINGER = bool(p['summary_path'])
+        if p['summary_path']:
+            writable_file('plant.summary_path', p['summary_path'])
 
         self.q = np.array(p['initial_position'], dtype=float)
         self.qd = np.array(p['initial_velocity'], dtype=float)

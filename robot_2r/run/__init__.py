@@ -15,6 +15,7 @@ from pathlib import Path
 
 from robot_2r import config as cfg
 from robot_2r import topics
+from robot_2r.arguments import writable_file
 from robot_2r.domain import DomainLock, RunLock, check_no_run
 from robot_2r.environment import check_ros, ros_distro
 from robot_2r.errors import Robot2RError
@@ -92,6 +93,8 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
                                "node's set_parameters service)")
         from robot_2r.run.schedule import check_schedule
         schedule = check_schedule(config, nodes, parameter_schedule)
+    if run_file:
+        writable_file('--run-file', run_file)
     if record:
         prepare_bag(config['bag_recorder']['bag_path'])
     lock = DomainLock() if domain_id is None else None
@@ -109,7 +112,8 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
                              signal=stop_event.signum)
         if not quiet:
             left_out = f', without {", ".join(without)}' if without else ''
-            print(f'robot-2r-sim: {Path(scenario).stem}, {config["plant"]["duration"]:g} s, '
+            length = f'{config["plant"]["duration"]:g} s' if config['plant']['duration'] > 0 else 'until stopped'
+            print(f'robot-2r-sim: {Path(scenario).stem}, {length}, '
                   f'{mode}{left_out}, ROS 2 {ros_distro() or "(distribution unknown)"}, ROS_DOMAIN_ID={domain}',
                   file=sys.stderr, flush=True)
             awaited = [t for t in awaited_topics(without)

@@ -41,7 +41,9 @@ def resolve(scenario_or_config: str | cfg.Config = 'free', *, duration: float | 
     """The run's validated configuration: a scenario (name in config/ or YAML file) with
     ``params_files`` on top, or a configuration from :func:`robot_2r.config.load`; then
     ``duration`` (s), ``real_time`` (free-running factor) and ``diagnostics``."""
-    _positive('--duration', duration, 'number of seconds')
+    if duration is not None and not (isinstance(duration, (int, float)) and math.isfinite(duration)
+                                     and duration >= 0):
+        raise Robot2RError(f'--duration: must be a number of seconds >= 0 (0: until stopped), got {duration!r}')
     _positive('--real-time', real_time, 'factor')
     overrides: cfg.Config = {'plant': {}}
     if duration is not None:
@@ -56,8 +58,6 @@ def resolve(scenario_or_config: str | cfg.Config = 'free', *, duration: float | 
         config = cfg.validate(cfg.merge(scenario_or_config, *layers, overrides))
     else:
         config = cfg.load(scenario=scenario_or_config, params_files=params_files, overrides=overrides)
-    if config['plant']['duration'] <= 0:
-        raise Robot2RError('plant.duration: robot-2r-sim needs a positive duration')
     unknown = [n for n in without if n not in OPTIONAL_NODES]
     if unknown:
         raise Robot2RError(f'--without: {unknown[0]!r} is not one of {", ".join(OPTIONAL_NODES)}')
@@ -125,12 +125,9 @@ def _plan_recorder(config: cfg.Config, nodes: list[str], *, bag: str | None, sce
 
 
 def prepare_bag(path: str | Path) -> Path:
-    """Check that the bag folder is new and create its parent; raise naming --bag if not."""
-    bag = Path(path)
-    if bag.exists():
-        raise Robot2RError(f'--bag: {bag} exists already')
-    try:
-        bag.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise Robot2RError(f'--bag: cannot create the folder {str(bag.parent)!r}: {err.strerror}') from err
+    """Check that the bag folder is new and can be written, and create its parent; raise
+    naming --bag if not."""
+    from robot_2r.arguments import writable_folder
+    bag = writable_folder('--bag', path, new=True)
+    bag.parent.mkdir(parents=True, exist_ok=True)   # tried just now
     return bag

@@ -1,0 +1,100 @@
+"""What the command-line tools share: path arguments checked before any work is done, and
+help text without reStructuredText markup.
+
+Every path a command or node will write is tried here first, at the place it names: a
+folder is created and removed again, a file opened (and removed, when it was not there), so
+a path under a file, under a missing or read-only folder or in ``/proc`` is refused at once
+in one line naming the argument (a :class:`~robot_2r.errors.Robot2RError`), never by a
+traceback after the nodes have started. Checked by trying, not by ``os.access``, which
+says yes to root for a folder nobody can write in.
+
+    >>> plain_help('writes ``bags/free`` (:mod:`robot_2r.recover`)')
+    'writes bags/free (robot_2r.recover)'
+"""
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+from robot_2r.errors import Robot2RError
+
+__all__ = ['plain_help', 'writable_file', 'writable_folder']
+
+
+def _reason(err: OSError) -> str:
+    return err.strerror or type(err).__name__
+
+
+def _missing_folders(path: Path) -> list[Path]:
+    """The folders from ``path`` up that do not exist yet, deepest first; refuses when one
+    of its ancestors is something other than a folder."""
+    missing = []
+    for folder in (path, *path.parents):
+        if folder.is_dir():
+            return missing
+        if folder.exists() or folder.is_symlink():
+            raise Robot2RError(f'{folder} is not a folder')
+        missing.append(folder)
+    return missing
+
+
+def writable_folder(field: str, path: str | os.PathLike, *, new: bool = False) -> Path:
+    """``path`` as a folder this process can create (``new``: it must not exist) or write
+    in; tried by creating whatever is missing and removing it again. Raises Robot2RError
+    ``'<field>: <path>: <reason>'``."""
+    path = Path(path)
+    if new and (path.exists() or path.is_symlink()):
+        raise Robot2RError(f'{field}: {path} exists already')
+    try:
+        missing = _missing_folders(path)
+    except Robot2RError as err:
+        raise Robot2RError(f'{field}: {path}: {err}') from None
+    try:
+        for folder in reversed(missing):
+            folder.mkdir()
+        probe = path / f'.robot_2r-probe-{os.getpid()}'
+        probe.touch()
+        probe.unlink()
+    except OSError as err:
+        raise Robot2RError(f'{field}: cannot write in {path}: {_reason(err)}') from None
+    finally:
+        for folder in missing:
+            try:
+                folder.rmdir()
+            except OSError:
+                pass
+    return path
+
+
+def writable_file(field: str, path: str | os.PathLike) -> Path:
+    """``path`` as a file this process can write, in a folder that exists; tried by opening
+    it (a file created for the try is removed again). Raises Robot2RError naming ``field``."""
+    path = Path(path)
+    if path.is_dir():
+        raise Robot2RError(f'{field}: {path} is a folder, not a file')
+    folder = path.parent
+    if not folder.is_dir():
+        what = f'{folder} is not a folder' if folder.exists() else f'no such folder {folder}'
+        raise Robot2RError(f'{field}: {path}: {what}')
+    existed = path.exists()
+    try:
+        with open(path, 'a'):
+            pass
+        if not existed:
+            path.unlink()
+        probe = folder / f'.{path.name}.probe{os.getpid()}'   # the file is replaced atomically
+        probe.touch()
+        probe.unlink()
+    except OSError as err:
+        raise Robot2RError(f'{field}: cannot write {path}: {_reason(err)}') from None
+    return path
+
+
+_ROLE = re.compile(r':[a-z]+:`~?([^`]+)`')
+
+
+def plain_help(text: str) -> str:
+    """``text`` (a docstring) as a terminal shows it: ``literal`` and :role:`target`
+    markup dropped."""
+    return _ROLE.sub(r'\1', text).replace('``', '')
