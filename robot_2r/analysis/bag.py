@@ -80,6 +80,7 @@ class Run:
     topics: dict[str, TopicInfo] = field(default_factory=dict)
     clock_ns: np.ndarray | None = None        # (m,) int64 /clock values
     recomputed: tuple[str, ...] = ()          # fields derived from q, not read from the bag
+    nodes: tuple[str, ...] | None = None      # the suite's nodes that ran, when the bag says
     # live changes, in order: {node, name, old, new, step, stamp_ns, t (s)} (nodes/live.py)
     parameter_changes: list[dict[str, Any]] = field(default_factory=list)
 
@@ -149,9 +150,24 @@ class Run:
         return _config.gains(self.config['impedance_controller'])
 
     @property
-    def shape(self):
-        """The contact object from the configuration, or None for a free run."""
+    def object_replaced(self) -> bool:
+        """Whether the contact object was not the suite's contact_emulator, so the configured
+        object says nothing about the run (a node of the user's answered /contact/wrench).
+        The bag says so by the nodes it lists (robot-2r-sim records them with the run's
+        configuration); a bag that lists none by the emulator's latched /contact/markers,
+        which only the suite's emulator publishes."""
         if not self.has_contact:
+            return False
+        if self.nodes is not None:
+            return 'contact_emulator' not in self.nodes
+        markers = self.topics.get(topics.CONTACT_MARKERS)
+        return markers is None or markers.count == 0
+
+    @property
+    def shape(self):
+        """The contact object from the configuration; None for a free run or one whose
+        contact node was not the suite's (:attr:`object_replaced`)."""
+        if not self.has_contact or self.object_replaced:
             return None
         return _config.contact_shape(self.config['contact_emulator'])
 
@@ -203,6 +219,16 @@ def config_from_custom(custom: dict[str, str]) -> tuple[dict[str, dict[str, Any]
             key = node if node == _config.SHARED else str(node).lstrip('/')
             layer[key] = values
     return _config.merge(base, layer), 'bag'
+
+
+def nodes_from_custom(custom: dict[str, str]) -> tuple[str, ...] | None:
+    """The suite's nodes that ran, as the bag's configuration lists them (``nodes``), or
+    None when it lists none (a bag of an older robot-2r-sim, or of nodes started by hand)."""
+    try:
+        nodes = json.loads(custom.get(topics.BAG_CONFIG_KEY) or '{}').get('nodes')
+    except (json.JSONDecodeError, AttributeError):
+        return None
+    return tuple(str(n) for n in nodes) if isinstance(nodes, list) else None
 
 
 # -- reading ------------------------------------------------------------------------------
@@ -400,11 +426,11 @@ def load_run(path: str | Path) -> Run:
               contact_force=arrays.get('contact_force'),
               contact_state=arrays.get('contact_state'),
               external_effort=arrays.get('external_effort'),
-              config=config, config_source=source,
+              config=config, config_source=source, nodes=nodes_from_custom(custom),
               topics=dict(sorted(info.items())), clock_ns=clock_ns)
     if topics.PARAMETER_CHANGES in msgtypes:
         run.parameter_changes = read_parameter_changes(folder)
-    if run.contact_state is None and run.contact_force is not None:
+    if run.contact_state is None and run.contact_force is not None and run.shape is not None:
         # a lean run (robot-2r-sim --no-diagnostics) did not record /contact/state
         run.contact_state = contact_state_from_q(run.q, run.arm, run.shape)
         run.recomputed += ('contact_state',)
@@ -467,4 +493,4 @@ def seconds(ns: int) -> float:
 
 __all__ = ['Run', 'TopicInfo', 'load_run', 'default_config', 'seconds', 'contact_state_from_q',
            'bag_folder', 'custom_data', 'config_from_custom', 'first_error_line', 'lenient_deserializer',
-           'unreadable']
+           'nodes_from_custom', 'unreadable']

@@ -87,7 +87,9 @@ def _converged(tr: dict[str, Any], duration: float) -> str:
 def _rows(m: dict[str, Any]) -> list[tuple[str, str]]:
     tr, ct, tq, pb, cons = m['tracking'], m['contact'], m['torques'], m['power_balance'], m['consistency']
     settle = f'{tr["settle_s"]:g} s'
-    kind = m['kind'] if m['object'] is None else f'contact ({m["object"]["shape"]})'
+    obj = m['object']
+    kind = m['kind'] if obj is None else \
+        'contact (your node; object unknown)' if obj.get('replaced') else f'contact ({obj["shape"]})'
     rows = [
         ('kind', kind),
         ('steps, duration', f'{m["steps"]}, {m["duration_s"]:.3f} s'),

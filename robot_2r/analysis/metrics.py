@@ -294,6 +294,10 @@ def compute(run: Run, *, settle: float = SETTLE, threshold: float = THRESHOLD,
 def _object_description(run: Run) -> dict[str, Any] | None:
     if not run.has_contact:
         return None
+    if run.object_replaced:   # the configured object was not in the run: nothing of it is told
+        return {'shape': None, 'replaced': True,
+                'note': "contact_emulator was not the suite's: the object is unknown; the contact "
+                        'figures are what /contact/wrench recorded'}
     kind = run.config.get('contact_emulator', {}).get('shape')
     try:
         shape = run.shape

@@ -121,7 +121,8 @@ def _plan_recorder(config: cfg.Config, nodes: list[str], *, bag: str | None, sce
     stem = Path(scenario).stem
     rec['bag_path'] = str(bag or rec['bag_path'] or f'bags/{stem}-{time.strftime("%Y%m%d-%H%M%S")}')
     run_config = {n: v for n, v in config.items() if n != 'bag_recorder'}
-    rec['run_config'] = json.dumps({'scenario': stem, **run_config}, sort_keys=True)
+    # The nodes that ran: robot-2r-analyze tells the suite's contact object from a user's.
+    rec['run_config'] = json.dumps({'scenario': stem, 'nodes': nodes, **run_config}, sort_keys=True)
 
 
 def prepare_bag(path: str | Path) -> Path:
