@@ -207,7 +207,7 @@ BAD = [  # (arguments, with {name} a params file of _files; the one line robot-2
                              'impedance_controller, contact_emulator, arm_display, bag_recorder)'),
     ('--params-file {type}', "/**.m1: expected a number, got '2.0'"),
     ('--params-file {length2}', 'plant.initial_position: expected 2 numbers, got 1'),
-    ('--duration -1', '--duration: must be a positive number of seconds, got -1.0'),
+    ('--duration -1', '--duration: must be a number of seconds >= 0 (0: until stopped), got -1.0'),
     ('--real-time 0', '--real-time: must be a positive factor, got 0.0'),
     ('--duration abc', "argument --duration: invalid float value: 'abc'"),
     ('--without nope', "argument --without: invalid choice: 'nope' (choose from 'trajectory_generator', "
@@ -499,12 +499,13 @@ def test_watchdog_holds_the_arm_when_the_controller_dies(tmp_path):
 
 def test_watchdog_holds_the_arm_without_a_controller(tmp_path):
     """--real-time 1 --without impedance_controller, in-process: no command ever comes, so
-    every step is a watchdog step; the arm, at rest, is held exactly where it started."""
+    every step is held (the watchdog arms only at the first command, so it never trips);
+    the arm, at rest, is held exactly where it started."""
     run = SimRun(tmp_path, 'run', '--scenario', 'free', '--duration', '1', '--real-time', '1',
                  '--without', 'impedance_controller')
     assert run.finish() == 0, run.stderr
-    assert run.summary['steps'] == run.summary['watchdog_steps'] == 1000
-    assert any('watchdog: no command for 0.05 s' in line for line in run.stderr)
+    assert run.summary['steps'] == run.summary['held_steps'] == 1000 and run.summary['watchdog_steps'] == 0
+    assert not any('watchdog' in line for line in run.stderr)
     q, qd, applied, commands = _watchdog_torques(run.bag)
     assert len(commands) == 0 and len(q) == 1000
     assert np.abs(q).max() < 1e-12 and np.abs(qd).max() < 1e-12

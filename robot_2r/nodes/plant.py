@@ -7,8 +7,11 @@ command (and the wrench, with use_contact) stamped t_k, integrate to t_k+1, repe
 stamped anything but the awaited t_k, malformed, or from a publisher other than the one its
 input is bound to (robot_2r.nodes.binding), is dropped and counted, never applied.
 Free-running (real_time_factor > 0): a wall-clock timer steps at dt / factor, applying the
-latest valid command; when none arrived for watchdog_timeout s the watchdog holds the arm
-against gravity and brakes the joints (tau = N(q) - watchdog_damping qd), and says so.
+latest valid command. Until the first command arrives the arm is held (tau = N(q) -
+watchdog_damping qd: gravity compensated, joints braked), counted as held steps; from the
+first command on, the watchdog holds it the same way whenever no command arrived for
+watchdog_timeout s, and says so. The plant also measures how far it falls behind the wall
+clock: step k is due k dt / factor after the start; the worst lag is in its summary.
 """
 from __future__ import annotations
 
@@ -92,6 +95,8 @@ class Plant(SuiteNode):
         self.saturated_steps = 0
         self.watchdog_steps = 0
         self.watchdog_active = False
+        self.held_steps = 0      # free-running, before the first command: held, not the watchdog
+        self.worst_lag = 0.0     # free-running: s of wall time the latest step was late, at worst
         self.started = False
         self.reports: dict[str, dict] = {}
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
@@ -310,7 +315,6 @@ class Plant(SuiteNode):
             self.binding.freeze()
         self._last_progress = time.monotonic()
         if self.rtf > 0.0:
-            self._last_command_wall = time.monotonic()
             self._pace = self.create_timer(self.settings.dt / self.rtf, self.free_step, clock=self._steady)
         self.publish_state()
 
@@ -459,20 +463,22 @@ class Plant(SuiteNode):
             return
         if self.live.armed:
             self._take_live()
-        stale = self._last_command_wall is None or \
-            time.monotonic() - self._last_command_wall > self.params['watchdog_timeout']
-        if stale or self.command is None:
-            if not self.watchdog_active:
-                self.get_logger().error(
-                    f'watchdog: no command for {self.params["watchdog_timeout"]:g} s; holding the arm '
-                    'against gravity and braking the joints until commands return')
-            self.watchdog_active = True
-            self.watchdog_steps += 1
+        now = time.monotonic()
+        self.worst_lag = max(self.worst_lag, now - self._started_wall - (self.k + 1) * self.settings.dt / self.rtf)
+        first = self._last_command_wall is None   # the watchdog arms at the first command
+        stale = not first and now - self._last_command_wall > self.params['watchdog_timeout']
+        if stale and not self.watchdog_active:
+            self.get_logger().error(
+                f'watchdog: no command for {self.params["watchdog_timeout"]:g} s; holding the arm '
+                'against gravity and braking the joints until commands return')
+        elif not stale and self.watchdog_active:
+            self.get_logger().info('watchdog: commands are back')
+        self.watchdog_active = stale
+        self.watchdog_steps += stale
+        self.held_steps += first
+        if first or stale:
             tau = safe_torque(self.q, self.qd, self.settings.arm, self.params['watchdog_damping'])
         else:
-            if self.watchdog_active:
-                self.get_logger().info('watchdog: commands are back')
-            self.watchdog_active = False
             tau = self.command
         self.advance(tau, self.force if self.use_contact else None)
 
@@ -480,7 +486,9 @@ class Plant(SuiteNode):
         wall = (self._finished_wall or time.monotonic()) - self._started_wall if self.started else 0.0
         return {'steps': self.k, 'sim_time': self.k * self.settings.dt, 'wall_time': wall,
                 'rejected': dict(self.rejections.counts), 'saturated_steps': self.saturated_steps,
-                'watchdog_steps': self.watchdog_steps, 'resends': self.resends, 'failure': self.failure,
+                'watchdog_steps': self.watchdog_steps, 'held_steps': self.held_steps,
+                'worst_lag': self.worst_lag, 'real_time_factor': self.rtf,
+                'resends': self.resends, 'failure': self.failure,
                 'strangers': self.binding.count,
                 'q': self.q.tolist(), 'qd': self.qd.tolist()}
 

@@ -6,7 +6,11 @@ import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ['RunResult', 'StopRequest', 'stop_reason']
+__all__ = ['LAG_TOLERANCE', 'RunResult', 'StopRequest', 'stop_reason']
+
+# s of wall time a free-running step may come late before the run counts as behind its pace:
+# the plant's default watchdog_timeout, the lag at which a command already counts as stale.
+LAG_TOLERANCE = 0.05
 
 
 class StopRequest(threading.Event):
@@ -69,6 +73,12 @@ class RunResult:
         return self.sim_time / self.wall_time if self.wall_time > 0 else float('nan')
 
     @property
+    def behind(self) -> bool:
+        """Free-running: whether the run fell behind the pace it was asked for (a step
+        more than LAG_TOLERANCE s late at worst)."""
+        return bool(self.plant.get('real_time_factor')) and self.plant.get('worst_lag', 0.0) > LAG_TOLERANCE
+
+    @property
     def ok(self) -> bool:
         """Whether the run completed: no failure and no stop signal."""
         return self.failure is None and self.signal is None
@@ -82,6 +92,10 @@ class RunResult:
             'rejected': self.plant.get('rejected', {}),
             'saturated_steps': self.plant.get('saturated_steps', 0),
             'watchdog_steps': self.plant.get('watchdog_steps', 0),
+            'held_steps': self.plant.get('held_steps', 0),
+            'real_time_asked': self.plant.get('real_time_factor') or None,
+            'worst_lag_s': self.plant.get('worst_lag') if self.plant.get('real_time_factor') else None,
+            'behind': self.behind,
             'strangers': self.plant.get('strangers', 0), 'failure': self.failure,
             'signal': signal.Signals(self.signal).name if self.signal else None,
             'bag_recovered': self.recovered,

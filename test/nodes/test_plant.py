@@ -9,6 +9,7 @@ model's :func:`plant_step` fed the same valid inputs.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -347,7 +348,7 @@ def test_does_not_start_before_the_expected_readers_are_matched(make_node, probe
     assert plant.pub_state.get_subscription_count() >= 2
 
 
-def test_free_running_watchdog_holds_the_arm_without_a_controller(make_node, probe, spin):
+def test_free_running_plant_holds_the_arm_until_the_first_command(make_node, probe, spin):
     params = dict(PLANT, dt=0.001, real_time_factor=0.5, watchdog_timeout=0.01,
                   watchdog_damping=3.0, expect_nodes=['observer'])
     plant = make_node(Plant, duration=0.0, **params)
@@ -355,7 +356,7 @@ def test_free_running_watchdog_holds_the_arm_without_a_controller(make_node, pro
     states = observer.listen(topics.JOINT_STATES, JointState)
     observer.report_ready([topics.JOINT_STATES])
     spin(lambda: len(states) >= 12, what='12 free-running steps')
-    assert plant.watchdog_steps > 0 and plant.watchdog_active
+    assert plant.held_steps >= 11 and plant.watchdog_steps == 0 and not plant.watchdog_active
     arm, settings = ArmParameters(**ARM), settings_for(params)
     for k in range(11):
         q, qd, _ = state_of(states[k])
@@ -388,6 +389,25 @@ def test_free_running_applies_commands_and_trips_when_they_stop(make_node, probe
         q, qd, _ = state_of(peer.states[k])
         assert list(peer.states[k + 1].effort) == (gravity_vector(q, arm) - 2.0 * qd).tolist()
     assert plant.watchdog_steps >= 3
+
+
+def test_free_running_late_first_command_does_not_trip_the_watchdog(make_node, probe, spin):
+    """The first command comes 20 watchdog timeouts after the start: the arm is held until
+    then, silently (held steps, no watchdog step), and the commands are applied from then on."""
+    params = dict(PLANT, dt=0.001, real_time_factor=0.5, watchdog_timeout=0.005, watchdog_damping=2.0)
+    plant = make_node(Plant, duration=0.0, **params)
+    peer = Peer(probe)
+    tau = [1.25, -0.75]
+    spin(lambda: plant.started and time.monotonic() - plant._started_wall > 0.1, what='0.1 s of steps')
+    held = plant.held_steps
+    assert held >= 20 and plant.watchdog_steps == 0 and not plant.watchdog_active
+    peer.answer = lambda msg: [(peer.cmd, command(ns_of(msg), tau))]
+    spin(lambda: any(list(m.effort) == tau for m in peer.states), what='commands applied')
+    assert plant.held_steps >= held and not plant.watchdog_active
+    arm = ArmParameters(**ARM)
+    for k in range(3):
+        q, qd, _ = state_of(peer.states[k])
+        assert list(peer.states[k + 1].effort) == (gravity_vector(q, arm) - 2.0 * qd).tolist()
 
 
 def test_stall_timeout_sets_failure_when_no_command_comes(make_node, probe, spin, spin_idle):
