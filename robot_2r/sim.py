@@ -45,9 +45,14 @@ robot-2r-sim write, once every node is started, a JSON file: {"pid", "mode", "do
 "exit_code" at the end. In-process, every node's pid is robot-2r-sim's own. Tools and tests
 use it to find a run's processes.
 
-Free-running without a node: ``--without impedance_controller`` (with ``--real-time``) does
-not start that node, so your own can take its place on the run's ROS domain; until its
-commands arrive the plant's watchdog holds the arm.
+Without a node: ``--without impedance_controller`` (repeatable: trajectory_generator,
+contact_emulator too; lockstep or free-running, either mode) does not start that node, so
+your own can take its place on the run's ROS domain. In lockstep the plant waits for its
+first answer; free-running, the plant holds the arm (gravity compensated, joints braked)
+until its first command arrives.
+
+Pace (``--real-time``): a free-running run that falls behind its factor says so, in its
+progress lines and its summary (the pace achieved and the worst lag behind the wall clock).
 """
 from __future__ import annotations
 
@@ -59,6 +64,7 @@ import sys
 import threading
 
 from robot_2r import topics
+from robot_2r.arguments import plain_help
 from robot_2r.errors import Robot2RError
 from robot_2r.run import MODES, simulate
 from robot_2r.run.plan import OPTIONAL_NODES
@@ -79,12 +85,18 @@ class _Parser(argparse.ArgumentParser):
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     """The command line of robot-2r-sim; a bad argument raises Robot2RError (one line)."""
+    return _parser().parse_args(argv)
+
+
+def _parser() -> _Parser:
     paragraphs = __doc__.split('\n\n')
-    parser = _Parser(prog='robot-2r-sim', description=paragraphs[0],
-                     epilog='\n\n'.join(p for p in paragraphs if p.startswith(('Exit codes', 'Run file'))),
+    parser = _Parser(prog='robot-2r-sim', description=plain_help(paragraphs[0]),
+                     epilog=plain_help('\n\n'.join(p for p in paragraphs
+                                                   if p.startswith(('Exit codes', 'Run file', 'Pace')))),
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--scenario', default='free', help='scenario name in config/ or a YAML file (default: free)')
-    parser.add_argument('--duration', type=float, help='simulated seconds (default: the config, 10 s)')
+    parser.add_argument('--duration', type=float,
+                        help='simulated seconds (default: the config, 10 s); 0 runs until stopped (Ctrl-C)')
     parser.add_argument('--bag', help='bag folder to write (default: bags/<scenario>-<time>)')
     parser.add_argument('--no-bag', action='store_true', help='run without recording')
     parser.add_argument('--no-diagnostics', action='store_true',
@@ -94,19 +106,22 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument('--display', action='store_true',
                         help='also run the arm display: /robot_2r/arm_markers for RViz and Foxglove, '
                         'recorded (about 10 %% slower)')
-    parser.add_argument('--mode', choices=MODES, default='in-process')
+    parser.add_argument('--mode', choices=MODES, default='in-process',
+                        help='in-process: every node in one executor (the default, fastest); '
+                        'processes: one OS process per node')
     parser.add_argument('--real-time', type=float, metavar='FACTOR', default=None,
                         help='free-running, paced by the wall clock at FACTOR x real time')
     parser.add_argument('--params-file', action='append', default=[], metavar='FILE',
                         help='ROS 2 parameter file with overrides (repeatable)')
-    parser.add_argument('--quiet', action='store_true', help='no progress lines')
+    parser.add_argument('--quiet', action='store_true',
+                        help="warnings and errors only: no header, progress lines or nodes' INFO lines")
     parser.add_argument('--json', action='store_true', help='print the summary as JSON')
     parser.add_argument('--run-file', metavar='PATH', default=os.environ.get(RUN_FILE_ENV) or None,
                         help=f'write the run\'s pids and domain here as JSON (default: ${RUN_FILE_ENV})')
     parser.add_argument('--without', action='append', default=[], choices=OPTIONAL_NODES, metavar='NODE',
-                        help=f'free-running only: do not start NODE ({", ".join(OPTIONAL_NODES)}), '
-                        'bring your own on the run\'s domain; repeatable')
-    return parser.parse_args(argv)
+                        help=f'do not start NODE ({", ".join(OPTIONAL_NODES)}): bring your own on the '
+                        'run\'s domain, lockstep or free-running; repeatable')
+    return parser
 
 
 def _line(text: str) -> None:
@@ -180,6 +195,12 @@ def _print_summary(result: RunResult, summary: dict) -> None:
         print(f'rejected messages {summary["rejected"]}')
     if summary['saturated_steps']:
         print(f'saturated steps   {summary["saturated_steps"]}')
+    if summary['real_time_asked']:
+        held = ('fell behind it, worst lag ' if summary['behind'] else 'held, worst lag ') + \
+            f'{summary["worst_lag_s"]:.3f} s'
+        print(f'pace              {result.real_time_factor:.2f}x of the {summary["real_time_asked"]:g}x asked: {held}')
+    if summary['held_steps']:
+        print(f'held steps        {summary["held_steps"]} (before the first command)')
     if summary['watchdog_steps']:
         print(f'watchdog steps    {summary["watchdog_steps"]}')
     if summary['strangers']:

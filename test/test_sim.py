@@ -186,7 +186,7 @@ def test_no_diagnostics_records_the_contract_topics_and_the_same_run(tmp_path, w
 
 def test_no_diagnostics_free_running_without_the_controller(tmp_path, capfd):
     """--no-diagnostics with --real-time and --without impedance_controller: the flag only
-    drops the extras; the run still paces, the watchdog still holds the arm, and each step
+    drops the extras; the run still paces, the plant still holds the arm, and each step
     records the contract topics of the nodes that run (no command topic has a message)."""
     lean = run_sim(tmp_path, 'lean', '--scenario', 'contact_wall', '--duration', '0.3', '--real-time', '2',
                    '--without', 'impedance_controller', '--no-diagnostics', '--json')
@@ -195,6 +195,86 @@ def test_no_diagnostics_free_running_without_the_controller(tmp_path, capfd):
     assert {t: len(m) for t, m in msgs.items()} == {
         topics.CLOCK: 300, topics.JOINT_STATES: 300, topics.TARGET_POSE: 300, topics.TARGET_TWIST: 300,
         topics.CONTACT_WRENCH: 300, topics.CONTACT_MARKERS: 1}
-    assert summary['steps'] == summary['watchdog_steps'] == 300
+    assert summary['steps'] == summary['held_steps'] == 300 and summary['watchdog_steps'] == 0
     assert summary['real_time_factor'] <= 2.0 * 1.02   # paced: never ahead of the wall clock
     assert np.abs(summary['q']).max() < 1e-12           # held where it started
+
+
+# --- help, quiet, --duration 0 and the pace of a free-running run (issue 20) -----------------
+def test_help_documents_every_option_in_plain_text(capsys):
+    with pytest.raises(SystemExit) as done:
+        sim.parse_args(['--help'])
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    assert '`' not in text and 'free-running only' not in text
+    for action in sim._parser()._actions:   # noqa: SLF001 - every option the parser has
+        assert action.help, action.option_strings
+
+
+def test_quiet_prints_no_info_line_in_either_mode(capfd):
+    assert sim.main(['--duration', '0.05', '--no-bag']) == 0
+    assert '[INFO] [' in capfd.readouterr().err          # without --quiet the nodes say what they do
+    for mode in ('in-process', 'processes'):
+        assert sim.main(['--duration', '0.05', '--no-bag', '--quiet', '--mode', mode]) == 0
+        err = capfd.readouterr().err
+        assert '[INFO]' not in err and err == '', (mode, err)
+
+
+def test_duration_0_runs_until_ctrl_c_and_closes_the_bag(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    bag = tmp_path / 'endless'
+    proc = subprocess.Popen([str(Path(sys.executable).parent / 'robot-2r-sim'), '--duration', '0', '--bag', str(bag)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        header = proc.stderr.readline()
+        assert ', until stopped, ' in header, header
+        for line in proc.stderr:           # the first progress line: it is stepping
+            if line.startswith('  t = '):
+                assert '/ until stopped' in line
+                break
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert err.splitlines()[-1].startswith('robot-2r-sim: stopped by a signal (SIGINT) at t = ')
+    steps = int(out.split()[1])
+    assert steps > 0 and (bag / 'metadata.yaml').is_file()
+    assert len(read_bag(bag)[topics.JOINT_STATES]) == steps + 1
+
+
+def test_progress_line_says_how_far_behind_its_pace_a_run_is(capsys):
+    from robot_2r.run.in_process import progress_line
+    progress_line(2.0, 10.0, 2.01, 1.0)                  # 10 ms late: on pace
+    progress_line(2.0, 10.0, 3.0, 1.0)                   # 1 s late
+    progress_line(2.0, 0.0, 3.0, 0.0)                    # lockstep, until stopped
+    assert capsys.readouterr().err.splitlines() == [
+        '  t =    2.00 s / 10 s   real-time factor  1.00',
+        '  t =    2.00 s / 10 s   real-time factor  0.67 (asked 1x: 1.00 s behind)',
+        '  t =    2.00 s / until stopped   real-time factor  0.67']
+
+
+def test_free_running_that_cannot_keep_its_pace_says_so(capfd):
+    """200x (5 us of wall time a step) cannot be kept here: the summary says so, and how far
+    behind the run fell at worst."""
+    assert sim.main(['--duration', '0.2', '--no-bag', '--quiet', '--json', '--real-time', '200']) == 0
+    summary = json.loads(capfd.readouterr().out)
+    assert summary['behind'] and summary['real_time_asked'] == 200.0
+    assert summary['worst_lag_s'] > 0.05 and summary['real_time_factor'] < 200.0
+
+
+@pytest.mark.parametrize('lag, line', [
+    (0.004, 'pace              0.50x of the 1x asked: held, worst lag 0.004 s'),
+    (0.400, 'pace              0.50x of the 1x asked: fell behind it, worst lag 0.400 s')])
+def test_summary_gives_the_pace_of_a_free_running_run(capsys, lag, line):
+    from robot_2r.run.result import RunResult
+    result = RunResult(steps=1000, sim_time=1.0, wall_time=2.0, bag=None, domain_id=5,
+                       plant={'real_time_factor': 1.0, 'worst_lag': lag, 'held_steps': 3})
+    assert sim.report(result) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert line in out and 'held steps        3 (before the first command)' in out
+    lockstep = RunResult(steps=1000, sim_time=1.0, wall_time=2.0, bag=None, domain_id=5, plant={'worst_lag': 1.0})
+    sim.report(lockstep)
+    assert not any(x.startswith(('pace', 'held')) for x in capsys.readouterr().out.splitlines())

@@ -46,6 +46,7 @@ from collections.abc import Sequence
 import rclpy
 
 from robot_2r.analysis.bag import first_error_line
+from robot_2r.arguments import plain_help
 from robot_2r.environment import check_ros
 from robot_2r.errors import Robot2RError
 from robot_2r.fastdds import use_suite_profile
@@ -60,7 +61,7 @@ PROG = 'robot-2r-replay'
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0],
+    parser = argparse.ArgumentParser(prog=PROG, description=plain_help(__doc__.split('\n\n')[0]),
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog='Exit codes: 0 done, 1 replay failed or the check '
                                             'found a difference, 2 bad arguments or bag.')

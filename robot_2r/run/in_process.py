@@ -11,7 +11,7 @@ from robot_2r import config as cfg
 from robot_2r.domain import ros_environment
 from robot_2r.errors import Robot2RError
 from robot_2r.fastdds import use_suite_profile
-from robot_2r.run.result import RunResult, StopRequest, stop_reason
+from robot_2r.run.result import LAG_TOLERANCE, RunResult, StopRequest, stop_reason
 from robot_2r.run.runfile import write_run_file
 
 __all__ = ['PROGRESS_PERIOD', 'RECORDER_GRACE', 'SIGNAL_POLL', 'build_nodes', 'progress_line', 'run_in_process']
@@ -21,10 +21,15 @@ SIGNAL_POLL = 0.1      # s of wall time between checks for a stop signal while s
 RECORDER_GRACE = 10.0  # s of wall time the recorder may take to catch up after the last step (both modes)
 
 
-def progress_line(sim_t: float, duration: float, wall: float) -> None:
-    """One progress line on stderr: simulated time so far and the real-time factor."""
+def progress_line(sim_t: float, duration: float, wall: float, asked: float = 0.0) -> None:
+    """One progress line on stderr: simulated time so far (of ``duration``; 0: until
+    stopped) and the real-time factor; free-running (``asked`` > 0), how far the run is
+    behind the wall clock when it is more than LAG_TOLERANCE s."""
     rtf = sim_t / wall if wall > 0 else 0.0
-    print(f'  t = {sim_t:7.2f} / {duration:g} s   real-time factor {rtf:5.2f}', file=sys.stderr, flush=True)
+    of = f'{duration:g} s' if duration > 0 else 'until stopped'
+    lag = wall - sim_t / asked if asked > 0 else 0.0
+    pace = f' (asked {asked:g}x: {lag:.2f} s behind)' if lag > LAG_TOLERANCE else ''
+    print(f'  t = {sim_t:7.2f} s / {of}   real-time factor {rtf:5.2f}{pace}', file=sys.stderr, flush=True)
 
 
 def build_nodes(config: cfg.Config, names, context, node_classes: Mapping[str, Callable] | None = None,
@@ -52,6 +57,14 @@ def build_nodes(config: cfg.Config, names, context, node_classes: Mapping[str, C
             raise Robot2RError(f'extra_nodes: a node named {node.get_name()!r} is in the run already')
         instances[node.get_name()] = node
     return instances
+
+
+def quiet_logs(nodes, quiet: bool) -> None:
+    """Quiet: the nodes log warnings and errors only; else what rclpy's default level lets
+    through (INFO). Set on every run, as a logger's level outlives the run in this process."""
+    from rclpy.logging import LoggingSeverity
+    for node in nodes:
+        node.get_logger().set_level(LoggingSeverity.WARN if quiet else LoggingSeverity.UNSET)
 
 
 def _destroy(instances: dict, executor, context) -> None:
@@ -89,6 +102,7 @@ def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quie
     executor = None
     try:
         instances = build_nodes(config, nodes, context, node_classes, extra_nodes)
+        quiet_logs(instances.values(), quiet)
         for name, at_ns in (schedule or {}).items():
             instances[name].live.schedule(at_ns)
         executor = make_executor(context)
@@ -142,7 +156,8 @@ def _spin_run(executor, context, plant, recorder, config, *, domain_id, quiet, s
                     done.set_result(True)
         elif time.monotonic() >= next_report[0]:
             if not quiet:
-                progress_line(plant.k * plant.settings.dt, duration, time.monotonic() - wall0)
+                now = plant.summary()   # from the plant's first step, as in --mode processes
+                progress_line(now['sim_time'], duration, now['wall_time'], plant.rtf)
             next_report[0] += PROGRESS_PERIOD
     supervisor = plant.create_timer(SIGNAL_POLL, supervise, clock=Clock(clock_type=ClockType.STEADY_TIME))
     with lean_garbage_collection():

@@ -82,7 +82,8 @@ class _Supervisor:
         self.procs = procs  # filled as the nodes start
         self.summary_path = summary_path
         self.duration = config['plant']['duration']
-        self.free_running = config['plant']['real_time_factor'] > 0
+        self.real_time = config['plant']['real_time_factor']
+        self.free_running = self.real_time > 0
         self.recording = 'bag_recorder' in nodes and config['bag_recorder']['expected_steps'] > 0
         self.quiet = quiet
         self.stop_event = stop_event
@@ -138,7 +139,7 @@ class _Supervisor:
         except (OSError, ValueError):
             print(f'  starting ({wall:.0f} s wall)', file=sys.stderr, flush=True)
             return
-        progress_line(progress['sim_time'], self.duration, progress['wall_time'])
+        progress_line(progress['sim_time'], self.duration, progress['wall_time'], self.real_time)
 
 
 def run_processes(config: cfg.Config, nodes: list[str], *, domain_id: int, quiet: bool = False,
@@ -169,7 +170,8 @@ def run_processes(config: cfg.Config, nodes: list[str], *, domain_id: int, quiet
     try:
         for name in nodes:
             procs[name] = subprocess.Popen(
-                commands[name] + ['--ros-args', '--params-file', str(params_file)],
+                commands[name] + ['--ros-args', '--params-file', str(params_file)]
+                + (['--log-level', 'warn'] if quiet else []),
                 env=env, stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=preexec,
                 pass_fds=inherited)
         write_run_file(run_file, mode='processes', domain_id=domain_id, bag=recorder_path,
