@@ -9,30 +9,37 @@ N(q) is the gravity torque of the arm with point masses m1, m2 at mid-link:
 It ignores /target_pose: the arm is driven to the fixed joint position q_ref.
 
 Topics: subscribes /joint_states (sensor_msgs/JointState), publishes /effort_command
-(sensor_msgs/JointState, names joint1, joint2, effort in N m). QoS: rclpy's default (10: reliable, volatile, depth 10).
+(sensor_msgs/JointState, names joint1, joint2, effort in N m). QoS: reliable, volatile, keep-all (see QOS).
 Parameters: q_ref (rad, [0.5, 1.0]), kp (N m/rad, 100.0), kd (N m s/rad, 10.0), and the
 arm's m1, m2 (kg, 2.0), l1, l2 (m, 0.4), g (m/s^2, 9.80665).
 
 Run it against the suite, in another shell on the same ROS_DOMAIN_ID:
     robot-2r-sim --without impedance_controller --mode processes
     python examples/pd_controller.py --ros-args -p q_ref:="[0.3, 1.2]" -p kp:=80.0
+It ends with the run, once the plant's /joint_states writer has come and gone (or with Ctrl-C).
 """
 import math
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
-# rclpy's default QoS: reliable, volatile, keep last 10 (the plant keeps the run within a few
-# steps of its recorder, so a depth of 10 loses nothing).
-QOS = 10
+# Reliable, volatile, keep-all, as examples/README.md measured: in lockstep rclpy's default
+# (keep last 10) loses nothing, the plant staying within 8 steps of the recorder; free-running,
+# a keep-last-10 writer lost a quarter of its messages before the recorder had them.
+QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class PdController(Node):
 
     def __init__(self, *, context=None, parameter_overrides=None):
         super().__init__('pd_controller', context=context, parameter_overrides=parameter_overrides)
+        self.run_over = Future()   # done once the plant's /joint_states writer has come and gone
+        self._seen_run = False
+        self.create_timer(0.5, self.check_run)
         p = {name: self.declare_parameter(name, default).value for name, default in (
             ('q_ref', [0.5, 1.0]), ('kp', 100.0), ('kd', 10.0),
             ('m1', 2.0), ('m2', 2.0), ('l1', 0.4), ('l2', 0.4), ('g', 9.80665))}
@@ -55,12 +62,18 @@ class PdController(Node):
         cmd.effort = [n[i] + self.kp * (self.q_ref[i] - q[i]) - self.kd * qd[i] for i in (0, 1)]
         self.pub.publish(cmd)
 
+    def check_run(self):
+        writers = self.count_publishers('/joint_states')
+        self._seen_run = self._seen_run or writers > 0
+        if self._seen_run and not writers and not self.run_over.done():
+            self.run_over.set_result(True)
+
 
 def main(args=None):
     rclpy.init(args=args)
     node = PdController()
     try:
-        rclpy.spin(node)
+        rclpy.spin_until_future_complete(node, node.run_over)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -357,8 +357,16 @@ def _run_processes(name, bag, tmp_path):
     proc = subprocess.Popen(argv, env=ros_environment(lock.domain_id),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
-        return robot_2r.simulate(scenario, mode='processes', duration=DURATION, bag=bag, without=(role,),
-                                 params_files=_params_files(name, tmp_path), domain_id=lock.domain_id)
+        result = robot_2r.simulate(scenario, mode='processes', duration=DURATION, bag=bag, without=(role,),
+                                   params_files=_params_files(name, tmp_path), domain_id=lock.domain_id)
+        if result.ok:   # the example ends with the run, by itself
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                pytest.fail(f'{name} still running 20 s after the run ended')
+            out = proc.stdout.read().decode(errors='replace')
+            assert proc.returncode == 0 and 'Traceback' not in out, out
+        return result
     finally:
         _stop(proc)
         lock.release()
