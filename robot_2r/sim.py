@@ -35,9 +35,9 @@ does not stop the run: the plant's watchdog holds the arm (gravity compensated, 
 braked) for the rest of it, a line says so at once, and the run still ends with exit 1
 naming the node. A recorder killed without closing its bag (SIGKILL) leaves an mcap file
 without footer or metadata.yaml that no reader opens; robot-2r-sim then rebuilds the bag in
-place from its complete chunks (robot_2r.recover; by hand: ``python -m robot_2r.recover
-BAG``). The chunk the recorder was still filling (<= 1 MiB, about a second of simulated
-time) is lost; the line says how many messages were recovered.
+place from its complete chunks (robot_2r.recover; by hand: ``robot-2r-recover BAG``). The
+chunk the recorder was still filling (<= 1 MiB, about a second of simulated time) is lost;
+the line says how many messages were recovered.
 
 Run file: ``--run-file PATH`` (or the environment variable ROBOT_2R_RUN_FILE) makes
 robot-2r-sim write, once every node is started, a JSON file: {"pid", "mode", "domain_id",

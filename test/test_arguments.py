@@ -124,3 +124,11 @@ def test_a_bad_path_is_one_line_and_exit_2_before_any_work(places, case):
     assert (done.returncode, done.stderr.splitlines()) == (2, [line.format(t=places)])
     assert done.stdout == ''                              # no header, no summary: nothing ran
     assert sorted(p.name for p in places.iterdir()) == before   # nothing written
+
+
+def test_the_module_example_holds():
+    import doctest
+
+    import robot_2r.arguments
+    result = doctest.testmod(robot_2r.arguments)
+    assert result.attempted >= 1 and result.failed == 0
