@@ -19,7 +19,7 @@ from pathlib import Path
 
 from robot_2r.errors import Robot2RError
 
-__all__ = ['plain_help', 'writable_file', 'writable_folder']
+__all__ = ['plain_help', 'readable_file', 'readable_params_files', 'writable_file', 'writable_folder']
 
 
 def _reason(err: OSError) -> str:
@@ -89,6 +89,29 @@ def writable_file(field: str, path: str | os.PathLike) -> Path:
     except OSError as err:
         raise Robot2RError(f'{field}: cannot write {path}: {_reason(err)}') from None
     return path
+
+
+def readable_file(field: str, path: str | os.PathLike) -> Path:
+    """``path`` as a file this process can read; Robot2RError ``'<field>: <reason> <path>'``."""
+    file = Path(path)
+    if not file.is_file():
+        raise Robot2RError(f'{field}: {"not a file, a folder:" if file.is_dir() else "no such file"} {str(path)!r}')
+    try:
+        with open(file, 'rb'):
+            pass
+    except OSError as err:
+        raise Robot2RError(f'{field}: cannot read {str(path)!r}: {_reason(err)}') from None
+    return file
+
+
+def readable_params_files(argv) -> None:
+    """Every ``--params-file FILE`` after ``--ros-args`` in ``argv`` is a file this process
+    can read (rcl would refuse it with a traceback); Robot2RError naming it if not."""
+    argv = list(argv)
+    ros = argv[argv.index('--ros-args') + 1:] if '--ros-args' in argv else []
+    for flag, value in zip(ros, ros[1:]):
+        if flag == '--params-file':
+            readable_file('--params-file', value)
 
 
 _ROLE = re.compile(r':[a-z]+:`~?([^`]+)`')

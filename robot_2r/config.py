@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from robot_2r.arguments import readable_file
 from robot_2r.errors import Robot2RError
 
 SHARED = '/**'
@@ -180,17 +181,11 @@ def scenarios() -> list[str]:
     return sorted(p.stem for p in config_dir().glob('*.yaml') if p.stem != 'robot_2r')
 
 
-def _not_a_file(path: Path) -> str:
-    return 'not a file, a folder:' if path.is_dir() else 'no such file'
-
-
 def scenario_path(name_or_file: str) -> Path:
     """The YAML file of a scenario name, or the file given; Robot2RError naming --scenario if none."""
     path = Path(name_or_file)
     if path.suffix in ('.yaml', '.yml') or os.sep in name_or_file:
-        if not path.is_file():
-            raise Robot2RError(f'--scenario: {_not_a_file(path)} {name_or_file!r}')
-        return path
+        return readable_file('--scenario', name_or_file)
     path = config_dir() / f'{name_or_file}.yaml'
     if not path.is_file():
         raise Robot2RError(f'--scenario: unknown scenario {name_or_file!r} '
@@ -415,8 +410,7 @@ def load(*, scenario: str | None = None, params_files: tuple[str, ...] | list[st
     if scenario:
         layers.append(read_params_file(scenario_path(scenario), '--scenario'))
     for path in params_files:
-        if not Path(path).is_file():
-            raise Robot2RError(f'--params-file: {_not_a_file(Path(path))} {str(path)!r}')
+        readable_file('--params-file', path)
         layers.append(read_params_file(Path(path), '--params-file'))
     if overrides:
         layers.append(overrides)

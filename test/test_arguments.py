@@ -97,6 +97,10 @@ CASES = {
     'bag_recorder bag_path /proc': (['bag_recorder', '--ros-args', '-p', 'bag_recorder:bag_path:=/proc/x'],
                                     'bag_recorder: error: bag_recorder.bag_path: cannot write in /proc/x: '
                                     'No such file or directory'),
+    'plant --params-file missing': (['plant', '--ros-args', '--params-file', '{t}/nodir/x.yaml'],
+                                    "plant: error: --params-file: no such file '{t}/nodir/x.yaml'"),
+    'bag_recorder --params-file adir': (['bag_recorder', '--ros-args', '--params-file', '{t}/adir'],
+                                        "bag_recorder: error: --params-file: not a file, a folder: '{t}/adir'"),
     'plant summary_path': (['plant', '--ros-args', '-p', 'plant:summary_path:={t}/nodir/s.json'],
                            'plant: error: plant.summary_path: {t}/nodir/s.json: no such folder {t}/nodir'),
 }

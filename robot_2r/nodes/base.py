@@ -20,6 +20,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 
+from robot_2r.arguments import readable_params_files
 from robot_2r.environment import check_ros
 from robot_2r.errors import Robot2RError
 from robot_2r.fastdds import use_suite_profile
@@ -116,9 +117,18 @@ def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -
         print(f'{name}: error: {err}', file=sys.stderr)
         return 2
     argv = sys.argv if argv is None else argv
+    try:
+        readable_params_files(argv)
+    except Robot2RError as err:
+        print(f'{name}: error: {err}', file=sys.stderr)
+        return 2
     use_suite_profile()  # robot-2r-sim has set it up already for the nodes it starts
     context = rclpy.Context()
-    rclpy.init(args=argv, context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=argv, context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    except Exception as err:  # noqa: BLE001 - rcl refuses its arguments with an RCLError
+        print(f'{name}: error: {" ".join(str(err).split())}', file=sys.stderr)
+        return 2
     stop = {'signal': None}
 
     def on_signal(signum, _frame):
