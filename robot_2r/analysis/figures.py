@@ -166,6 +166,9 @@ def trajectories(free: Run | None, contact: Run | None, path: str | Path, *,
             label='start')
     ax.plot(0.0, 0.0, marker='^', markersize=9, color='black', zorder=6, linestyle='none',
             label='base (joint A)')
+    if contact is not None and contact.object_replaced:
+        ax.text(0.02, 0.02, "object not drawn: contact_emulator was not the suite's", fontsize=8,
+                color='#666666', transform=ax.transAxes)
     ax.set_xlim(view[0], view[1])
     ax.set_ylim(view[2], view[3])
     ax.set_aspect('equal', adjustable='box')
@@ -347,6 +350,10 @@ def contact(run: Run, path: str | Path) -> Path:
         ax.set_xlabel('t [s]')
     axes[0, 0].set_ylabel('contact force on C [N]')
     axes[1, 0].set_ylabel('penetration [mm]')
+    if run.object_replaced:   # nothing to measure a penetration against
+        for ax in axes[1]:
+            ax.text(0.5, 0.5, "object unknown: contact_emulator was not the suite's", ha='center',
+                    va='center', transform=ax.transAxes, fontsize=9, color='#666666')
     m = metrics.contact_metrics(run)
     summary = []
     if m['peak_force_N'] is not None:
@@ -356,7 +363,8 @@ def contact(run: Run, path: str | Path) -> Path:
     if m['max_penetration_m'] is not None:
         summary.append(f'max penetration {m["max_penetration_m"] * 1e3:.2f} mm')
     summary.append(f'{m["time_in_contact_s"]:.3f} s in contact')
-    fig.suptitle(f'Contact, {run.name}: ' + ', '.join(summary), fontsize=11)
+    source = ' (/contact/wrench of your node)' if run.object_replaced else ''
+    fig.suptitle(f'Contact{source}, {run.name}: ' + ', '.join(summary), fontsize=11)
     axes[0, 0].set_title('whole run', fontsize=10)
     axes[0, 0].set_xlim(run.t[0], run.t[-1])
     if zoom is not None:
