@@ -77,8 +77,10 @@ PUBLISHES = {
 # Readiness reports of the suite's own nodes (std_msgs/String, JSON), latched.
 READY_TOPIC = '/robot_2r/ready'
 # The recorder's progress (rosgraph_msgs/Clock: the latest step every recorded topic has
-# reached), so the plant keeps within a few steps of it: a writer of depth 10 (rclpy's
-# default) then never overwrites a sample the recorder has yet to receive.
+# reached), so the plant keeps within a few steps of it in lockstep: a writer of depth 10
+# (rclpy's default) then never overwrites a sample the recorder has yet to receive.
+# Free-running nothing waits for the recorder: a keep-last writer can lose samples there
+# (examples/README.md).
 RECORDED_TOPIC = '/robot_2r/recorded'
 
 _QOS = ('DATA_QOS', 'LATCHED_QOS', 'READY_QOS')
