@@ -47,7 +47,7 @@ def test_a_bad_configuration_raises_before_any_node_starts(tmp_path):
     config['plant']['m1'] = -1.0  # belongs under /**: caught by the schema
     with pytest.raises(robot_2r.Robot2RError, match=r'plant\.m1: unknown parameter'):
         robot_2r.simulate(config, bag=tmp_path / 'bag')
-    with pytest.raises(robot_2r.Robot2RError, match='--duration: must be a positive'):
+    with pytest.raises(robot_2r.Robot2RError, match=r'--duration: must be a number of seconds >= 0'):
         robot_2r.simulate('free', duration=-1.0, bag=tmp_path / 'bag')
     with pytest.raises(robot_2r.Robot2RError, match='--mode'):
         robot_2r.simulate('free', mode='threads', bag=tmp_path / 'bag')
