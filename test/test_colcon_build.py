@@ -28,7 +28,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = 'robot_2r'
 EXECUTABLES = ['plant', 'trajectory_generator', 'impedance_controller', 'contact_emulator',
-               'bag_recorder', 'robot-2r-sim', 'robot-2r-analyze', 'robot-2r-replay']
+               'bag_recorder', 'robot-2r-sim', 'robot-2r-analyze', 'robot-2r-replay', 'robot-2r-recover']
 COLCON = Path(sys.executable).parent / 'colcon'
 BUILD_TIMEOUT = 180  # seconds; the build takes about 2 s here
 RUN_TIMEOUT = 60
