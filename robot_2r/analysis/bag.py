@@ -80,6 +80,7 @@ class Run:
     topics: dict[str, TopicInfo] = field(default_factory=dict)
     clock_ns: np.ndarray | None = None        # (m,) int64 /clock values
     recomputed: tuple[str, ...] = ()          # fields derived from q, not read from the bag
+    nodes: tuple[str, ...] | None = None      # the suite's nodes that ran, when the bag says
     # live changes, in order: {node, name, old, new, step, stamp_ns, t (s)} (nodes/live.py)
     parameter_changes: list[dict[str, Any]] = field(default_factory=list)
 
@@ -149,9 +150,24 @@ class Run:
         return _config.gains(self.config['impedance_controller'])
 
     @property
-    def shape(self):
-        """The contact object from the configuration, or None for a free run."""
+    def object_replaced(self) -> bool:
+        """Whether the contact object was not the suite's contact_emulator, so the configured
+        object says nothing about the run (a node of the user's answered /contact/wrench).
+        The bag says so by the nodes it lists (robot-2r-sim records them with the run's
+        configuration); a bag that lists none by the emulator's latched /contact/markers,
+        which only the suite's emulator publishes."""
         if not self.has_contact:
+            return False
+        if self.nodes is not None:
+            return 'contact_emulator' not in self.nodes
+        markers = self.topics.get(topics.CONTACT_MARKERS)
+        return markers is None or markers.count == 0
+
+    @property
+    def shape(self):
+        """The contact object from the configuration; None for a free run or one whose
+        contact node was not the suite's (:attr:`object_replaced`)."""
+        if not self.has_contact or self.object_replaced:
             return None
         return _config.contact_shape(self.config['contact_emulator'])
 
@@ -205,6 +221,16 @@ def config_from_custom(custom: dict[str, str]) -> tuple[dict[str, dict[str, Any]
     return _config.merge(base, layer), 'bag'
 
 
+def nodes_from_custom(custom: dict[str, str]) -> tuple[str, ...] | None:
+    """The suite's nodes that ran, as the bag's configuration lists them (``nodes``), or
+    None when it lists none (a bag of an older robot-2r-sim, or of nodes started by hand)."""
+    try:
+        nodes = json.loads(custom.get(topics.BAG_CONFIG_KEY) or '{}').get('nodes')
+    except (json.JSONDecodeError, AttributeError):
+        return None
+    return tuple(str(n) for n in nodes) if isinstance(nodes, list) else None
+
+
 # -- reading ------------------------------------------------------------------------------
 
 def bag_folder(path: Path) -> Path:
@@ -218,6 +244,9 @@ def bag_folder(path: Path) -> Path:
             return path
         raise Robot2RError(f'{path}: not a rosbag2 bag (expected a bag folder or .mcap file)')
     if not (path / 'metadata.yaml').is_file():
+        if any(path.glob('*.mcap')):
+            raise Robot2RError(f'{path}: not a closed bag (no metadata.yaml; if its recorder was killed, '
+                               f'robot-2r-recover {path} rebuilds it from its complete chunks)')
         raise Robot2RError(f'{path}: not a rosbag2 bag (no metadata.yaml)')
     return path
 
@@ -276,11 +305,20 @@ def _read_decoded(path: Path) -> tuple[dict[str, str], dict[str, cdr.Decoded], d
             return custom, decoded, {t: np.frombuffer(a, dtype=np.int64) for t, a in stamps.items()}, \
                 counts, msgtypes
     except (AnyReaderError, ReaderError) as err:
-        raise Robot2RError(f'{path}: cannot read bag: {first_error_line(err)}') from err
+        raise unreadable(path, err) from err
     except (OSError, ValueError, KeyError, IndexError, TypeError, EOFError, AssertionError,
             struct.error) as err:
         # A damaged file surfaces from deep inside the reader as any of these.
-        raise Robot2RError(f'{path}: cannot read bag: {type(err).__name__}: {first_error_line(err)}') from err
+        raise unreadable(path, err, named=True) from err
+
+
+def unreadable(path: Path, err: BaseException, *, named: bool = False) -> Robot2RError:
+    """The one-line error for a bag no reader opens, naming the command that rebuilds a
+    bag whose mcap was cut short (robot_2r.recover)."""
+    what = f'{type(err).__name__}: ' if named else ''
+    folder = path if path.is_dir() else path.parent
+    return Robot2RError(f'{path}: cannot read bag: {what}{first_error_line(err)} (if its mcap was cut '
+                        f'short, robot-2r-recover {folder} rebuilds it from its complete chunks)')
 
 
 def read_parameter_changes(path: Path) -> list[dict[str, Any]]:
@@ -388,11 +426,11 @@ def load_run(path: str | Path) -> Run:
               contact_force=arrays.get('contact_force'),
               contact_state=arrays.get('contact_state'),
               external_effort=arrays.get('external_effort'),
-              config=config, config_source=source,
+              config=config, config_source=source, nodes=nodes_from_custom(custom),
               topics=dict(sorted(info.items())), clock_ns=clock_ns)
     if topics.PARAMETER_CHANGES in msgtypes:
         run.parameter_changes = read_parameter_changes(folder)
-    if run.contact_state is None and run.contact_force is not None:
+    if run.contact_state is None and run.contact_force is not None and run.shape is not None:
         # a lean run (robot-2r-sim --no-diagnostics) did not record /contact/state
         run.contact_state = contact_state_from_q(run.q, run.arm, run.shape)
         run.recomputed += ('contact_state',)
@@ -454,4 +492,5 @@ def seconds(ns: int) -> float:
 
 
 __all__ = ['Run', 'TopicInfo', 'load_run', 'default_config', 'seconds', 'contact_state_from_q',
-           'bag_folder', 'custom_data', 'config_from_custom', 'first_error_line', 'lenient_deserializer']
+           'bag_folder', 'custom_data', 'config_from_custom', 'first_error_line', 'lenient_deserializer',
+           'nodes_from_custom', 'unreadable']

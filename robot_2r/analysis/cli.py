@@ -34,7 +34,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -42,13 +41,14 @@ from typing import Any
 
 from robot_2r.analysis import export, metrics
 from robot_2r.analysis.bag import Run, load_run
+from robot_2r.arguments import plain_help, writable_file, writable_folder
 from robot_2r.errors import Robot2RError
 
 PROG = 'robot-2r-analyze'
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0],
+    parser = argparse.ArgumentParser(prog=PROG, description=plain_help(__doc__.split('\n\n')[0]),
                                      epilog='Definitions: see robot_2r/analysis/metrics.py.')
     parser.add_argument('bags', nargs='+', metavar='BAG', help='rosbag2 bag folder (or its .mcap)')
     parser.add_argument('--out', metavar='DIR', help='write metrics.json and the figures here')
@@ -101,7 +101,9 @@ def _converged(tr: dict[str, Any], duration: float) -> str:
 def _rows(m: dict[str, Any]) -> list[tuple[str, str]]:
     tr, ct, tq, pb, cons = m['tracking'], m['contact'], m['torques'], m['power_balance'], m['consistency']
     settle = f'{tr["settle_s"]:g} s'
-    kind = m['kind'] if m['object'] is None else f'contact ({m["object"]["shape"]})'
+    obj = m['object']
+    kind = m['kind'] if obj is None else \
+        'contact (your node; object unknown)' if obj.get('replaced') else f'contact ({obj["shape"]})'
     rows = [
         ('kind', kind),
         ('steps, duration', f'{m["steps"]}, {m["duration_s"]:.3f} s'),
@@ -223,8 +225,8 @@ def _check_args(args: argparse.Namespace) -> list[tuple[int, str, Path]]:
         value = getattr(args, name)
         if not math.isfinite(value) or value < 0:
             raise Robot2RError(f'--{name.replace("_", "-")}: must be a non-negative number, got {value!r}')
-    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
-        raise Robot2RError(f'--out: {args.out} exists and is not a folder')
+    if args.out:
+        writable_folder('--out', args.out)   # tried, and left as it was: nothing written yet
     return _export_plan(args)
 
 
@@ -236,7 +238,7 @@ def _export_plan(args: argparse.Namespace) -> list[tuple[int, str, Path]]:
     for value in args.export:
         fmt = value.lower()
         if fmt in export.FORMATS:
-            _check_writable(folder, '--out' if args.out else '--export')
+            writable_folder('--out' if args.out else '--export', folder)
             plan += [(i, fmt, folder / f'{name}_timeseries{export.FORMATS[fmt]}')
                      for i, name in enumerate(names)]
             continue
@@ -247,25 +249,9 @@ def _export_plan(args: argparse.Namespace) -> list[tuple[int, str, Path]]:
         if len(args.bags) > 1:
             raise Robot2RError(f'--export {value}: a file name takes one bag, got {len(args.bags)}; '
                                f'give a format ({", ".join(export.FORMATS)}) to export several')
-        path = Path(value)
-        if path.is_dir():
-            raise Robot2RError(f'--export: {value} is a folder')
-        if not path.parent.is_dir():
-            raise Robot2RError(f'--export: {path.parent} is not a folder')
-        _check_writable(path.parent, '--export')
+        path = writable_file('--export', value)
         plan.append((0, export.format_of(path), path))
     return list(dict.fromkeys(plan))
-
-
-def _check_writable(folder: Path, option: str) -> None:
-    """The folder, or the nearest existing one above it (mkdir makes the rest), is writable."""
-    existing = folder
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
-    if not existing.is_dir():
-        raise Robot2RError(f'{option}: {existing} is not a folder')
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise Robot2RError(f'{option}: {existing}: cannot write there (permission denied)')
 
 
 def _write_exports(runs: Sequence[Run], exports: list[tuple[int, str, Path]]) -> list[Path]:

@@ -45,6 +45,7 @@ from collections.abc import Sequence
 
 import rclpy
 
+from robot_2r.arguments import plain_help
 from robot_2r.environment import check_ros
 from robot_2r.errors import Robot2RError
 from robot_2r.replay.bag import RecordedBag, open_bag
@@ -58,7 +59,7 @@ PROG = 'robot-2r-replay'
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0],
+    parser = argparse.ArgumentParser(prog=PROG, description=plain_help(__doc__.split('\n\n')[0]),
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog='Exit codes: 0 done, 1 replay failed or the check '
                                             'found a difference, 2 bad arguments or bag.')

@@ -261,11 +261,11 @@ def test_export_to_named_files_and_unique_names(bags, tmp_path, capsys):
     (['--export', 'xlsx'], "--export: unknown format 'xlsx'"),
     (['--export', 'table.txt'], "--export: unknown format 'table.txt'"),
     (['{bag}', '--export', '{tmp}/a.csv'], '--export {tmp}/a.csv: a file name takes one bag, got 2'),
-    (['--export', '{tmp}/no/such/a.csv'], '--export: {tmp}/no/such is not a folder'),
-    (['--export', '{tmp}/file/a.csv'], '--export: {tmp}/file is not a folder'),
-    (['--export', 'csv', '--out', '{tmp}/file/sub'], '--out: {tmp}/file is not a folder'),
-    (['--export', '/proc/a.csv'], '/proc/a.csv: cannot write'),
-    (['--export', 'mat', '--out', '/proc/robot_2r_export'], '/proc/robot_2r_export: cannot create the folder'),
+    (['--export', '{tmp}/no/such/a.csv'], '--export: {tmp}/no/such/a.csv: no such folder {tmp}/no/such'),
+    (['--export', '{tmp}/file/a.csv'], '--export: {tmp}/file/a.csv: {tmp}/file is not a folder'),
+    (['--export', 'csv', '--out', '{tmp}/file/sub'], '--out: {tmp}/file/sub: {tmp}/file is not a folder'),
+    (['--export', '/proc/a.csv'], '--export: cannot write /proc/a.csv'),
+    (['--export', 'mat', '--out', '/proc/robot_2r_export'], '--out: cannot write in /proc/robot_2r_export'),
 ])
 def test_bad_exports_one_line_exit_2_nothing_written(bags, tmp_path, capsys, args, message):
     (tmp_path / 'file').write_text('')
