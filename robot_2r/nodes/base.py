@@ -78,14 +78,39 @@ class SuiteNode(Node):
 
     NODE_NAME = ''
     LINGER = False
+    _local_bus = None  # robot_2r.nodes.local.LocalBus of the Context, if the runner put one on
     STOP_LIMIT: float | None = 4.0
 
     def __init__(self, *, context=None, parameter_overrides=None):
         super().__init__(self.NODE_NAME, context=context, parameter_overrides=parameter_overrides,
                          automatically_declare_parameters_from_overrides=False)
+        from robot_2r.nodes.local import bus_of
+        self._local_bus = bus_of(self.context)  # after rclpy's own endpoints: those stay as they are
         self.finished = False
         self.failure: str | None = None
         self.on_finished: list[Callable[[], None]] = []
+
+    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        """rclpy's, delivering to the Context's other suite nodes through its local bus when
+        the runner put one on (robot_2r.nodes.local): a LocalPublisher for a volatile topic."""
+        make = super().create_publisher
+        if self._local_bus is None:
+            return make(msg_type, topic, qos_profile, **kwargs)
+        return self._local_bus.publisher(self, lambda: make(msg_type, topic, qos_profile, **kwargs), topic, qos_profile)
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        """rclpy's; a raw subscription of a volatile topic also takes the local bus's
+        messages when the runner put one on (robot_2r.nodes.local)."""
+        make = super().create_subscription
+        if self._local_bus is None or not kwargs.get('raw'):
+            return make(msg_type, topic, callback, qos_profile, **kwargs)
+        return self._local_bus.subscription(self, lambda cb: make(msg_type, topic, cb, qos_profile, **kwargs),
+                                        topic, callback, qos_profile)
+
+    def destroy_node(self) -> None:
+        if self._local_bus is not None:
+            self._local_bus.forget(self)
+        super().destroy_node()
 
     def mark_finished(self) -> None:
         """Turn ``finished`` true and call ``on_finished`` (once)."""

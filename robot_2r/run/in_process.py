@@ -31,11 +31,15 @@ def build_nodes(config: cfg.Config, names, context, node_classes: Mapping[str, C
                 extra_nodes=()) -> dict:
     """The suite's nodes ``names`` on ``context``, each with its parameters from ``config``
     (``node_classes`` replaces a node's class), then the user's ``extra_nodes``: callables
-    taking ``context=`` (a Node subclass, say), keyed by the node's name."""
+    taking ``context=`` (a Node subclass, say), keyed by the node's name. The suite's nodes
+    deliver to each other through the Context's local bus (robot_2r.nodes.local); every
+    topic is still on DDS for any other node."""
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
     from robot_2r.nodes import NODE_CLASSES
+    from robot_2r.nodes.local import enable
+    enable(context)  # the suite's nodes deliver to each other in the process (robot_2r.nodes.local)
     classes = {**NODE_CLASSES, **(node_classes or {})}
     instances = {}
     for name in names:
