@@ -31,14 +31,16 @@ test/nodes/test_local.py holds the bus to what DDS delivers.)
 
 Delivery order and stack: the queue is one FIFO for the Context, filled in publish
 order, each entry delivered to the topic's local subscriptions in the order they were
-made. It is emptied by a callback of the executor (a timer of the bus, reset when the
-queue gets its first entry), never inside ``publish``: what a callback publishes is
-appended and delivered after it returns, so a lockstep step's chain of callbacks runs as
-a loop at one stack depth. The loop gives the executor back after ``BUDGET`` s of wall
-time (timers, services, DDS messages from outside get their turn) and resets its timer
-if entries are left. Why one queue and one timer, not a guard condition per node
-(rclpy's events executor has no guard conditions) or a task per message: the figures are
-in docs/performance.md.
+made. It is emptied by the executor, as a task of its own (``create_task``), never inside
+``publish``: what a callback publishes is appended and delivered after it returns, so a
+lockstep step's chain of callbacks runs as a loop at one stack depth. The loop gives the
+executor back after ``BUDGET`` s of wall time (timers, services, DDS messages from
+outside get their turn) and posts itself again if entries are left. What a callback
+raises comes out of the executor's spin, as a DDS callback's would (a timer raises it
+again: rclpy 9.1's events executor crashes on a task that raises). Why one queue and
+a task, not a guard condition per node (rclpy's events executor has no guard
+conditions) or a timer (its wake-up goes through the executor's timer thread): the
+figures are in docs/performance.md.
 """
 from __future__ import annotations
 
@@ -123,8 +125,9 @@ class LocalBus:
         self._subs: dict[str, list[_Local]] = {}       # topic -> its local subscriptions
         self._pubs: dict[str, list[LocalPublisher]] = {}  # topic -> its local publishers
         self._gids: dict[str, set[bytes]] = {}         # topic -> GIDs of its local publishers
-        self._timer = None
-        self._host = None      # the node holding the timer
+        self._timer = self._raiser = None
+        self._failure: BaseException | None = None
+        self._host = None      # the node holding the timers
         self._pending = False  # the timer is reset or a drain is running
         self.delivered = 0
         self.copies = 0
@@ -208,7 +211,7 @@ class LocalBus:
         nodes = {s.node for subs in self._subs.values() for s in subs} | \
             {p.node for pubs in self._pubs.values() for p in pubs}
         if self._host is node:
-            self._host, self._timer, self._pending = None, None, False
+            self._host, self._timer, self._raiser, self._pending = None, None, None, False
             if nodes:
                 self._host_on(next(iter(nodes)))
                 if self._queue:
@@ -225,14 +228,18 @@ class LocalBus:
 
     # --- the queue -------------------------------------------------------------------------
     def _host_on(self, node) -> None:
-        """The drain's timer, on the first node that makes a local endpoint (cancelled until
-        the queue gets an entry)."""
+        """The bus's two timers, on the first node that makes a local endpoint, both
+        cancelled until needed: the drain's, for a queue filled before the node is in an
+        executor, and the one that raises what a callback raised in a drain."""
         if self._timer is not None:
             return
         from rclpy.clock import Clock, ClockType
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._host = node
-        self._timer = node.create_timer(1e-9, self._drain, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._timer = node.create_timer(1e-9, self._drain_timer, clock=steady)
         self._timer.cancel()
+        self._raiser = node.create_timer(1e-9, self._raise, clock=steady)
+        self._raiser.cancel()
 
     def put(self, subs: list, data: bytes, info: dict) -> None:
         """Queue ``data`` for ``subs`` (a topic's local subscriptions, as they are now)."""
@@ -241,16 +248,46 @@ class LocalBus:
             self._wake()
 
     def _wake(self) -> None:
+        """Have the executor drain the queue: as a task of its own (run by the executor's
+        thread at its next turn), else, before the host node is in an executor, by the
+        drain's timer."""
         self._pending = True
-        if self._timer is not None:
+        executor = self._host.executor if self._host is not None else None
+        if executor is not None:
+            executor.create_task(self._drain_task)
+        elif self._timer is not None:
             self._timer.reset()
 
-    def _drain(self) -> None:
-        """The timer's callback: deliver queued messages, in order, for BUDGET s at most."""
+    def _drain_task(self) -> None:
+        """The drain as an executor task. A task must not raise (rclpy 9.1's events
+        executor crashes the process on one that does): what a callback raised is raised
+        again by the raiser timer, from the executor, as a callback's exception is."""
+        try:
+            self._drain()
+        except BaseException as err:  # noqa: BLE001 - every one is raised again, by _raise
+            self._failure = err
+            self._raiser.reset()
+
+    def _drain_timer(self) -> None:
         self._timer.cancel()
+        self._drain_task()
+
+    def _raise(self) -> None:
+        self._raiser.cancel()
+        err, self._failure = self._failure, None
+        self._pending = False
+        if self._queue:
+            self._wake()  # the rest, should the executor be spun again
+        if err is not None:
+            raise err
+
+    def _drain(self) -> None:
+        """Deliver queued messages, in order, for BUDGET s of wall time at most, then give
+        the executor back (the rest is drained at its next turn)."""
         self.drains += 1
         queue, clock = self._queue, time.perf_counter
         deadline = clock() + self.BUDGET
+        failed = True
         try:
             while queue:
                 subs, data, info = queue.popleft()
@@ -264,9 +301,12 @@ class LocalBus:
                 if clock() > deadline:
                     self.yields += 1
                     break
+            failed = False
         finally:
-            if queue:
-                self._timer.reset()  # the rest after the executor's other work
+            if failed:
+                pass  # _pending stays: _raise wakes the bus again once the error is out
+            elif queue:
+                self._wake()
             else:
                 self._pending = False
 

@@ -198,3 +198,23 @@ def test_the_suite_binds_each_input_to_the_local_publishers_gid(suite, executor)
         assert node.binding.bound[topic] == pub.gid, (node.get_name(), topic)
         assert pub.written == 0, topic  # nobody off the bus
     assert sum(nodes['plant'].rejections.counts.values()) == 0
+
+
+def test_a_callbacks_exception_comes_out_of_the_executor_and_delivery_goes_on(pair, executor):
+    """What a local subscription's callback raises is raised from the executor's spin, as
+    a DDS callback's would be (not lost in the bus, not a crash), and the messages queued
+    behind it are delivered when the executor is spun again."""
+    pinger, echo = pair
+    failing = []
+
+    def on_side(data: bytes) -> None:
+        failing.append(wire.decode_clock(data))
+        if len(failing) == 1:
+            raise RuntimeError('a failing callback')
+    pinger.create_subscription(String, SIDE, on_side, DATA_QOS, raw=True)
+    for k in range(3):
+        pinger.side.publish(wire.encode_clock(k))
+    with pytest.raises(RuntimeError, match='a failing callback'):
+        spin_until(executor, lambda: False, max_spins=200)
+    assert spin_until(executor, lambda: failing == [0, 1, 2])
+    assert [k for topic, k in echo.heard if topic == SIDE] == [0, 1, 2]
