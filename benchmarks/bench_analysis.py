@@ -21,6 +21,7 @@ import gc
 import json
 import resource
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -166,6 +167,33 @@ def main(argv: list[str] | None = None) -> int:
         if tmp is not None:
             tmp.cleanup()
     return 0
+
+
+def run_analysis(duration: float, keep: str | None) -> dict:
+    """For benchmarks/bench_graph.py: write the bag in one subprocess (not timed), load + analyse it in a fresh one, so the
+    peak RSS is that of the analysis alone."""
+    tmp = None
+    if keep:
+        folder = Path(keep)
+        folder.mkdir(parents=True, exist_ok=True)
+    else:
+        tmp = tempfile.TemporaryDirectory(prefix='bench_graph_analysis_')
+        folder = Path(tmp.name)
+    try:
+        t0 = time.perf_counter()
+        script = [sys.executable, str(Path(__file__).resolve())]
+        subprocess.run([*script, '--write-contact-bag', str(folder), '--duration', repr(duration)],
+                       check=True, stdout=subprocess.DEVNULL)
+        write_s = time.perf_counter() - t0
+        path = folder / f'contact_wall-{duration:g}s'
+        done = subprocess.run([*script, '--measure', str(path)],
+                              check=True, capture_output=True, text=True)
+        out = json.loads(done.stdout.strip().splitlines()[-1])
+        out.update(duration_s=duration, write_bag_s=write_s)
+        return out
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
 
 
 if __name__ == '__main__':

@@ -35,6 +35,10 @@ def test_bench_graph_runs_every_stage_and_writes_its_json(tmp_path):
                         'contact_emulator', 'plant', 'total'}, res['graph']['processes']['cpu_sampling']
     assert set(res['floor']['processes']['cpu_per_round_trip_us']) == {'A', 'B', 'total'}
     assert 'processes RTF >= 1' in res['targets'] and res['model']['rk4_step']['us'] > 0
+    local = res['local']  # the floor through the local bus: no DDS write between its two nodes
+    assert local['floor_local']['n'] == 300 and local['floor_local']['written_to_dds'] == 0
+    assert {'task_per_message_us', 'timer_per_message_us', 'one_queue_us'} <= set(local['wakeups'])
+    assert 'full graph in-process / monolithic <= 4 (median/mean)' in res['targets']
     assert 'targets (issue 6)' in proc.stdout
 
 

@@ -51,22 +51,26 @@ from collections.abc import Callable
 
 __all__ = ['LocalBus', 'LocalPublisher', 'bus_of', 'enable', 'is_local_qos']
 
-_BUSES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # Context -> LocalBus
+_ATTR = '_robot_2r_local_bus'  # the Context's attribute holding its bus
 _PAIR = object()  # the events executor passed (msg, info) as one argument
 
 
 def enable(context) -> LocalBus:
     """The bus of ``context``, made on first call: the suite's nodes made on the Context
-    from now on deliver to each other through it."""
-    bus = _BUSES.get(context)
+    from now on deliver to each other through it. (The bus is kept on the Context itself,
+    so that a Context whose nodes were never destroyed is still collected, participant and
+    all, and not kept by a registry of buses.)"""
+    bus = getattr(context, _ATTR, None)
     if bus is None:
-        bus = _BUSES[context] = LocalBus()
+        bus = LocalBus()
+        setattr(context, _ATTR, bus)
+        bus._context = weakref.ref(context)
     return bus
 
 
 def bus_of(context) -> LocalBus | None:
     """The bus of ``context`` if :func:`enable` made one, else None."""
-    return _BUSES.get(context) if context is not None else None
+    return getattr(context, _ATTR, None) if context is not None else None
 
 
 def is_local_qos(qos) -> bool:
@@ -128,6 +132,7 @@ class LocalBus:
         self._timer = self._raiser = None
         self._failure: BaseException | None = None
         self._host = None      # the node holding the timers
+        self._context = None   # weakref to the Context whose bus this is
         self._pending = False  # the timer is reset or a drain is running
         self.delivered = 0
         self.copies = 0
@@ -218,9 +223,9 @@ class LocalBus:
                     self._wake()
         if not nodes:
             self._queue.clear()
-            for context, bus in list(_BUSES.items()):
-                if bus is self:
-                    del _BUSES[context]
+            context = self._context() if self._context is not None else None
+            if context is not None and getattr(context, _ATTR, None) is self:
+                delattr(context, _ATTR)
 
     def local_subscriptions(self, topic: str) -> int:
         """How many local subscriptions ``topic`` has."""
@@ -321,7 +326,7 @@ class LocalPublisher:
         written: messages written to DDS; ``local``: messages queued for local subscriptions.
     """
 
-    RECOUNT = 0.25  # s of wall time between two looks at the graph while nothing changed
+    RECOUNT = 1.0  # s of wall time between two looks at the graph while the matched count stays
 
     def __init__(self, bus: LocalBus, node, pub, gid: bytes | None, subs: list):
         self._bus, self.node, self._pub, self.gid, self._subs = bus, node, pub, gid, subs

@@ -42,19 +42,26 @@ def build_nodes(config: cfg.Config, names, context, node_classes: Mapping[str, C
     enable(context)  # the suite's nodes deliver to each other in the process (robot_2r.nodes.local)
     classes = {**NODE_CLASSES, **(node_classes or {})}
     instances = {}
-    for name in names:
-        params = cfg.node_parameters(config, name)
-        overrides = [Parameter(k, value=v) for k, v in params.items() if v != []]
-        instances[name] = classes[name](context=context, parameter_overrides=overrides)
-    for factory in extra_nodes:
-        if isinstance(factory, Node):
-            raise Robot2RError(f'extra_nodes: pass a callable that builds the node on the run\'s '
-                               f'context (a Node subclass, or lambda context: ...), not the node '
-                               f'{factory.get_name()!r} built on another context')
-        node = factory(context=context)
-        if node.get_name() in instances:
-            raise Robot2RError(f'extra_nodes: a node named {node.get_name()!r} is in the run already')
-        instances[node.get_name()] = node
+    try:
+        for name in names:
+            params = cfg.node_parameters(config, name)
+            overrides = [Parameter(k, value=v) for k, v in params.items() if v != []]
+            instances[name] = classes[name](context=context, parameter_overrides=overrides)
+        for factory in extra_nodes:
+            if isinstance(factory, Node):
+                raise Robot2RError(f'extra_nodes: pass a callable that builds the node on the run\'s '
+                                   f'context (a Node subclass, or lambda context: ...), not the node '
+                                   f'{factory.get_name()!r} built on another context')
+            node = factory(context=context)
+            if node.get_name() in instances:
+                name = node.get_name()
+                node.destroy_node()
+                raise Robot2RError(f'extra_nodes: a node named {name!r} is in the run already')
+            instances[node.get_name()] = node
+    except BaseException:
+        for node in instances.values():  # what was built goes now, its endpoints with it
+            node.destroy_node()
+        raise
     return instances
 
 
