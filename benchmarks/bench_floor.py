@@ -11,15 +11,8 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-HERE = Path(__file__).resolve().parent
-for _p in (str(ROOT), str(HERE)):
-    if _p not in sys.path:
-        sys.path.insert(0, _p)
-
-from sampling import _proc_cpu_s, step_stats  # noqa: E402
+from sampling import _proc_cpu_s, step_stats
 
 PING = '/bench_graph/ping'
 PONG = '/bench_graph/pong'

@@ -19,13 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-HERE = Path(__file__).resolve().parent
-for _p in (str(ROOT), str(HERE)):
-    if _p not in sys.path:
-        sys.path.insert(0, _p)
-
-from sampling import CpuSampler, RssSampler, step_stats  # noqa: E402
+from sampling import CpuSampler, RssSampler, step_stats
 
 SCENARIO = 'contact_wall'
 

@@ -20,15 +20,8 @@ import json
 import sys
 import time
 from collections import deque
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-HERE = Path(__file__).resolve().parent
-for _p in (str(ROOT), str(HERE)):
-    if _p not in sys.path:
-        sys.path.insert(0, _p)
-
-from sampling import step_stats  # noqa: E402
+from sampling import step_stats
 
 PING = '/bench_local/ping'
 PONG = '/bench_local/pong'
