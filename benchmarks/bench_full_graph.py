@@ -25,22 +25,27 @@ SCENARIO = 'contact_wall'
 
 
 # --- the timed plant (also run as a process by --_timed-plant) -----------------------------
-def timed_plant_class(sink: list, out_path: str | None = None):
+def timed_plant_class(sink: list, out_path: str | None = None, cpu: list | None = None):
     """Plant that appends perf_counter_ns() to ``sink`` at the start of each step and at the
     end of the last; with ``out_path`` it also saves them there (int64 .npy) before the
-    summary file appears."""
+    summary file appears; with ``cpu``, it appends this process's CPU time (s, every
+    thread: ``time.process_time()``) there at the first step and at the end of the last."""
     from robot_2r.nodes.plant import Plant
 
     clock = time.perf_counter_ns
 
     class TimedPlant(Plant):
         def publish_state(self, *args, **kwargs) -> None:
+            if cpu is not None and not sink:
+                cpu.append(time.process_time())
             sink.append(clock())
             super().publish_state(*args, **kwargs)
 
         def finish(self) -> None:
             if not self.finished:
                 sink.append(clock())
+                if cpu is not None:
+                    cpu.append(time.process_time())
                 if out_path:
                     import numpy as np
                     np.save(out_path, np.array(sink, dtype=np.int64))
@@ -56,12 +61,12 @@ def _timed_plant_main(argv: list[str]) -> int:
 
 
 # --- full graph ------------------------------------------------------------------------------
-def _graph_variant(processes: bool, sink: list[int], workdir: Path) -> tuple[dict, Path | None]:
+def _graph_variant(processes: bool, sink: list[int], workdir: Path, cpu: list) -> tuple[dict, Path | None]:
     """The arguments of robot_2r.simulate that swap the plant for the TimedPlant: its class
     in-process, its command (``--_timed-plant OUT``) in processes, whose stamps are read
     back from OUT into ``sink`` after the run."""
     if not processes:
-        return {'node_classes': {'plant': timed_plant_class(sink)}}, None
+        return {'node_classes': {'plant': timed_plant_class(sink, cpu=cpu)}}, None
     stamps_file = workdir / 'plant_steps.npy'
     stamps_file.unlink(missing_ok=True)
     return {'executables': {'plant': [sys.executable, __file__, '--_timed-plant', str(stamps_file)]}}, stamps_file
@@ -131,7 +136,8 @@ def run_graph(duration: float, *, processes: bool, workdir: Path, record: bool =
     # every 0.25 s, a 0.3 s smoke run could end with fewer than two inside it.
     cpu = CpuSampler(run_file, period=min(0.25, max(0.01, duration / 30))) if processes else None
     samplers = [x for x in (rss, cpu) if x is not None]
-    variant, stamps_file = _graph_variant(processes, sink, workdir)
+    cpu_marks: list[float] = []  # in-process: the process's CPU time at the first and the last step
+    variant, stamps_file = _graph_variant(processes, sink, workdir, cpu_marks)
     wall0 = time.perf_counter()
     for x in samplers:
         x.start()
@@ -163,6 +169,8 @@ def run_graph(duration: float, *, processes: bool, workdir: Path, record: bool =
                rss=(rss.over_run(sink[0], sink[-1]) if rss is not None and len(sink) > 1 else {}),
                rss_of=('this process (all nodes)' if not processes else
                        'the bag_recorder process' if record else None))
+    if len(cpu_marks) == 2 and len(sink) > 1:  # every node and the executor, all threads
+        out['cpu_per_step_us_in_process'] = (cpu_marks[1] - cpu_marks[0]) / (len(sink) - 1) * 1e6
     if processes:
         out['mean_step_us_from_summary'] = result.wall_time / max(result.steps, 1) * 1e6
         window = cpu.per_step(sink)

@@ -159,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         'full graph / monolithic, in-process (mean/mean)': _ratio(gi.get('mean_us'), mono),
         'full graph / monolithic, in-process (median/mean)': _ratio(gi.get('median_us'), mono),
         'full graph / monolithic, processes (mean/mean)': _ratio(gp.get('mean_us'), mono),
+        'full graph in-process, CPU per step / monolithic (mean)': _ratio(gi.get('cpu_per_step_us_in_process'), mono),
         'floor through the local bus / floor, in-process (median)': _ratio(
             res['local']['floor_local'].get('median_us'), fi.get('median_us')),
     }

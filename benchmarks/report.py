@@ -56,6 +56,12 @@ def report(res: dict) -> None:
                 note += f', {len(failed)} run(s) FAILED: {failed[0]}'
             rows.append((label, r.get('median_us'), r.get('p99_us'), r.get('mean_us'),
                          r.get('real_time_factor'), note))
+    for key, label in (('in_process', 'CPU per step, in-process (all nodes)'),
+                       ('in_process_no_bag', '  same, no bag'), ('in_process_display', '  same, --display')):
+        r = res['graph'].get(key) or {}
+        if r.get('cpu_per_step_us_in_process') is not None:
+            rows.append((label, None, None, r['cpu_per_step_us_in_process'], None,
+                         'process CPU time (every thread) / steps: what load on the machine does not inflate'))
     for key, mode in (('in_process', 'in-process'), ('processes', 'processes')):
         c = res.get('recording_cost', {}).get(key)
         if c:
