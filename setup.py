@@ -17,6 +17,7 @@ TOOLS = {
     'robot-2r-sim': 'robot_2r.sim:main',
     'robot-2r-analyze': 'robot_2r.analysis.cli:main',
     'robot-2r-replay': 'robot_2r.replay.cli:main',
+    'robot-2r-sweep': 'robot_2r.sweep.cli:main',
 }
 
 setup(

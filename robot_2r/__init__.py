@@ -6,6 +6,8 @@ The public API:
   :class:`RunResult`.
 * :func:`load` resolves and validates a configuration (scenario, parameter files,
   overrides) against the schema of :mod:`robot_2r.config`.
+* :func:`sweep` runs every point of a sweep spec on Dask (what ``robot-2r-sweep`` does)
+  and returns a :class:`SweepResult` (its table a pandas DataFrame).
 * :class:`Robot2RError` is the one error type: a bad configuration, argument or input.
 * :mod:`robot_2r.model` is the pure numpy model; :mod:`robot_2r.testing` has test
   helpers and the pytest fixtures; :mod:`robot_2r.topics` is the topic contract.
@@ -17,6 +19,7 @@ _environment.prepare_command()  # a console command of the suite: its ROS librar
 from robot_2r.config import load  # noqa: E402
 from robot_2r.errors import Robot2RError  # noqa: E402
 from robot_2r.run import RunResult, simulate  # noqa: E402
+from robot_2r.sweep import SweepResult, sweep  # noqa: E402
 
-__all__ = ['Robot2RError', 'RunResult', 'load', 'simulate']
+__all__ = ['Robot2RError', 'RunResult', 'SweepResult', 'load', 'simulate', 'sweep']
 __version__ = '0.1.0'

@@ -34,7 +34,7 @@ RCLPY_MAJOR = {3: 'humble', 5: 'iron', 7: 'jazzy', 9: 'kilted'}
 _GUARD = '_ROS_WHEELS_BOOTSTRAP_COMPLETE'
 _REEXEC = '_ROBOT_2R_ENVIRONMENT_MENDED'  # set on the re-executed process: never twice
 # The suite's console commands (setup.py): robot_2r/__init__.py mends their environment.
-COMMANDS = ('robot-2r-sim', 'robot-2r-analyze', 'robot-2r-replay', 'plant', 'trajectory_generator',
+COMMANDS = ('robot-2r-sim', 'robot-2r-analyze', 'robot-2r-replay', 'robot-2r-sweep', 'plant', 'trajectory_generator',
             'impedance_controller', 'contact_emulator', 'bag_recorder')
 
 

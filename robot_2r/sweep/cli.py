@@ -1,0 +1,108 @@
+"""robot-2r-sweep: run every point of a sweep spec on Dask, one row a run.
+
+    robot-2r-sweep stiffness.yaml --out sweeps/stiffness               # a LocalCluster, a worker a core
+    robot-2r-sweep stiffness.yaml --out sweeps/stiffness --workers 2
+    robot-2r-sweep stiffness.yaml --out sweeps/stiffness --scheduler tcp://HOST:8786
+    robot-2r-sweep stiffness.yaml --out sweeps/stiffness --resume      # only the points without a row
+
+The spec (docs/design.md, section 11) names a scenario, a duration, a mode and the
+parameters to vary (grid, zip, samples); it is validated whole, every point, before any
+run. Each point runs what ``robot-2r-sim --scenario S --duration T --params-file P`` runs;
+its row holds the point's values, the run's figures and every metric robot-2r-analyze
+writes to metrics.json. Written to --out as each run ends: results.parquet, results.csv,
+spec.yaml, sweep.json; at the end plots/; with --bags, bags/<point>/.
+
+Exit codes: 0 every point ran and none failed; 1 some point failed (its row says why); 2 a
+bad spec, argument or scheduler, one line naming it (``robot-2r-sweep: error: <key>:
+<reason>``) before any run; 128 + N when stopped by signal N (130 Ctrl-C, 143 SIGTERM):
+the running points stop within seconds, every finished row is kept, --resume runs the rest.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+from collections.abc import Sequence
+
+from robot_2r.errors import Robot2RError
+from robot_2r.run.result import StopRequest
+
+__all__ = ['main', 'parse_args']
+
+PROG = 'robot-2r-sweep'
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):
+        raise Robot2RError(message)
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The command line; a bad argument raises Robot2RError (one line)."""
+    paragraphs = __doc__.split('\n\n')
+    parser = _Parser(prog=PROG, description=paragraphs[0], epilog=paragraphs[-1],
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('spec', metavar='SPEC.yaml', help='the sweep spec')
+    parser.add_argument('--out', metavar='DIR', help='the sweep folder (default: sweeps/<scenario>-<time>)')
+    parser.add_argument('--workers', type=int, metavar='N',
+                        help='worker processes of the embedded LocalCluster (default: one per core)')
+    parser.add_argument('--scheduler', metavar='ADDRESS',
+                        help='run on an existing Dask cluster (tcp://HOST:8786; default: Dask\'s '
+                        'scheduler-address configuration, else a LocalCluster)')
+    parser.add_argument('--resume', action='store_true', help='run only the points of --out without a row')
+    parser.add_argument('--bags', action='store_true', help='keep each run\'s bag as DIR/bags/<point>/')
+    parser.add_argument('--no-plots', action='store_true', help='do not write DIR/plots/')
+    parser.add_argument('--quiet', action='store_true', help='no dashboard address, no progress line')
+    parser.add_argument('--json', action='store_true', help='print the summary as JSON')
+    return parser.parse_args(None if argv is None else list(argv))
+
+
+def _line(text: str) -> None:
+    print(f'{PROG}: ' + ' '.join(str(text).split()), file=sys.stderr, flush=True)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console script entry point; returns the exit code (see the module docstring)."""
+    stop = StopRequest()
+    old = {}
+    if threading.current_thread() is threading.main_thread():
+        old = {s: signal.signal(s, lambda signum, _frame: stop.request(signum)) for s in STOP_SIGNALS}
+    try:
+        return _main(argv, stop)
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+
+
+def _main(argv, stop: StopRequest) -> int:
+    from robot_2r.sweep.engine import sweep
+    try:
+        args = parse_args(argv)
+        result = sweep(args.spec, out=args.out, workers=args.workers, scheduler=args.scheduler,
+                       resume=args.resume, bags=args.bags, quiet=args.quiet, stop_event=stop,
+                       plots=not args.no_plots)
+    except Robot2RError as err:
+        _line(f'error: {err}')
+        return 2
+    summary = result.summary()
+    if args.json:
+        print(json.dumps(summary), flush=True)
+    else:
+        print(f'points   {result.points} ({len(result.table)} with a row, {len(result.failed)} failed)')
+        print(f'results  {summary["results"]} (and results.csv, plots/)')
+    if result.stopped:
+        _line(f'stopped by a signal ({result.stopped}): {len(result.table)} of {result.points} points have a row '
+              f'in {result.out}; --resume runs the rest')
+        return 128 + (stop.signum or signal.SIGINT)
+    if result.failed:
+        _line(f'{len(result.failed)} of {result.points} points failed: {", ".join(result.failed[:10])}'
+              + (' ...' if len(result.failed) > 10 else '') + ' (their rows say why)')
+        return 1
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

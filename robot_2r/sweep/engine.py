@@ -1,0 +1,323 @@
+"""Running a sweep on Dask distributed: :func:`sweep`.
+
+The engine: an embedded :class:`distributed.LocalCluster` (one single-threaded worker
+process per core, or ``workers``), an existing cluster's scheduler (``scheduler``, or
+Dask's own configuration ``scheduler-address``: ``dask scheduler`` / ``dask worker`` on
+other machines, dask-jobqueue, dask-kubernetes), or the caller's ``client``. The spec is
+parsed once here; each worker gets plain values (:func:`robot_2r.sweep.task.run_point`
+over ``client.map``), and the rows are written here as the futures complete
+(``as_completed``), so a row is on disk as soon as its run has ended.
+
+A worker that dies during a run (SIGKILL, out of memory) is replaced by its nanny, and the
+scheduler runs the point once more on a live worker (``allowed-failures`` = 1, set on the
+scheduler for the sweep); a second death records the point ``failed`` (KilledWorker). Stopping
+(``stop_event`` set, Ctrl-C): no new run starts, the running ones stop between steps (a Dask
+event they watch), their partial results are dropped, the rows so far stay; ``resume=True``
+then runs only the points without a row.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from robot_2r.errors import Robot2RError
+from robot_2r.sweep import table as tbl
+from robot_2r.sweep.spec import SweepSpec, load_spec, params_yaml, parse_spec
+
+__all__ = ['ALLOWED_FAILURES', 'STOP_GRACE', 'SweepResult', 'sweep']
+
+ALLOWED_FAILURES = 1    # a point is retried once after its worker died, then recorded failed
+STOP_GRACE = 10.0       # s of wall time the running points get to stop after a stop request
+POLL = 0.1              # s between looks at the futures
+
+
+@dataclass
+class SweepResult:
+    """What a sweep did.
+
+    Attributes:
+        table: every row so far (this run's and, resumed, the earlier ones), in point order,
+            a pandas DataFrame (see :mod:`robot_2r.sweep.table` for the columns).
+        out: the sweep's folder (results.parquet, results.csv, spec.yaml, plots/, bags/).
+        failed: the ids of the points whose run failed.
+        points: the number of points in the spec.
+        stopped: the signal name when the sweep was stopped before every point ran, else None.
+        dashboard: the Dask dashboard's address, if it has one.
+    """
+
+    table: Any
+    out: Path
+    failed: list[str]
+    points: int
+    stopped: str | None = None
+    dashboard: str | None = None
+
+    @property
+    def missing(self) -> int:
+        """Points without a row (a stopped sweep's; ``resume=True`` runs them)."""
+        return self.points - len(self.table)
+
+    def summary(self) -> dict[str, Any]:
+        """The figures as plain JSON-able values (``robot-2r-sweep --json``)."""
+        return {'out': str(self.out), 'points': self.points, 'rows': len(self.table),
+                'failed': self.failed, 'missing': self.missing, 'stopped': self.stopped,
+                'results': str(self.out / tbl.ResultsTable.PARQUET), 'dashboard': self.dashboard}
+
+
+def _spec(spec: SweepSpec | Mapping | str | os.PathLike) -> SweepSpec:
+    if isinstance(spec, SweepSpec):
+        return spec
+    if isinstance(spec, Mapping):
+        return parse_spec(dict(spec))
+    return load_spec(spec)
+
+
+def _default_out(spec: SweepSpec) -> Path:
+    return Path('sweeps') / f'{Path(spec.scenario).stem}-{time.strftime("%Y%m%d-%H%M%S")}'
+
+
+def _set_allowed_failures(dask_scheduler=None, n: int = ALLOWED_FAILURES) -> int:
+    """On the scheduler: retry a task once after its worker died (then KilledWorker)."""
+    dask_scheduler.allowed_failures = n
+    return n
+
+
+class _Engine:
+    """The Dask client of a sweep, and the cluster it made (closed by :meth:`close`)."""
+
+    def __init__(self, *, workers: int | None, scheduler: str | None, client):
+        import dask
+        from distributed import Client
+        self.cluster = None
+        self.own_client = client is None
+        address = scheduler or (None if client is not None else dask.config.get('scheduler-address', None))
+        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+            raise Robot2RError(f'--workers: must be a whole number >= 1, got {workers!r}')
+        if workers is not None and (address or client is not None):
+            raise Robot2RError('--workers: the cluster of --scheduler (or the client given) has its own workers')
+        if client is not None:
+            self.client = client
+        elif address:
+            try:
+                self.client = Client(address, timeout='10s')
+            except (OSError, TimeoutError, ValueError) as err:
+                raise Robot2RError(f'--scheduler: cannot reach the Dask scheduler at {address}: '
+                                   f'{" ".join(str(err).split())}') from err
+        else:
+            self.cluster = _local_cluster(workers or os.cpu_count() or 1)
+            self.client = Client(self.cluster)
+        self.client.run_on_scheduler(_set_allowed_failures)
+
+    @property
+    def dashboard(self) -> str | None:
+        try:
+            return self.client.dashboard_link
+        except Exception:  # noqa: BLE001 - no dashboard (bokeh missing, or a remote one off)
+            return None
+
+    def running(self, keys: set[str]) -> int:
+        """How many of ``keys`` are being run by a worker now."""
+        try:
+            threads = sum(self.client.nthreads().values())
+            return min(threads, sum(1 for tasks in self.client.processing().values() for k in tasks if k in keys))
+        except Exception:  # noqa: BLE001 - the count is for the progress line only
+            return 0
+
+    def close(self) -> None:
+        if self.own_client:
+            self.client.close(timeout=10)
+        if self.cluster is not None:
+            self.cluster.close(timeout=10)
+
+
+def _local_cluster(n: int):
+    """Worker processes (n) with one thread each (a run is single-threaded Python), the
+    dashboard on :8787 (or a free port)."""
+    import logging
+
+    from distributed import LocalCluster
+    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=':8787',
+                        silence_logs=logging.ERROR)
+
+
+class _Progress:
+    """One line on stderr: points done, failed, running and the time left (rewritten in
+    place on a terminal, a line every 10 s otherwise)."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.total, self.enabled = total, enabled
+        self.tty = enabled and sys.stderr.isatty()
+        self.start = time.monotonic()
+        self.last = 0.0
+        self.done = self.failed = self.running = 0
+
+    def show(self, *, force: bool = False) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if not force and now - self.last < (0.5 if self.tty else 10.0):
+            return
+        self.last = now
+        left = self.total - self.done
+        if self.done:
+            eta = (now - self.start) / self.done * left
+            left_text = f'{int(eta // 60)}:{int(eta % 60):02d} left'
+        else:
+            left_text = 'time left unknown'
+        line = (f'robot-2r-sweep: {self.done}/{self.total} done, {self.failed} failed, '
+                f'{self.running} running, {left_text}')
+        print(('\r' + line + '\033[K') if self.tty else line, end='' if self.tty else '\n',
+              file=sys.stderr, flush=True)
+
+    def end(self) -> None:
+        if self.tty:
+            self.show(force=True)
+            print(file=sys.stderr, flush=True)
+
+
+def _tasks(spec: SweepSpec, points, out: Path, bags: bool, stop: str) -> list[dict[str, Any]]:
+    """Plain values for each worker: what run_point takes."""
+    return [{'point': p.id, 'scenario': spec.scenario, 'duration': spec.duration, 'mode': spec.mode,
+             'diagnostics': spec.diagnostics, 'params': params_yaml(spec, p),
+             'bag': str((out / 'bags' / p.id).resolve()) if bags else None, 'stop': stop}
+            for p in points]
+
+
+def _lost(point: str, err: BaseException) -> dict[str, Any]:
+    """The outcome of a point whose task raised (its worker died twice: KilledWorker)."""
+    name = type(err).__name__
+    text = ' '.join(str(err).split())
+    if name == 'KilledWorker':
+        text = f'its worker died during the run {ALLOWED_FAILURES + 1} times (KilledWorker)'
+    return {'status': 'failed', 'failure': f'{name}: {text}' if name != 'KilledWorker' else text}
+
+
+def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike | None = None,
+          workers: int | None = None, scheduler: str | None = None, client=None, resume: bool = False,
+          bags: bool = False, quiet: bool = True, stop_event: threading.Event | None = None,
+          plots: bool = True) -> SweepResult:
+    """Run every point of a sweep spec on Dask and return the table.
+
+    Args:
+        spec: a spec file, a mapping (as the file holds it) or a parsed :class:`SweepSpec`.
+        out: the sweep's folder (default ``sweeps/<scenario>-<time>``); must hold no sweep
+            unless ``resume``.
+        workers: worker processes of the embedded LocalCluster (default: one per core).
+        scheduler: a Dask scheduler's address (``tcp://HOST:8786``) to run on instead.
+        client: a ``distributed.Client`` of the caller's to run on (not closed here).
+        resume: run only the points without a row in ``out`` (the spec must be the same).
+        bags: keep each run's bag as ``out/bags/<point>/`` (on a cluster, on the worker's
+            host: give ``out`` on a shared file system); else no bag is left behind.
+        quiet: False prints the dashboard's address and a progress line on stderr.
+        stop_event: set it (from a signal handler, say) to stop the sweep.
+        plots: write ``out/plots/`` at the end.
+
+    Raises:
+        Robot2RError: a bad spec, argument or scheduler, before any run starts.
+    """
+    spec = _spec(spec)
+    out = Path(out) if out is not None else _default_out(spec)
+    results = tbl.ResultsTable(out, spec, resume=resume)
+    todo = [p for p in spec.points if p.id not in results.done]
+    values = {p.id: p.values for p in spec.points}
+    engine = _Engine(workers=workers, scheduler=scheduler, client=client) if todo else None
+    progress = _Progress(len(spec.points), not quiet)
+    progress.done = len(results.rows)
+    progress.failed = sum(r['status'] != 'ok' for r in results.rows)
+    stopped = None
+    try:
+        if engine is not None:
+            if not quiet and engine.dashboard:
+                print(f'robot-2r-sweep: {len(todo)} of {len(spec.points)} points; Dask dashboard '
+                      f'{engine.dashboard}', file=sys.stderr, flush=True)
+            stopped = _run(engine, spec, todo, values, results, out, bags, progress, stop_event)
+    finally:
+        progress.end()
+        if engine is not None:
+            engine.close()
+    if plots and results.rows:
+        from robot_2r.sweep import plots as plotting
+        plotting.write_plots(out / 'plots', spec, results.ordered())
+    frame = results.frame()
+    failed = [r['point'] for r in results.ordered() if r['status'] != 'ok']
+    return SweepResult(table=frame, out=out, failed=failed, points=len(spec.points), stopped=stopped,
+                       dashboard=engine.dashboard if engine is not None else None)
+
+
+def _run(engine: _Engine, spec, todo, values, results, out, bags, progress, stop_event) -> str | None:
+    """Submit the points, write each row as it arrives; the stop's reason if stopped."""
+    from distributed import Event, as_completed
+
+    from robot_2r.sweep.task import run_point
+    sweep_id = uuid.uuid4().hex[:8]
+    stop_name = f'robot_2r-sweep-stop-{sweep_id}'
+    stop = Event(stop_name, client=engine.client)
+    tasks = _tasks(spec, todo, out, bags, stop_name)
+    keys = [f'robot_2r-{sweep_id}-{t["point"]}' for t in tasks]
+    futures = engine.client.map(run_point, tasks, key=keys, pure=False)
+    point_of = dict(zip(keys, (t['point'] for t in tasks)))
+    pending = set(keys)
+    queue = as_completed(futures)
+    last_count = 0.0
+    stopped = None
+    try:
+        while not queue.is_empty():
+            if stopped is None and stop_event is not None and stop_event.is_set():
+                stopped = getattr(stop_event, 'name', None) or 'a stop request'
+                _stop(engine, stop, futures)
+                deadline = time.monotonic() + STOP_GRACE
+            if stopped is not None and time.monotonic() > deadline:
+                break
+            if not queue.has_ready():
+                if time.monotonic() - last_count > 1.0:
+                    progress.running, last_count = engine.running(pending), time.monotonic()
+                progress.show()
+                time.sleep(POLL)
+                continue
+            for future in queue.next_batch(block=False):
+                pending.discard(future.key)
+                _record(future, point_of[future.key], values, results, progress)
+                future.release()
+            progress.show(force=not progress.tty)
+    except KeyboardInterrupt:
+        stopped = 'SIGINT'
+        _stop(engine, stop, futures)
+    finally:
+        engine.client.cancel([f for f in futures if not f.done()])
+    return stopped
+
+
+def _stop(engine: _Engine, stop, futures) -> None:
+    """No new run starts; the running ones stop between steps."""
+    stop.set()
+    running = {k for tasks in _processing(engine) for k in tasks}
+    engine.client.cancel([f for f in futures if not f.done() and f.key not in running])
+
+
+def _processing(engine: _Engine):
+    try:
+        return engine.client.processing().values()
+    except Exception:  # noqa: BLE001
+        return []
+
+
+def _record(future, point: str, values, results: tbl.ResultsTable, progress: _Progress) -> None:
+    """The row of a finished future, written; a stopped run's result is dropped."""
+    if future.cancelled():
+        return
+    try:
+        outcome = future.result()
+    except Exception as err:  # noqa: BLE001 - a lost task is a failed row, never the sweep's end
+        outcome = _lost(point, err)
+    if outcome.get('status') == 'stopped':
+        return
+    results.add(tbl.row(point, values[point], outcome))
+    progress.done += 1
+    progress.failed += outcome.get('status') != 'ok'

@@ -1,0 +1,165 @@
+"""A sweep's results: one row a point, written as each run ends, read back to resume.
+
+A row (:func:`row`): ``point``, one column per swept parameter, then ``steps``,
+``wall_time_s``, ``real_time_factor``, ``status`` (``ok`` or ``failed``), ``failure`` (one
+line, or None), ``worker`` (the Dask worker's address), then every scalar and list of the
+run's ``robot-2r-analyze`` metrics.json entry flattened with dots (:func:`flatten`:
+``tracking.rms_m``, ``contact.peak_force_N``, ``torques.peak_command_Nm`` a list of two,
+``topics./clock.count``, ...), the values exactly those of metrics.json. ``bag`` is the
+kept bag (``DIR/bags/<point>``, with ``--bags``) or None.
+
+Files in the sweep's folder (:class:`ResultsTable`): ``results.parquet`` (pyarrow; lists
+as Arrow lists), ``results.csv`` (lists as JSON), both rewritten atomically after every
+row, so a kill at any moment leaves every finished row in both; ``spec.yaml`` (the spec as
+given) and ``sweep.json`` (robot_2r's version, the point count, the swept keys).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from robot_2r.errors import Robot2RError
+from robot_2r.sweep.spec import SweepSpec
+
+__all__ = ['FIRST_COLUMNS', 'ResultsTable', 'flatten', 'row']
+
+FIRST_COLUMNS = ('steps', 'wall_time_s', 'real_time_factor', 'status', 'failure', 'worker')
+
+
+def flatten(entry: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Nested mappings flattened to dotted keys; scalars, None and lists kept as they are.
+
+    >>> flatten({'tracking': {'rms_m': 0.01}, 'torques': {'peak_command_Nm': [1.0, 2.0]}, 'contact': None})
+    {'tracking.rms_m': 0.01, 'torques.peak_command_Nm': [1.0, 2.0], 'contact': None}
+    """
+    out: dict[str, Any] = {}
+    for key, value in entry.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping) and value:
+            out.update(flatten(value, f'{name}.'))
+        elif isinstance(value, Mapping):
+            out[name] = None
+        else:
+            out[name] = value
+    return out
+
+
+def row(point_id: str, values: Mapping[str, Any], outcome: Mapping[str, Any]) -> dict[str, Any]:
+    """The table row of a point: its id, its swept values, then the run's outcome (as the
+    worker returned it: steps, wall_time_s, ..., and ``metrics``, the metrics.json entry)."""
+    out = {'point': point_id, **values}
+    out.update({k: outcome.get(k) for k in FIRST_COLUMNS})
+    metrics = outcome.get('metrics')
+    if metrics:
+        out.update({k: v for k, v in flatten(metrics).items() if k not in out or k == 'bag'})
+    out['bag'] = outcome.get('bag')
+    return out
+
+
+def _columns(rows: Iterable[Mapping[str, Any]]) -> list[str]:
+    seen: dict[str, None] = {}
+    for r in rows:
+        seen.update(dict.fromkeys(r))
+    return list(seen)
+
+
+def _atomic_write(path: Path, write) -> None:
+    tmp = path.with_name(f'.{path.name}.tmp{os.getpid()}')
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def _csv_cell(value: Any) -> Any:
+    if isinstance(value, (list, tuple, dict)):
+        return json.dumps(value)
+    return value
+
+
+class ResultsTable:
+    """The rows of a sweep in folder ``out``: :meth:`add` writes each as it comes."""
+
+    PARQUET = 'results.parquet'
+    CSV = 'results.csv'
+
+    def __init__(self, out: str | Path, spec: SweepSpec, *, resume: bool = False):
+        self.out = Path(out)
+        self.spec = spec
+        self.rows: list[dict[str, Any]] = []
+        if self.out.exists() and not self.out.is_dir():
+            raise Robot2RError(f'--out: {self.out} exists and is not a folder')
+        spec_file = self.out / 'spec.yaml'
+        if resume:
+            if not spec_file.is_file():
+                raise Robot2RError(f'--resume: {self.out} holds no sweep (no spec.yaml)')
+            kept = yaml.safe_load(spec_file.read_text())
+            if kept != spec.source:
+                raise Robot2RError(f'--resume: the spec differs from the one in {spec_file}; '
+                                   'resume with that spec, or sweep into another --out')
+            self.rows = self._read()
+        elif (self.out / self.PARQUET).exists() or spec_file.exists():
+            raise Robot2RError(f'--out: {self.out} holds a sweep already; --resume it or choose another folder')
+        self.out.mkdir(parents=True, exist_ok=True)
+        from robot_2r import __version__
+        spec_file.write_text(yaml.safe_dump(spec.source, sort_keys=False))
+        (self.out / 'sweep.json').write_text(json.dumps(
+            {'robot_2r_version': __version__, 'points': len(spec.points),
+             'parameters': list(spec.parameters)}, indent=2) + '\n')
+
+    def _read(self) -> list[dict[str, Any]]:
+        path = self.out / self.PARQUET
+        if not path.is_file():
+            return []
+        import pyarrow.parquet as pq
+        rows = pq.read_table(path).to_pylist()
+        ids = {p.id for p in self.spec.points}
+        return [r for r in rows if r.get('point') in ids]
+
+    @property
+    def done(self) -> set[str]:
+        """The ids of the points with a row."""
+        return {r['point'] for r in self.rows}
+
+    def add(self, new_row: dict[str, Any]) -> None:
+        """Append a row and rewrite results.parquet and results.csv (atomically)."""
+        self.rows.append(new_row)
+        self.write()
+
+    def ordered(self) -> list[dict[str, Any]]:
+        """The rows in point order."""
+        order = {p.id: i for i, p in enumerate(self.spec.points)}
+        return sorted(self.rows, key=lambda r: order.get(r['point'], math.inf))
+
+    def write(self) -> None:
+        """Both files from every row so far, in point order."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+        rows = self.ordered()
+        columns = _columns(rows)
+        table = pa.table({c: pa.array([r.get(c) for r in rows]) for c in columns})
+        _atomic_write(self.out / self.PARQUET, lambda p: pq.write_table(table, p))
+        self._write_csv(rows, columns)
+
+    def _write_csv(self, rows, columns) -> None:
+        import csv
+
+        def write(path: Path) -> None:
+            with open(path, 'w', newline='') as f:
+                writer = csv.writer(f)
+                writer.writerow(columns)
+                for r in rows:
+                    writer.writerow(['' if r.get(c) is None else _csv_cell(r.get(c)) for c in columns])
+        _atomic_write(self.out / self.CSV, write)
+
+    def frame(self):
+        """The rows as a pandas DataFrame, in point order (lists stay Python lists)."""
+        import pandas as pd
+        rows = self.ordered()
+        columns = _columns(rows)
+        return pd.DataFrame({c: pd.Series([r.get(c) for r in rows], dtype=object) for c in columns}
+                            if rows else {}).infer_objects()

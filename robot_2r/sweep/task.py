@@ -1,0 +1,131 @@
+"""One point of a sweep, run on a Dask worker: the plain, picklable task function.
+
+:func:`run_point` takes plain values (the point's parameter file as text, the scenario,
+duration and mode) and runs exactly what ``robot-2r-sim --scenario S --duration T
+--params-file P`` runs, then computes the bag's metrics as ``robot-2r-analyze`` writes them
+to metrics.json. It never raises for a failed run: the outcome says ``failed`` and why.
+
+Isolation on a worker's host: a sweep's run always takes a free ROS domain of its own
+(the domain locks of :mod:`robot_2r.domain`; ``ROS_DOMAIN_ID`` is ignored), discovery stays
+on the host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, no static peers), so runs never
+hear each other however many workers share a machine or a domain number.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ['STOP_POLL', 'isolate', 'metrics_entry', 'run_point']
+
+STOP_POLL = 0.5  # s of wall time between looks at the sweep's stop event
+
+
+def isolate(env: dict | None = None) -> None:
+    """This process's environment as a sweep's runs need it: no ``ROS_DOMAIN_ID`` (each run
+    takes a free domain), discovery on this host only."""
+    env = os.environ if env is None else env
+    env.pop('ROS_DOMAIN_ID', None)
+    env.pop('ROS_STATIC_PEERS', None)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+
+def metrics_entry(bag: Path) -> dict[str, Any]:
+    """The bag's entry in robot-2r-analyze's metrics.json (default settings), exactly as
+    that file holds it: NaN and inf as None, through JSON."""
+    from robot_2r.analysis import metrics
+    from robot_2r.analysis.bag import load_run
+    from robot_2r.analysis.cli import _clean
+    return json.loads(json.dumps(_clean(metrics.compute(load_run(bag)))))
+
+
+def _worker():
+    """The Dask worker running this task, or None outside one."""
+    try:
+        from distributed import get_worker
+        return get_worker()
+    except (ImportError, ValueError):
+        return None
+
+
+def _watch(stop_name: str | None, stop) -> threading.Event | None:
+    """A thread setting ``stop`` once the sweep's Dask event ``stop_name`` is set; returns
+    the event that ends the thread."""
+    if not stop_name:
+        return None
+    from distributed import Event, get_client
+    event = Event(stop_name, client=get_client())   # the client looked up here, in the task's thread
+    done = threading.Event()
+
+    def poll() -> None:
+        while not done.wait(STOP_POLL):
+            try:
+                if event.is_set():
+                    stop.request(2)   # as a SIGINT would: the run stops between steps
+                    return
+            except Exception:  # noqa: BLE001 - the scheduler gone: the sweep is over
+                stop.request(2)
+                return
+    threading.Thread(target=poll, name='robot_2r-sweep-stop', daemon=True).start()
+    return done
+
+
+def run_point(task: dict[str, Any]) -> dict[str, Any]:
+    """Run one point; ``task``: ``point`` (id), ``scenario``, ``duration``, ``mode``,
+    ``diagnostics``, ``params`` (the parameter file's text), ``bag`` (the folder to keep the
+    bag in, or None: a scratch bag, deleted), ``stop`` (the sweep's Dask event name, or None).
+
+    Returns the outcome: ``status`` (``ok``, ``failed``, or ``stopped`` when the sweep was
+    stopped during the run), ``failure``, ``steps``, ``wall_time_s``, ``real_time_factor``,
+    ``worker``, ``metrics`` (the metrics.json entry, None unless ok), ``bag`` (kept, or None)
+    and ``task_time_s`` (the whole task, wall time)."""
+    from robot_2r.errors import Robot2RError
+    from robot_2r.run import simulate
+    from robot_2r.run.result import StopRequest
+    start = time.monotonic()
+    isolate()
+    worker = _worker()
+    scratch = Path(worker.local_directory) if worker is not None else Path(tempfile.gettempdir())
+    workdir = Path(tempfile.mkdtemp(prefix=f'robot_2r-sweep-{task["point"]}-', dir=scratch))
+    keep = task.get('bag')
+    outcome: dict[str, Any] = {'status': 'failed', 'failure': None, 'steps': 0, 'wall_time_s': None,
+                               'real_time_factor': None, 'metrics': None, 'bag': None,
+                               'worker': worker.address if worker is not None else None}
+    stop = StopRequest()
+    watcher = _watch(task.get('stop'), stop)
+    try:
+        params = workdir / 'params.yaml'
+        params.write_text(task['params'])
+        bag = Path(keep) if keep else workdir / 'bag'
+        if keep and bag.exists():
+            shutil.rmtree(bag)   # a run of this point killed before: its bag is not this run's
+        try:
+            result = simulate(task['scenario'], mode=task['mode'], duration=task['duration'], bag=bag,
+                              params_files=[str(params)], diagnostics=task['diagnostics'],
+                              stop_event=stop, quiet=True)
+        except Robot2RError as err:
+            outcome['failure'] = ' '.join(str(err).split())
+            return outcome
+        outcome.update(steps=result.steps, wall_time_s=result.wall_time,
+                       real_time_factor=result.real_time_factor, failure=result.failure)
+        if result.signal is not None and stop.is_set():
+            outcome['status'] = 'stopped'
+        elif result.ok:
+            try:
+                outcome['metrics'] = metrics_entry(bag)
+                outcome['status'] = 'ok'
+            except (Robot2RError, OSError, ValueError) as err:
+                outcome['failure'] = f'bag unreadable: {" ".join(str(err).split())}'
+        if keep and bag.exists():
+            outcome['bag'] = str(bag)
+        return outcome
+    finally:
+        if watcher is not None:
+            watcher.set()
+        shutil.rmtree(workdir, ignore_errors=True)
+        outcome['task_time_s'] = time.monotonic() - start
