@@ -89,19 +89,28 @@ def _set_allowed_failures(dask_scheduler=None, n: int = ALLOWED_FAILURES) -> int
     return n
 
 
+def _address(workers: int | None, scheduler: str | None, client) -> str | None:
+    """The scheduler to reach (None: the client given, or a LocalCluster); Robot2RError
+    for workers or a scheduler that cannot be."""
+    import dask
+    address = scheduler or (None if client is not None else dask.config.get('scheduler-address', None))
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise Robot2RError(f'--workers: must be a whole number >= 1, got {workers!r}')
+    if workers is not None and (address or client is not None):
+        raise Robot2RError('--workers: the cluster of --scheduler (or the client given) has its own workers')
+    if scheduler is not None and (not isinstance(scheduler, str) or '://' not in scheduler):
+        raise Robot2RError(f'--scheduler: expected an address such as tcp://HOST:8786, got {scheduler!r}')
+    return address
+
+
 class _Engine:
     """The Dask client of a sweep, and the cluster it made (closed by :meth:`close`)."""
 
     def __init__(self, *, workers: int | None, scheduler: str | None, client):
-        import dask
         from distributed import Client
         self.cluster = None
         self.own_client = client is None
-        address = scheduler or (None if client is not None else dask.config.get('scheduler-address', None))
-        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-            raise Robot2RError(f'--workers: must be a whole number >= 1, got {workers!r}')
-        if workers is not None and (address or client is not None):
-            raise Robot2RError('--workers: the cluster of --scheduler (or the client given) has its own workers')
+        address = _address(workers, scheduler, client)
         if client is not None:
             self.client = client
         elif address:
@@ -131,10 +140,19 @@ class _Engine:
             return 0
 
     def close(self) -> None:
-        if self.own_client:
-            self.client.close(timeout=10)
-        if self.cluster is not None:
-            self.cluster.close(timeout=10)
+        """Close the client and cluster made here; Dask's complaints about the connections
+        that closing ends (logged tracebacks) are not the user's concern."""
+        import logging
+        logger = logging.getLogger('distributed')
+        level = logger.level
+        logger.setLevel(logging.CRITICAL)
+        try:
+            if self.own_client:
+                self.client.close(timeout=10)
+            if self.cluster is not None:
+                self.cluster.close(timeout=10)
+        finally:
+            logger.setLevel(level)
 
 
 def _local_cluster(n: int):
@@ -223,11 +241,18 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
         Robot2RError: a bad spec, argument or scheduler, before any run starts.
     """
     spec = _spec(spec)
+    _address(workers, scheduler, client)   # a bad argument stops the sweep before anything is written
     out = Path(out) if out is not None else _default_out(spec)
     results = tbl.ResultsTable(out, spec, resume=resume)
     todo = [p for p in spec.points if p.id not in results.done]
     values = {p.id: p.values for p in spec.points}
     engine = _Engine(workers=workers, scheduler=scheduler, client=client) if todo else None
+    try:
+        results.begin()
+    except BaseException:
+        if engine is not None:
+            engine.close()
+        raise
     progress = _Progress(len(spec.points), not quiet)
     progress.done = len(results.rows)
     progress.failed = sum(r['status'] != 'ok' for r in results.rows)

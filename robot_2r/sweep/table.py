@@ -104,7 +104,15 @@ class ResultsTable:
             self.rows = self._read()
         elif (self.out / self.PARQUET).exists() or spec_file.exists():
             raise Robot2RError(f'--out: {self.out} holds a sweep already; --resume it or choose another folder')
-        self.out.mkdir(parents=True, exist_ok=True)
+
+    def begin(self) -> None:
+        """Create the folder and write spec.yaml and sweep.json (robot_2r's version)."""
+        spec = self.spec
+        spec_file = self.out / 'spec.yaml'
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise Robot2RError(f'--out: cannot create {str(self.out)!r}: {err.strerror}') from err
         from robot_2r import __version__
         spec_file.write_text(yaml.safe_dump(spec.source, sort_keys=False))
         (self.out / 'sweep.json').write_text(json.dumps(

@@ -8,7 +8,8 @@ to metrics.json. It never raises for a failed run: the outcome says ``failed`` a
 Isolation on a worker's host: a sweep's run always takes a free ROS domain of its own
 (the domain locks of :mod:`robot_2r.domain`; ``ROS_DOMAIN_ID`` is ignored), discovery stays
 on the host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, no static peers), so runs never
-hear each other however many workers share a machine or a domain number.
+hear each other however many workers share a machine or a domain number. The suite's
+nodes log warnings and errors only (hundreds of runs' start and end lines would bury them).
 """
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-__all__ = ['STOP_POLL', 'isolate', 'metrics_entry', 'run_point']
+__all__ = ['STOP_POLL', 'isolate', 'metrics_entry', 'quiet_nodes', 'run_point']
 
 STOP_POLL = 0.5  # s of wall time between looks at the sweep's stop event
 
@@ -33,6 +34,16 @@ def isolate(env: dict | None = None) -> None:
     env.pop('ROS_DOMAIN_ID', None)
     env.pop('ROS_STATIC_PEERS', None)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+
+def quiet_nodes() -> None:
+    """The suite's node loggers at WARN in this process (rcutils keeps the levels across
+    the runs' Contexts)."""
+    import rclpy.logging
+
+    from robot_2r.run.plan import NODE_ORDER
+    for name in NODE_ORDER:
+        rclpy.logging.set_logger_level(name, rclpy.logging.LoggingSeverity.WARN)
 
 
 def metrics_entry(bag: Path) -> dict[str, Any]:
@@ -89,6 +100,7 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
     from robot_2r.run.result import StopRequest
     start = time.monotonic()
     isolate()
+    quiet_nodes()
     worker = _worker()
     scratch = Path(worker.local_directory) if worker is not None else Path(tempfile.gettempdir())
     workdir = Path(tempfile.mkdtemp(prefix=f'robot_2r-sweep-{task["point"]}-', dir=scratch))

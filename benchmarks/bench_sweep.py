@@ -1,0 +1,176 @@
+"""Benchmark of sweeps on Dask (robot_2r.sweep): throughput, the engine's overhead per
+point, and a worker's memory over a long sweep.
+
+    .venv/bin/python benchmarks/bench_sweep.py                    # what make bench runs
+    .venv/bin/python benchmarks/bench_sweep.py --points 4 --duration 0.3 --memory-points 20  # a quick look
+    .venv/bin/python benchmarks/bench_sweep.py --json out.json
+
+1. Throughput: a 16-point 4 x 4 grid of 2 s contact_wall runs (controller stiffness x wall
+   stiffness) on an embedded LocalCluster of 1 and then 2 workers (the engine's own
+   cluster settings: a single-threaded worker process each), in one run of this script:
+   points per minute, and their ratio (goal >= 1.7 on 2 cores). The clusters' start is
+   timed apart (it is paid once a sweep, not a point).
+2. Engine overhead per point: the 1-worker sweep's wall time per point against the same
+   points' task function (robot_2r.sweep.task.run_point: the run, its metrics) called
+   directly in this process, no Dask; the difference over the direct time (goal < 5 %).
+   Direct runs come before and after the sweep, and their mean is used.
+3. Memory: a 200-point sweep on one worker (0.5 s runs by default: the memory test is
+   about the number of runs, not their length), the worker's RSS sampled every 0.5 s
+   with the number of rows done; flat if the mean RSS over the last quarter of the points
+   is within 10 % of the first quarter's.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from robot_2r.sweep import engine, parse_spec, sweep  # noqa: E402
+from robot_2r.sweep.task import run_point  # noqa: E402
+
+STIFFNESS = [[k, 0.0, 0.0, k] for k in (300.0, 600.0, 900.0, 1200.0)]
+WALL = [1000.0, 3000.0, 10000.0, 30000.0]
+
+
+def grid_spec(points: int, duration: float) -> dict:
+    """A 4 x 4 grid (or its first ``points`` points as a zip) of contact_wall runs."""
+    pairs = [(k, w) for k in STIFFNESS for w in WALL][:points]
+    return {'scenario': 'contact_wall', 'duration': duration,
+            'zip': {'impedance_controller.stiffness': [p[0] for p in pairs],
+                    'contact_emulator.stiffness': [p[1] for p in pairs]}}
+
+
+def _cluster(n: int):
+    from distributed import Client
+    t0 = time.perf_counter()
+    cluster = engine._local_cluster(n)
+    client = Client(cluster)
+    client.wait_for_workers(n)
+    return cluster, client, time.perf_counter() - t0
+
+
+def throughput(spec: dict, workers: int, folder: Path) -> dict:
+    cluster, client, start = _cluster(workers)
+    try:
+        t0 = time.perf_counter()
+        result = sweep(spec, out=folder / f'w{workers}', client=client, plots=False)
+        wall = time.perf_counter() - t0
+    finally:
+        client.close()
+        cluster.close()
+    n = len(result.table)
+    return {'workers': workers, 'points': n, 'failed': len(result.failed), 'wall_s': wall,
+            'cluster_start_s': start, 'points_per_minute': 60.0 * n / wall,
+            'mean_run_wall_s': float(result.table['wall_time_s'].mean())}
+
+
+def direct(spec: dict, repeat: int) -> list[float]:
+    """The task function's wall time per point, called here without Dask."""
+    parsed = parse_spec(spec)
+    tasks = engine._tasks(parsed, parsed.points[:repeat], Path(tempfile.gettempdir()), False, None)
+    times = []
+    for task in tasks:
+        t0 = time.perf_counter()
+        outcome = run_point(task)
+        times.append(time.perf_counter() - t0)
+        assert outcome['status'] == 'ok', outcome['failure']
+    return times
+
+
+def memory(points: int, duration: float, folder: Path) -> dict:
+    """One worker's RSS over a sweep of ``points`` runs, against the rows done."""
+    import pyarrow.parquet as pq
+    spec = {'scenario': 'contact_wall', 'duration': duration,
+            'samples': {'count': points, 'seed': 1, 'uniform': {'contact_emulator.friction': [0.0, 0.6]}}}
+    cluster, client, _ = _cluster(1)
+    out = folder / 'memory'
+    samples: list[tuple[int, float, str]] = []
+    stop = threading.Event()
+
+    def sample() -> None:
+        import psutil
+        while not stop.wait(0.5):
+            try:
+                rss = client.run(lambda: psutil.Process().memory_info().rss)
+                rows = pq.read_metadata(out / 'results.parquet').num_rows if (out / 'results.parquet').exists() else 0
+            except Exception:  # noqa: BLE001 - a file being replaced, say: the next sample
+                continue
+            for address, value in rss.items():
+                samples.append((rows, value / 2**20, address))
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
+    try:
+        t0 = time.perf_counter()
+        result = sweep(spec, out=out, client=client, plots=False)
+        wall = time.perf_counter() - t0
+    finally:
+        stop.set()
+        sampler.join()
+        client.close()
+        cluster.close()
+    quarter = points / 4
+    first = [m for rows, m, _ in samples if rows < quarter]
+    last = [m for rows, m, _ in samples if rows >= points - quarter]
+    mean_first, mean_last = sum(first) / len(first), sum(last) / len(last)
+    return {'points': points, 'duration_s': duration, 'failed': len(result.failed), 'wall_s': wall,
+            'workers_seen': sorted({a for _, _, a in samples}), 'samples': len(samples),
+            'rss_first_quarter_MiB': mean_first, 'rss_last_quarter_MiB': mean_last,
+            'rss_max_MiB': max(m for _, m, _ in samples), 'growth': mean_last / mean_first - 1.0}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--points', type=int, default=16)
+    parser.add_argument('--duration', type=float, default=2.0)
+    parser.add_argument('--direct', type=int, default=4, help='direct runs before and after the sweeps each')
+    parser.add_argument('--memory-points', type=int, default=200)
+    parser.add_argument('--memory-duration', type=float, default=0.5)
+    parser.add_argument('--json', metavar='FILE')
+    args = parser.parse_args()
+    spec = grid_spec(args.points, args.duration)
+    report: dict = {'cpus': os.cpu_count(), 'load_before': os.getloadavg()}
+    with tempfile.TemporaryDirectory(prefix='bench_sweep-') as tmp:
+        folder = Path(tmp)
+        before = direct(spec, args.direct)
+        one = throughput(spec, 1, folder)
+        two = throughput(spec, 2, folder)
+        after = direct(spec, args.direct)
+        report['throughput'] = {'workers_1': one, 'workers_2': two,
+                                'speedup': two['points_per_minute'] / one['points_per_minute']}
+        direct_mean = (sum(before) + sum(after)) / (len(before) + len(after))
+        per_point = one['wall_s'] / one['points']
+        report['overhead'] = {'direct_task_s': direct_mean, 'direct_before_s': before, 'direct_after_s': after,
+                              'sweep_per_point_s': per_point, 'overhead_s': per_point - direct_mean,
+                              'overhead_fraction': (per_point - direct_mean) / direct_mean}
+        report['memory'] = memory(args.memory_points, args.memory_duration, folder)
+    report['load_after'] = os.getloadavg()
+    t, o, m = report['throughput'], report['overhead'], report['memory']
+    print(f'sweep benchmark: {args.points} points of {args.duration:g} s contact_wall, {os.cpu_count()} cpus, '
+          f'load {report["load_before"][0]:.1f} -> {report["load_after"][0]:.1f}')
+    for key in ('workers_1', 'workers_2'):
+        r = t[key]
+        print(f'  --workers {r["workers"]}: {r["points_per_minute"]:6.1f} points/min ({r["wall_s"]:.1f} s, '
+              f'cluster start {r["cluster_start_s"]:.1f} s apart, mean run {r["mean_run_wall_s"]:.2f} s stepping, '
+              f'{r["failed"]} failed)')
+    print(f'  speedup 2 workers / 1: {t["speedup"]:.2f}x (goal >= 1.7x)')
+    print(f'  engine overhead per point: {o["overhead_s"] * 1e3:+.0f} ms = {o["overhead_fraction"] * 100:+.1f} % '
+          f'of the task run directly ({o["direct_task_s"]:.2f} s; goal < 5 %)')
+    print(f'  worker memory over {m["points"]} points of {m["duration_s"]:g} s: {m["rss_first_quarter_MiB"]:.0f} MiB '
+          f'(first quarter) -> {m["rss_last_quarter_MiB"]:.0f} MiB (last), {m["growth"] * 100:+.1f} % '
+          f'(goal within 10 %), max {m["rss_max_MiB"]:.0f} MiB, {len(m["workers_seen"])} worker(s), '
+          f'{m["failed"]} failed')
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=2) + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
