@@ -4,9 +4,10 @@ The engine: an embedded :class:`distributed.LocalCluster` (one single-threaded w
 process per core, or ``workers``), an existing cluster's scheduler (``scheduler``, or
 Dask's own configuration ``scheduler-address``: ``dask scheduler`` / ``dask worker`` on
 other machines, dask-jobqueue, dask-kubernetes), or the caller's ``client``. The spec is
-parsed once here; each worker gets plain values (:func:`robot_2r.sweep.task.run_point`
-over ``client.map``), and the rows are written here as the futures complete
-(``as_completed``), so a row is on disk as soon as its run has ended.
+parsed once here; each worker gets plain values (:func:`robot_2r.sweep.task.run_point`,
+submitted as worker threads free: as many points in flight as the cluster has threads),
+and the rows are written here as the futures complete (``as_completed``), so a row is on
+disk as soon as its run has ended.
 
 A worker that dies during a run (SIGKILL, out of memory) is replaced by its nanny, and the
 scheduler runs the point once more on a live worker (``allowed-failures`` = 1, set on the
@@ -17,6 +18,7 @@ then runs only the points without a row.
 """
 from __future__ import annotations
 
+import math
 import os
 import sys
 import threading
@@ -34,7 +36,7 @@ from robot_2r.sweep.spec import SweepSpec, load_spec, params_yaml, parse_spec
 __all__ = ['ALLOWED_FAILURES', 'STOP_GRACE', 'SweepResult', 'sweep']
 
 ALLOWED_FAILURES = 1    # a point is retried once after its worker died, then recorded failed
-STOP_GRACE = 10.0       # s of wall time the running points get to stop after a stop request
+STOP_GRACE = 5.0        # s of wall time the running points get to stop after a stop request
 POLL = 0.1              # s between looks at the futures
 
 
@@ -108,6 +110,7 @@ class _Engine:
 
     def __init__(self, *, workers: int | None, scheduler: str | None, client):
         from distributed import Client
+        self._asked, self._threads = 0.0, 1
         self.cluster = None
         self.own_client = client is None
         address = _address(workers, scheduler, client)
@@ -131,13 +134,17 @@ class _Engine:
         except Exception:  # noqa: BLE001 - no dashboard (bokeh missing, or a remote one off)
             return None
 
-    def running(self, keys: set[str]) -> int:
-        """How many of ``keys`` are being run by a worker now."""
-        try:
-            threads = sum(self.client.nthreads().values())
-            return min(threads, sum(1 for tasks in self.client.processing().values() for k in tasks if k in keys))
-        except Exception:  # noqa: BLE001 - the count is for the progress line only
-            return 0
+    def threads(self) -> int:
+        """The cluster's worker threads now (at least 1: points wait for workers to come),
+        asked of the scheduler at most once a second."""
+        now = time.monotonic()
+        if now - self._asked > 1.0:
+            self._asked = now
+            try:
+                self._threads = max(1, sum(self.client.nthreads().values()))
+            except Exception:  # noqa: BLE001 - the scheduler busy: the last count holds
+                pass
+        return self._threads
 
     def close(self) -> None:
         """Close the client and cluster made here; Dask's complaints about the connections
@@ -267,7 +274,7 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
         progress.end()
         if engine is not None:
             engine.close()
-    if plots and results.rows:
+    if plots and results.rows and stopped is None:   # a stopped sweep draws once resumed to its end
         from robot_2r.sweep import plots as plotting
         plotting.write_plots(out / 'plots', spec, results.ordered())
     frame = results.frame()
@@ -277,60 +284,57 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
 
 
 def _run(engine: _Engine, spec, todo, values, results, out, bags, progress, stop_event) -> str | None:
-    """Submit the points, write each row as it arrives; the stop's reason if stopped."""
+    """Submit the points, write each row as it arrives; the stop's reason if stopped.
+
+    As many points are in flight as the cluster has worker threads, each submitted as a
+    thread frees: a point is on a worker only while it runs, so a worker's death counts
+    against the point it was running alone (Dask also counts the tasks queued on a dead
+    worker), and the running count is exact."""
+    from collections import deque
+
     from distributed import Event, as_completed
 
     from robot_2r.sweep.task import run_point
     sweep_id = uuid.uuid4().hex[:8]
     stop_name = f'robot_2r-sweep-stop-{sweep_id}'
     stop = Event(stop_name, client=engine.client)
-    tasks = _tasks(spec, todo, out, bags, stop_name)
-    keys = [f'robot_2r-{sweep_id}-{t["point"]}' for t in tasks]
-    futures = engine.client.map(run_point, tasks, key=keys, pure=False)
-    point_of = dict(zip(keys, (t['point'] for t in tasks)))
-    pending = set(keys)
-    queue = as_completed(futures)
-    last_count = 0.0
+    waiting = deque((f'robot_2r-{sweep_id}-{t["point"]}', t) for t in _tasks(spec, todo, out, bags, stop_name))
+    in_flight: dict[str, Any] = {}
+    queue = as_completed()
     stopped = None
+    deadline = math.inf
     try:
-        while not queue.is_empty():
+        while waiting or in_flight:
             if stopped is None and stop_event is not None and stop_event.is_set():
                 stopped = getattr(stop_event, 'name', None) or 'a stop request'
-                _stop(engine, stop, futures)
+                stop.set()       # the running points stop between steps
+                waiting.clear()  # and no new one starts
                 deadline = time.monotonic() + STOP_GRACE
-            if stopped is not None and time.monotonic() > deadline:
+            if time.monotonic() > deadline:
                 break
+            slots = engine.threads() - len(in_flight)
+            while waiting and slots > 0:
+                key, task = waiting.popleft()
+                in_flight[key] = future = engine.client.submit(run_point, task, key=key, pure=False)
+                queue.add(future)
+                slots -= 1
+            progress.running = len(in_flight)
             if not queue.has_ready():
-                if time.monotonic() - last_count > 1.0:
-                    progress.running, last_count = engine.running(pending), time.monotonic()
                 progress.show()
                 time.sleep(POLL)
                 continue
             for future in queue.next_batch(block=False):
-                pending.discard(future.key)
-                _record(future, point_of[future.key], values, results, progress)
+                del in_flight[future.key]
+                _record(future, future.key.rsplit('-', 1)[1], values, results, progress)
                 future.release()
+            progress.running = len(in_flight)
             progress.show(force=not progress.tty)
     except KeyboardInterrupt:
         stopped = 'SIGINT'
-        _stop(engine, stop, futures)
+        stop.set()
     finally:
-        engine.client.cancel([f for f in futures if not f.done()])
+        engine.client.cancel(list(in_flight.values()))
     return stopped
-
-
-def _stop(engine: _Engine, stop, futures) -> None:
-    """No new run starts; the running ones stop between steps."""
-    stop.set()
-    running = {k for tasks in _processing(engine) for k in tasks}
-    engine.client.cancel([f for f in futures if not f.done() and f.key not in running])
-
-
-def _processing(engine: _Engine):
-    try:
-        return engine.client.processing().values()
-    except Exception:  # noqa: BLE001
-        return []
 
 
 def _record(future, point: str, values, results: tbl.ResultsTable, progress: _Progress) -> None:

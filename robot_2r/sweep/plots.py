@@ -4,12 +4,13 @@ parameters, and the trade-off of tracking error against peak contact force.
 Written to ``DIR/plots/``: ``<metric>.png`` for each metric of :data:`METRICS` the rows hold
 (a line against the one swept parameter; a heatmap over a grid of exactly two; otherwise
 one scatter panel per parameter), and ``tradeoff.png`` (RMS tracking error after the
-transient against the peak contact force, one dot a point, for contact runs). Failed
+transient, or over the whole run for runs shorter than the transient, against the peak
+contact force, one dot a point, for contact runs). Failed
 points are left out (a heatmap shows them as blank cells).
 
 A parameter whose values are lists (a 2x2 gain) is drawn against the element that varies
-when only one does (``impedance_controller.stiffness[0]``), else against the values'
-labels in sweep order.
+when only one does, or several always equal (``impedance_controller.stiffness[0]=[3]``
+for a diagonal gain), else against the values' labels in sweep order.
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ __all__ = ['METRICS', 'axis', 'write_plots']
 # (column, label, scale to the unit, unit)
 METRICS = (
     ('tracking.rms_after_settle_m', 'RMS tracking error after the transient', 1e3, 'mm'),
+    ('tracking.rms_m', 'RMS tracking error, whole run', 1e3, 'mm'),
     ('tracking.max_m', 'max tracking error', 1e3, 'mm'),
     ('contact.peak_force_N', 'peak contact force', 1.0, 'N'),
     ('contact.max_penetration_m', 'max penetration', 1e3, 'mm'),
@@ -45,9 +47,10 @@ def axis(key: str, values: Sequence[Any]) -> tuple[str, list[float] | None, list
         return key, [float(v) for v in values], [f'{v:g}' for v in values]
     if all(isinstance(v, list) for v in values) and len({len(v) for v in values}) == 1:
         varying = [i for i in range(len(values[0])) if len({v[i] for v in values}) > 1]
-        if len(varying) == 1:
-            i = varying[0]
-            return f'{key}[{i}]', [float(v[i]) for v in values], [f'{v[i]:g}' for v in values]
+        if varying and all(v[i] == v[varying[0]] for v in values for i in varying):
+            i = varying[0]   # one element varies, or several always equal (a diagonal gain)
+            label = f'{key}[{"]=[".join(str(j) for j in varying)}]'
+            return label, [float(v[i]) for v in values], [f'{v[i]:g}' for v in values]
     return key, None, [str(v) for v in values]
 
 
@@ -121,9 +124,11 @@ def _heatmap(path: Path, spec: SweepSpec, rows, column: str, scale: float, title
     fig, ax = plt.subplots(figsize=(1.6 * len(xs) + 3.0, 1.0 * len(ys) + 2.2))
     image = ax.imshow(grid, origin='lower', aspect='auto', cmap='viridis')
     fig.colorbar(image, ax=ax, label=title)
+    low, high = np.nanmin(grid), np.nanmax(grid)
     for (i, j), value in np.ndenumerate(grid):
         if not np.isnan(value):
-            ax.text(j, i, f'{value:.3g}', ha='center', va='center', color='w', fontsize=8)
+            bright = high > low and (value - low) / (high - low) > 0.6   # viridis turns yellow
+            ax.text(j, i, f'{value:.3g}', ha='center', va='center', color='k' if bright else 'w', fontsize=8)
     xlabel, _, xticks = axis(kx, xs)
     ylabel, _, yticks = axis(ky, ys)
     ax.set_xticks(range(len(xs)), xticks, fontsize=8)
@@ -141,7 +146,9 @@ def _tradeoff(path: Path, spec: SweepSpec, rows) -> Path:
     (coloured by the first swept parameter when it is a number)."""
     import matplotlib.pyplot as plt
     force = [_metric(r, 'contact.peak_force_N', 1.0) for r in rows]
-    error = [_metric(r, 'tracking.rms_after_settle_m', 1e3) for r in rows]
+    after = any(r.get('tracking.rms_after_settle_m') is not None for r in rows)
+    column = 'tracking.rms_after_settle_m' if after else 'tracking.rms_m'   # runs shorter than the transient
+    error = [_metric(r, column, 1e3) for r in rows]
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
     key = spec.parameters[0]
     label, xs, _ = axis(key, [r[key] for r in rows])
@@ -154,7 +161,7 @@ def _tradeoff(path: Path, spec: SweepSpec, rows) -> Path:
         for r, x, y in zip(rows, force, error):
             ax.annotate(r['point'], (x, y), fontsize=6, xytext=(3, 3), textcoords='offset points')
     ax.set_xlabel('peak contact force (N)')
-    ax.set_ylabel('RMS tracking error after the transient (mm)')
+    ax.set_ylabel('RMS tracking error' + (' after the transient' if after else ', whole run') + ' (mm)')
     ax.set_title(f'trade-off: {Path(spec.scenario).stem}, {spec.duration:g} s, {len(rows)} points', fontsize=10)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()

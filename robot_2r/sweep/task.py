@@ -24,7 +24,7 @@ from typing import Any
 
 __all__ = ['STOP_POLL', 'isolate', 'metrics_entry', 'quiet_nodes', 'run_point']
 
-STOP_POLL = 0.5  # s of wall time between looks at the sweep's stop event
+STOP_POLL = 0.2  # s of wall time between looks at the sweep's stop event
 
 
 def isolate(env: dict | None = None) -> None:

@@ -132,7 +132,11 @@ def test_sigterm_keeps_the_rows_and_resume_runs_the_rest(local_sweep, tmp_path):
 
 
 def _workdirs(scratch: Path, point: str) -> set[Path]:
-    return {p.parent.parent for p in scratch.glob(f'**/robot_2r-sweep-{point}-*/bag/*.mcap')}
+    """The scratch folders of the point's runs that have opened their bag so far."""
+    try:
+        return {p.parent.parent for p in scratch.glob(f'**/robot_2r-sweep-{point}-*/bag/*.mcap')}
+    except FileNotFoundError:   # a folder deleted while globbing (a worker closing)
+        return set()
 
 
 def _killer(client, scratch: Path, plan: list[tuple[str, int]], killed: list[str]) -> None:
