@@ -119,11 +119,12 @@ def memory(points: int, duration: float, folder: Path) -> dict:
     quarter = points / 4
     first = [m for rows, m, _ in samples if rows < quarter]
     last = [m for rows, m, _ in samples if rows >= points - quarter]
-    mean_first, mean_last = sum(first) / len(first), sum(last) / len(last)
+    mean_first = sum(first) / len(first) if first else float('nan')   # nan: no sample there (a tiny sweep)
+    mean_last = sum(last) / len(last) if last else float('nan')
     return {'points': points, 'duration_s': duration, 'failed': len(result.failed), 'wall_s': wall,
             'workers_seen': sorted({a for _, _, a in samples}), 'samples': len(samples),
             'rss_first_quarter_MiB': mean_first, 'rss_last_quarter_MiB': mean_last,
-            'rss_max_MiB': max(m for _, m, _ in samples), 'growth': mean_last / mean_first - 1.0}
+            'rss_max_MiB': max((m for _, m, _ in samples), default=float('nan')), 'growth': mean_last / mean_first - 1.0}
 
 
 def main() -> int:
@@ -131,7 +132,7 @@ def main() -> int:
     parser.add_argument('--points', type=int, default=16)
     parser.add_argument('--duration', type=float, default=2.0)
     parser.add_argument('--direct', type=int, default=4, help='direct runs before and after the sweeps each')
-    parser.add_argument('--memory-points', type=int, default=200)
+    parser.add_argument('--memory-points', type=int, default=200, help='0: no memory test')
     parser.add_argument('--memory-duration', type=float, default=0.5)
     parser.add_argument('--json', metavar='FILE')
     args = parser.parse_args()
@@ -150,9 +151,10 @@ def main() -> int:
         report['overhead'] = {'direct_task_s': direct_mean, 'direct_before_s': before, 'direct_after_s': after,
                               'sweep_per_point_s': per_point, 'overhead_s': per_point - direct_mean,
                               'overhead_fraction': (per_point - direct_mean) / direct_mean}
-        report['memory'] = memory(args.memory_points, args.memory_duration, folder)
+        if args.memory_points:
+            report['memory'] = memory(args.memory_points, args.memory_duration, folder)
     report['load_after'] = os.getloadavg()
-    t, o, m = report['throughput'], report['overhead'], report['memory']
+    t, o, m = report['throughput'], report['overhead'], report.get('memory')
     print(f'sweep benchmark: {args.points} points of {args.duration:g} s contact_wall, {os.cpu_count()} cpus, '
           f'load {report["load_before"][0]:.1f} -> {report["load_after"][0]:.1f}')
     for key in ('workers_1', 'workers_2'):
@@ -163,10 +165,11 @@ def main() -> int:
     print(f'  speedup 2 workers / 1: {t["speedup"]:.2f}x (goal >= 1.7x)')
     print(f'  engine overhead per point: {o["overhead_s"] * 1e3:+.0f} ms = {o["overhead_fraction"] * 100:+.1f} % '
           f'of the task run directly ({o["direct_task_s"]:.2f} s; goal < 5 %)')
-    print(f'  worker memory over {m["points"]} points of {m["duration_s"]:g} s: {m["rss_first_quarter_MiB"]:.0f} MiB '
-          f'(first quarter) -> {m["rss_last_quarter_MiB"]:.0f} MiB (last), {m["growth"] * 100:+.1f} % '
-          f'(goal within 10 %), max {m["rss_max_MiB"]:.0f} MiB, {len(m["workers_seen"])} worker(s), '
-          f'{m["failed"]} failed')
+    if m:
+        print(f'  worker memory over {m["points"]} points of {m["duration_s"]:g} s: {m["rss_first_quarter_MiB"]:.0f} MiB '
+              f'(first quarter) -> {m["rss_last_quarter_MiB"]:.0f} MiB (last), {m["growth"] * 100:+.1f} % '
+              f'(goal within 10 %), max {m["rss_max_MiB"]:.0f} MiB, {len(m["workers_seen"])} worker(s), '
+              f'{m["failed"]} failed')
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=2) + '\n')
     return 0

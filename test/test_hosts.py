@@ -12,21 +12,6 @@ from robot_2r.testing.standalone import TwoHosts, bag_differences, run_two_hosts
 DURATION = 0.5
 
 
-@pytest.fixture
-def hosts():
-    reason = two_hosts_skip_reason()
-    if reason:
-        pytest.skip(reason)
-    try:
-        made = TwoHosts().__enter__()
-    except OSError as e:
-        pytest.skip(f'cannot make network namespaces: {e}')
-    try:
-        yield made
-    finally:
-        made.delete()
-
-
 def test_two_hosts_record_the_in_process_bag(hosts, tmp_path):
     bag = tmp_path / 'two_hosts'
     with DomainLock(use_env=False) as lock:

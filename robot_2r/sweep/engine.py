@@ -123,7 +123,12 @@ class _Engine:
                 raise Robot2RError(f'--scheduler: cannot reach the Dask scheduler at {address}: '
                                    f'{" ".join(str(err).split())}') from err
         else:
-            self.cluster = _local_cluster(workers or os.cpu_count() or 1)
+            n = workers or os.cpu_count() or 1
+            try:
+                self.cluster = _local_cluster(n)
+            except (OSError, RuntimeError, TimeoutError) as err:
+                raise Robot2RError(f'--workers: cannot start a LocalCluster of {n} workers: '
+                                   f'{" ".join(str(err).split())}') from err
             self.client = Client(self.cluster)
         self.client.run_on_scheduler(_set_allowed_failures)
 
@@ -264,11 +269,12 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
     progress.done = len(results.rows)
     progress.failed = sum(r['status'] != 'ok' for r in results.rows)
     stopped = None
+    dashboard = engine.dashboard if engine is not None else None
     try:
         if engine is not None:
-            if not quiet and engine.dashboard:
+            if not quiet and dashboard:
                 print(f'robot-2r-sweep: {len(todo)} of {len(spec.points)} points; Dask dashboard '
-                      f'{engine.dashboard}', file=sys.stderr, flush=True)
+                      f'{dashboard}', file=sys.stderr, flush=True)
             stopped = _run(engine, spec, todo, values, results, out, bags, progress, stop_event)
     finally:
         progress.end()
@@ -280,7 +286,7 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
     frame = results.frame()
     failed = [r['point'] for r in results.ordered() if r['status'] != 'ok']
     return SweepResult(table=frame, out=out, failed=failed, points=len(spec.points), stopped=stopped,
-                       dashboard=engine.dashboard if engine is not None else None)
+                       dashboard=dashboard)
 
 
 def _run(engine: _Engine, spec, todo, values, results, out, bags, progress, stop_event) -> str | None:

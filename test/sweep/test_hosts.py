@@ -6,15 +6,13 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
-import pytest
 import yaml
 from sweepcase import SPEC, same_rows
 
-from robot_2r.testing.standalone import TwoHosts, two_hosts_skip_reason
+from robot_2r.testing.standalone import TwoHosts
 
 SCHEDULER = 'tcp://192.0.2.1:8786'
 BIN = Path(sys.executable).parent
@@ -33,14 +31,7 @@ def _wait_for_workers(hosts: TwoHosts, n: int) -> None:
                    stdin=subprocess.DEVNULL)
 
 
-def test_a_sweep_on_two_hosts_equals_the_local_one(local_sweep, tmp_path):
-    reason = two_hosts_skip_reason()
-    if reason:
-        pytest.skip(reason)
-    try:
-        hosts = TwoHosts().__enter__()
-    except OSError as e:
-        pytest.skip(f'cannot make network namespaces: {e}')
+def test_a_sweep_on_two_hosts_equals_the_local_one(local_sweep, hosts, tmp_path):
     procs: list[subprocess.Popen] = []
     try:
         procs.append(_start(hosts, 0, [str(BIN / 'dask'), 'scheduler', '--host', '192.0.2.1', '--port', '8786',
@@ -67,8 +58,6 @@ def test_a_sweep_on_two_hosts_equals_the_local_one(local_sweep, tmp_path):
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(timeout=10)
-        time.sleep(0.2)
-        hosts.delete()
     rows = pq.read_table(out / 'results.parquet').to_pylist()
     local = pq.read_table(local_sweep.out / 'results.parquet').to_pylist()
     assert not same_rows(rows, local)
