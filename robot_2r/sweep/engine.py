@@ -169,12 +169,16 @@ class _Engine:
 
 def _local_cluster(n: int):
     """Worker processes (n) with one thread each (a run is single-threaded Python), the
-    dashboard on :8787 (or a free port)."""
+    dashboard on :8787 (or a free port), no statistical profiler."""
     import logging
 
+    import dask
     from distributed import LocalCluster
-    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=':8787',
-                        silence_logs=logging.ERROR)
+    # Dask's statistical profiler keeps an hour of each worker's call stacks: ~1 MB a run of
+    # the suite's, for nothing a sweep reads (docs/performance.md, Sweeps).
+    with dask.config.set({'distributed.worker.profile.enabled': False}):
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=':8787',
+                            silence_logs=logging.ERROR)
 
 
 class _Progress:

@@ -173,3 +173,20 @@ def test_a_killed_worker_is_replaced_and_its_point_retried_once(tmp_path):
     assert second['status'] == 'failed' and 'KilledWorker' in second['failure'], second['failure']
     assert second['failure'] == 'its worker died during the run 2 times (KilledWorker)'
     assert result.failed == ['p0001']
+
+
+def test_a_failed_run_is_a_row_and_the_sweep_goes_on(tmp_path):
+    spec_file = tmp_path / 'spec.yaml'
+    # 1 us to find every node ready: the second point's plant gives up before its first step
+    spec_file.write_text(yaml.safe_dump({'scenario': 'free', 'duration': 0.2,
+                                         'zip': {'plant.start_timeout': [30.0, 1e-6, 30.0]}}, sort_keys=False))
+    out = tmp_path / 'out'
+    done = subprocess.run([sys.executable, '-m', 'robot_2r.sweep.cli', str(spec_file), '--out', str(out),
+                           '--workers', '1', '--quiet', '--json'], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 1, done.stderr
+    assert done.stderr.splitlines()[-1] == 'robot-2r-sweep: 1 of 3 points failed: p0001 (their rows say why)'
+    assert json.loads(done.stdout)['failed'] == ['p0001']
+    ok, failed, after = rows_of(out)
+    assert ok['status'] == after['status'] == 'ok' and ok['tracking.rms_m'] == after['tracking.rms_m']
+    assert failed['status'] == 'failed' and failed['steps'] == 0 and failed['tracking.rms_m'] is None
+    assert failed['failure'] and '\n' not in failed['failure'] and failed['worker'] == ok['worker']
