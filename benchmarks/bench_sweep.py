@@ -3,6 +3,7 @@ point, and a worker's memory over a long sweep.
 
     .venv/bin/python benchmarks/bench_sweep.py                    # what make bench runs
     .venv/bin/python benchmarks/bench_sweep.py --points 4 --duration 0.3 --memory-points 20  # a quick look
+    .venv/bin/python benchmarks/bench_sweep.py --memory-points 0                            # no memory test
     .venv/bin/python benchmarks/bench_sweep.py --json out.json
 
 1. Throughput: a 16-point 4 x 4 grid of 2 s contact_wall runs (controller stiffness x wall
@@ -10,10 +11,11 @@ point, and a worker's memory over a long sweep.
    cluster settings: a single-threaded worker process each), in one run of this script:
    points per minute, and their ratio (goal >= 1.7 on 2 cores). The clusters' start is
    timed apart (it is paid once a sweep, not a point).
-2. Engine overhead per point: the 1-worker sweep's wall time per point against the same
-   points' task function (robot_2r.sweep.task.run_point: the run, its metrics) called
-   directly in this process, no Dask; the difference over the direct time (goal < 5 %).
-   Direct runs come before and after the sweep, and their mean is used.
+2. Engine overhead per point: in the 1-worker sweep, the wall time per point seen by the
+   client (the sweep's wall time over its points) less the point's own time on its worker
+   (``task_time_s``: the run with its start-up, and the metrics): what Dask, the
+   submission and the writing of the rows add, measured in the same sweep (goal < 5 %
+   of ``task_time_s``).
 3. Memory: a 200-point sweep on one worker (0.5 s runs by default: the memory test is
    about the number of runs, not their length), the worker's RSS sampled every 0.5 s
    with the number of rows done; flat if the mean RSS over the last quarter of the points
@@ -33,8 +35,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from robot_2r.sweep import engine, parse_spec, sweep  # noqa: E402
-from robot_2r.sweep.task import run_point  # noqa: E402
+from robot_2r.sweep import engine, sweep  # noqa: E402
 
 STIFFNESS = [[k, 0.0, 0.0, k] for k in (300.0, 600.0, 900.0, 1200.0)]
 WALL = [1000.0, 3000.0, 10000.0, 30000.0]
@@ -69,20 +70,8 @@ def throughput(spec: dict, workers: int, folder: Path) -> dict:
     n = len(result.table)
     return {'workers': workers, 'points': n, 'failed': len(result.failed), 'wall_s': wall,
             'cluster_start_s': start, 'points_per_minute': 60.0 * n / wall,
-            'mean_run_wall_s': float(result.table['wall_time_s'].mean())}
-
-
-def direct(spec: dict, repeat: int) -> list[float]:
-    """The task function's wall time per point, called here without Dask."""
-    parsed = parse_spec(spec)
-    tasks = engine._tasks(parsed, parsed.points[:repeat], Path(tempfile.gettempdir()), False, None)
-    times = []
-    for task in tasks:
-        t0 = time.perf_counter()
-        outcome = run_point(task)
-        times.append(time.perf_counter() - t0)
-        assert outcome['status'] == 'ok', outcome['failure']
-    return times
+            'mean_run_wall_s': float(result.table['wall_time_s'].mean()),
+            'mean_task_s': float(result.table['task_time_s'].mean())}
 
 
 def memory(points: int, duration: float, folder: Path) -> dict:
@@ -131,7 +120,6 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--points', type=int, default=16)
     parser.add_argument('--duration', type=float, default=2.0)
-    parser.add_argument('--direct', type=int, default=4, help='direct runs before and after the sweeps each')
     parser.add_argument('--memory-points', type=int, default=200, help='0: no memory test')
     parser.add_argument('--memory-duration', type=float, default=0.5)
     parser.add_argument('--json', metavar='FILE')
@@ -140,17 +128,14 @@ def main() -> int:
     report: dict = {'cpus': os.cpu_count(), 'load_before': os.getloadavg()}
     with tempfile.TemporaryDirectory(prefix='bench_sweep-') as tmp:
         folder = Path(tmp)
-        before = direct(spec, args.direct)
         one = throughput(spec, 1, folder)
         two = throughput(spec, 2, folder)
-        after = direct(spec, args.direct)
         report['throughput'] = {'workers_1': one, 'workers_2': two,
                                 'speedup': two['points_per_minute'] / one['points_per_minute']}
-        direct_mean = (sum(before) + sum(after)) / (len(before) + len(after))
         per_point = one['wall_s'] / one['points']
-        report['overhead'] = {'direct_task_s': direct_mean, 'direct_before_s': before, 'direct_after_s': after,
-                              'sweep_per_point_s': per_point, 'overhead_s': per_point - direct_mean,
-                              'overhead_fraction': (per_point - direct_mean) / direct_mean}
+        report['overhead'] = {'task_s': one['mean_task_s'], 'sweep_per_point_s': per_point,
+                              'overhead_s': per_point - one['mean_task_s'],
+                              'overhead_fraction': (per_point - one['mean_task_s']) / one['mean_task_s']}
         if args.memory_points:
             report['memory'] = memory(args.memory_points, args.memory_duration, folder)
     report['load_after'] = os.getloadavg()
@@ -164,7 +149,7 @@ def main() -> int:
               f'{r["failed"]} failed)')
     print(f'  speedup 2 workers / 1: {t["speedup"]:.2f}x (goal >= 1.7x)')
     print(f'  engine overhead per point: {o["overhead_s"] * 1e3:+.0f} ms = {o["overhead_fraction"] * 100:+.1f} % '
-          f'of the task run directly ({o["direct_task_s"]:.2f} s; goal < 5 %)')
+          f'of the point\'s time on its worker ({o["task_s"]:.2f} s; goal < 5 %)')
     if m:
         print(f'  worker memory over {m["points"]} points of {m["duration_s"]:g} s: {m["rss_first_quarter_MiB"]:.0f} MiB '
               f'(first quarter) -> {m["rss_last_quarter_MiB"]:.0f} MiB (last), {m["growth"] * 100:+.1f} % '

@@ -37,7 +37,7 @@ __all__ = ['ALLOWED_FAILURES', 'STOP_GRACE', 'SweepResult', 'sweep']
 
 ALLOWED_FAILURES = 1    # a point is retried once after its worker died, then recorded failed
 STOP_GRACE = 5.0        # s of wall time the running points get to stop after a stop request
-POLL = 0.1              # s between looks at the futures
+POLL = 0.5              # s at most between looks at the stop request and the progress line
 
 
 @dataclass
@@ -302,7 +302,7 @@ def _run(engine: _Engine, spec, todo, values, results, out, bags, progress, stop
     worker), and the running count is exact."""
     from collections import deque
 
-    from distributed import Event, as_completed
+    from distributed import Event, as_completed, wait
 
     from robot_2r.sweep.task import run_point
     sweep_id = uuid.uuid4().hex[:8]
@@ -313,6 +313,15 @@ def _run(engine: _Engine, spec, todo, values, results, out, bags, progress, stop
     queue = as_completed()
     stopped = None
     deadline = math.inf
+
+    def top_up() -> None:
+        slots = engine.threads() - len(in_flight)
+        while waiting and slots > 0:
+            key, task = waiting.popleft()
+            in_flight[key] = future = engine.client.submit(run_point, task, key=key, pure=False)
+            queue.add(future)
+            slots -= 1
+        progress.running = len(in_flight)
     try:
         while waiting or in_flight:
             if stopped is None and stop_event is not None and stop_event.is_set():
@@ -322,22 +331,21 @@ def _run(engine: _Engine, spec, todo, values, results, out, bags, progress, stop
                 deadline = time.monotonic() + STOP_GRACE
             if time.monotonic() > deadline:
                 break
-            slots = engine.threads() - len(in_flight)
-            while waiting and slots > 0:
-                key, task = waiting.popleft()
-                in_flight[key] = future = engine.client.submit(run_point, task, key=key, pure=False)
-                queue.add(future)
-                slots -= 1
-            progress.running = len(in_flight)
+            top_up()
             if not queue.has_ready():
                 progress.show()
-                time.sleep(POLL)
+                try:   # back as soon as a point is done, or to look at the stop request
+                    wait(list(in_flight.values()), timeout=POLL, return_when='FIRST_COMPLETED')
+                except TimeoutError:
+                    pass
                 continue
-            for future in queue.next_batch(block=False):
+            done = queue.next_batch(block=False)
+            for future in done:
                 del in_flight[future.key]
+            top_up()   # the freed workers start their next points before the rows are written
+            for future in done:
                 _record(future, future.key.rsplit('-', 1)[1], values, results, progress)
                 future.release()
-            progress.running = len(in_flight)
             progress.show(force=not progress.tty)
     except KeyboardInterrupt:
         stopped = 'SIGINT'

@@ -2,7 +2,8 @@
 
 A row (:func:`row`): ``point``, one column per swept parameter, then ``steps``,
 ``wall_time_s``, ``real_time_factor``, ``status`` (``ok`` or ``failed``), ``failure`` (one
-line, or None), ``worker`` (the Dask worker's address), then every scalar and list of the
+line, or None), ``worker`` (the Dask worker's address), ``task_time_s`` (the point's wall
+time on its worker: the run with its start-up, and the metrics), then every scalar and list of the
 run's ``robot-2r-analyze`` metrics.json entry flattened with dots (:func:`flatten`:
 ``tracking.rms_m``, ``contact.peak_force_N``, ``torques.peak_command_Nm`` a list of two,
 ``topics./clock.count``, ...), the values exactly those of metrics.json. ``bag`` is the
@@ -29,7 +30,7 @@ from robot_2r.sweep.spec import SweepSpec
 
 __all__ = ['FIRST_COLUMNS', 'ResultsTable', 'flatten', 'row']
 
-FIRST_COLUMNS = ('steps', 'wall_time_s', 'real_time_factor', 'status', 'failure', 'worker')
+FIRST_COLUMNS = ('steps', 'wall_time_s', 'real_time_factor', 'status', 'failure', 'worker', 'task_time_s')
 
 
 def flatten(entry: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:

@@ -11,7 +11,7 @@ SPEC = {
     },
 }
 # The run's own figures, which differ run to run; every other column must be equal.
-TIMING = ('wall_time_s', 'real_time_factor', 'worker', 'bag')
+TIMING = ('wall_time_s', 'real_time_factor', 'worker', 'task_time_s', 'bag')
 
 
 def same_rows(a: list[dict], b: list[dict]) -> list[str]:

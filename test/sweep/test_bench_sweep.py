@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_bench_sweep_runs_every_stage(tmp_path):
     out = tmp_path / 'bench.json'
     proc = subprocess.run([sys.executable, str(ROOT / 'benchmarks' / 'bench_sweep.py'), '--points', '2',
-                           '--duration', '0.2', '--direct', '1', '--memory-points', '4', '--memory-duration', '0.2',
+                           '--duration', '0.2', '--memory-points', '4', '--memory-duration', '0.2',
                            '--json', str(out)], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     report = json.loads(out.read_text())
