@@ -130,6 +130,8 @@ class _Engine:
                 raise Robot2RError(f'--workers: cannot start a LocalCluster of {n} workers: '
                                    f'{" ".join(str(err).split())}') from err
             self.client = Client(self.cluster)
+            from robot_2r.sweep.plugin import IgnoreInterrupt
+            self.client.register_plugin(IgnoreInterrupt())
         self.client.run_on_scheduler(_set_allowed_failures)
 
     @property

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
+import pytest
 import yaml
 from sweepcase import DURATION, SPEC, same_rows
 
@@ -101,24 +102,32 @@ def wait_for_rows(path: Path, n: int, timeout: float) -> int:
     raise AssertionError(f'no {n} rows in {path} within {timeout} s')
 
 
-def test_sigterm_keeps_the_rows_and_resume_runs_the_rest(local_sweep, tmp_path):
+@pytest.mark.parametrize('signum, group', [(signal.SIGTERM, False), (signal.SIGINT, True)],
+                         ids=['SIGTERM to the command', 'Ctrl-C: SIGINT to its process group'])
+def test_a_signal_keeps_the_rows_and_resume_runs_the_rest(local_sweep, tmp_path, signum, group):
     spec_file = tmp_path / 'spec.yaml'
     spec_file.write_text(yaml.safe_dump(SPEC, sort_keys=False))
     out = tmp_path / 'out'
     command = [sys.executable, '-m', 'robot_2r.sweep.cli', str(spec_file), '--out', str(out), '--workers', '1',
                '--quiet']
-    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=group)
     try:
         wait_for_rows(out / 'results.parquet', 1, timeout=240)
-        proc.send_signal(signal.SIGTERM)
+        if group:   # as the terminal sends it: the workers get it too
+            os.killpg(proc.pid, signum)
+        else:
+            proc.send_signal(signum)
         asked = time.monotonic()
         _, stderr = proc.communicate(timeout=60)
         took = time.monotonic() - asked
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 128 + signal.SIGTERM, stderr
-    assert stderr.splitlines()[-1].startswith('robot-2r-sweep: stopped by a signal (SIGTERM): ')
+    assert proc.returncode == 128 + signum, stderr
+    name = signal.Signals(signum).name
+    assert stderr.splitlines()[-1].startswith(f'robot-2r-sweep: stopped by a signal ({name}): ')
+    assert 'Traceback' not in stderr, stderr
     assert took < 15.0, f'took {took:.1f} s to stop'
     first = rows_of(out)
     assert 1 <= len(first) < 4 and all(r['status'] == 'ok' for r in first)
