@@ -1,0 +1,372 @@
+"""Running a sweep on Dask distributed: :func:`sweep`.
+
+The engine: an embedded :class:`distributed.LocalCluster` (one single-threaded worker
+process per core, or ``workers``), an existing cluster's scheduler (``scheduler``, or
+Dask's own configuration ``scheduler-address``: ``dask scheduler`` / ``dask worker`` on
+other machines, dask-jobqueue, dask-kubernetes), or the caller's ``client``. The spec is
+parsed once here; each worker gets plain values (:func:`robot_2r.sweep.task.run_point`,
+submitted as worker threads free: as many points in flight as the cluster has threads),
+and the rows are written here as the futures complete (``as_completed``), so a row is on
+disk as soon as its run has ended.
+
+A worker that dies during a run (SIGKILL, out of memory) is replaced by its nanny, and the
+scheduler runs the point once more on a live worker (``allowed-failures`` = 1, set on the
+scheduler for the sweep); a second death records the point ``failed`` (KilledWorker). Stopping
+(``stop_event`` set, Ctrl-C): no new run starts, the running ones stop between steps (a Dask
+event they watch), their partial results are dropped, the rows so far stay; ``resume=True``
+then runs only the points without a row.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from robot_2r.errors import Robot2RError
+from robot_2r.sweep import table as tbl
+from robot_2r.sweep.spec import SweepSpec, load_spec, params_yaml, parse_spec
+
+__all__ = ['ALLOWED_FAILURES', 'STOP_GRACE', 'SweepResult', 'sweep']
+
+ALLOWED_FAILURES = 1    # a point is retried once after its worker died, then recorded failed
+STOP_GRACE = 5.0        # s of wall time the running points get to stop after a stop request
+POLL = 0.5              # s at most between looks at the stop request and the progress line
+
+
+@dataclass
+class SweepResult:
+    """What a sweep did.
+
+    Attributes:
+        table: every row so far (this run's and, resumed, the earlier ones), in point order,
+            a pandas DataFrame (see :mod:`robot_2r.sweep.table` for the columns).
+        out: the sweep's folder (results.parquet, results.csv, spec.yaml, plots/, bags/).
+        failed: the ids of the points whose run failed.
+        points: the number of points in the spec.
+        stopped: the signal name when the sweep was stopped before every point ran, else None.
+        dashboard: the Dask dashboard's address, if it has one.
+    """
+
+    table: Any
+    out: Path
+    failed: list[str]
+    points: int
+    stopped: str | None = None
+    dashboard: str | None = None
+
+    @property
+    def missing(self) -> int:
+        """Points without a row (a stopped sweep's; ``resume=True`` runs them)."""
+        return self.points - len(self.table)
+
+    def summary(self) -> dict[str, Any]:
+        """The figures as plain JSON-able values (``robot-2r-sweep --json``)."""
+        return {'out': str(self.out), 'points': self.points, 'rows': len(self.table),
+                'failed': self.failed, 'missing': self.missing, 'stopped': self.stopped,
+                'results': str(self.out / tbl.ResultsTable.PARQUET), 'dashboard': self.dashboard}
+
+
+def _spec(spec: SweepSpec | Mapping | str | os.PathLike) -> SweepSpec:
+    if isinstance(spec, SweepSpec):
+        return spec
+    if isinstance(spec, Mapping):
+        return parse_spec(dict(spec))
+    return load_spec(spec)
+
+
+def _default_out(spec: SweepSpec) -> Path:
+    return Path('sweeps') / f'{Path(spec.scenario).stem}-{time.strftime("%Y%m%d-%H%M%S")}'
+
+
+def _set_allowed_failures(dask_scheduler=None, n: int = ALLOWED_FAILURES) -> int:
+    """On the scheduler: retry a task once after its worker died (then KilledWorker)."""
+    dask_scheduler.allowed_failures = n
+    return n
+
+
+def _address(workers: int | None, scheduler: str | None, client) -> str | None:
+    """The scheduler to reach (None: the client given, or a LocalCluster); Robot2RError
+    for workers or a scheduler that cannot be."""
+    import dask
+    address = scheduler or (None if client is not None else dask.config.get('scheduler-address', None))
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise Robot2RError(f'--workers: must be a whole number >= 1, got {workers!r}')
+    if workers is not None and (address or client is not None):
+        raise Robot2RError('--workers: the cluster of --scheduler (or the client given) has its own workers')
+    if scheduler is not None and (not isinstance(scheduler, str) or '://' not in scheduler):
+        raise Robot2RError(f'--scheduler: expected an address such as tcp://HOST:8786, got {scheduler!r}')
+    return address
+
+
+class _Engine:
+    """The Dask client of a sweep, and the cluster it made (closed by :meth:`close`)."""
+
+    def __init__(self, *, workers: int | None, scheduler: str | None, client):
+        from distributed import Client
+        self._asked, self._threads = 0.0, 1
+        self.cluster = None
+        self.own_client = client is None
+        address = _address(workers, scheduler, client)
+        if client is not None:
+            self.client = client
+        elif address:
+            try:
+                self.client = Client(address, timeout='10s')
+            except (OSError, TimeoutError, ValueError) as err:
+                raise Robot2RError(f'--scheduler: cannot reach the Dask scheduler at {address}: '
+                                   f'{" ".join(str(err).split())}') from err
+        else:
+            n = workers or os.cpu_count() or 1
+            try:
+                self.cluster = _local_cluster(n)
+            except (OSError, RuntimeError, TimeoutError) as err:
+                raise Robot2RError(f'--workers: cannot start a LocalCluster of {n} workers: '
+                                   f'{" ".join(str(err).split())}') from err
+            self.client = Client(self.cluster)
+            from robot_2r.sweep.plugin import IgnoreInterrupt
+            self.client.register_plugin(IgnoreInterrupt())
+        self.client.run_on_scheduler(_set_allowed_failures)
+
+    @property
+    def dashboard(self) -> str | None:
+        try:
+            return self.client.dashboard_link
+        except Exception:  # noqa: BLE001 - no dashboard (bokeh missing, or a remote one off)
+            return None
+
+    def threads(self) -> int:
+        """The cluster's worker threads now (at least 1: points wait for workers to come),
+        asked of the scheduler at most once a second."""
+        now = time.monotonic()
+        if now - self._asked > 1.0:
+            self._asked = now
+            try:
+                self._threads = max(1, sum(self.client.nthreads().values()))
+            except Exception:  # noqa: BLE001 - the scheduler busy: the last count holds
+                pass
+        return self._threads
+
+    def close(self) -> None:
+        """Close the client and cluster made here; Dask's complaints about the connections
+        that closing ends (logged tracebacks) are not the user's concern."""
+        import logging
+        logger = logging.getLogger('distributed')
+        level = logger.level
+        logger.setLevel(logging.CRITICAL)
+        try:
+            if self.own_client:
+                self.client.close(timeout=10)
+            if self.cluster is not None:
+                self.cluster.close(timeout=10)
+        finally:
+            logger.setLevel(level)
+
+
+def _local_cluster(n: int):
+    """Worker processes (n) with one thread each (a run is single-threaded Python), the
+    dashboard on :8787 (or a free port), no statistical profiler."""
+    import logging
+
+    import dask
+    from distributed import LocalCluster
+    # Dask's statistical profiler keeps an hour of each worker's call stacks: ~1 MB a run of
+    # the suite's, for nothing a sweep reads (docs/performance.md, Sweeps).
+    with dask.config.set({'distributed.worker.profile.enabled': False}):
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=':8787',
+                            silence_logs=logging.ERROR)
+
+
+class _Progress:
+    """One line on stderr: points done, failed, running and the time left (rewritten in
+    place on a terminal, a line every 10 s otherwise)."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.total, self.enabled = total, enabled
+        self.tty = enabled and sys.stderr.isatty()
+        self.start = time.monotonic()
+        self.last = 0.0
+        self.done = self.failed = self.running = 0
+
+    def show(self, *, force: bool = False) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if not force and now - self.last < (0.5 if self.tty else 10.0):
+            return
+        self.last = now
+        left = self.total - self.done
+        if self.done:
+            eta = (now - self.start) / self.done * left
+            left_text = f'{int(eta // 60)}:{int(eta % 60):02d} left'
+        else:
+            left_text = 'time left unknown'
+        line = (f'robot-2r-sweep: {self.done}/{self.total} done, {self.failed} failed, '
+                f'{self.running} running, {left_text}')
+        print(('\r' + line + '\033[K') if self.tty else line, end='' if self.tty else '\n',
+              file=sys.stderr, flush=True)
+
+    def end(self) -> None:
+        if self.tty:
+            self.show(force=True)
+            print(file=sys.stderr, flush=True)
+
+
+def _tasks(spec: SweepSpec, points, out: Path, bags: bool, stop: str) -> list[dict[str, Any]]:
+    """Plain values for each worker: what run_point takes."""
+    return [{'point': p.id, 'scenario': spec.scenario, 'duration': spec.duration, 'mode': spec.mode,
+             'diagnostics': spec.diagnostics, 'params': params_yaml(spec, p),
+             'bag': str((out / 'bags' / p.id).resolve()) if bags else None, 'stop': stop}
+            for p in points]
+
+
+def _lost(point: str, err: BaseException) -> dict[str, Any]:
+    """The outcome of a point whose task raised (its worker died twice: KilledWorker)."""
+    name = type(err).__name__
+    text = ' '.join(str(err).split())
+    if name == 'KilledWorker':
+        text = f'its worker died during the run {ALLOWED_FAILURES + 1} times (KilledWorker)'
+    return {'status': 'failed', 'failure': f'{name}: {text}' if name != 'KilledWorker' else text}
+
+
+def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike | None = None,
+          workers: int | None = None, scheduler: str | None = None, client=None, resume: bool = False,
+          bags: bool = False, quiet: bool = True, stop_event: threading.Event | None = None,
+          plots: bool = True) -> SweepResult:
+    """Run every point of a sweep spec on Dask and return the table.
+
+    Args:
+        spec: a spec file, a mapping (as the file holds it) or a parsed :class:`SweepSpec`.
+        out: the sweep's folder (default ``sweeps/<scenario>-<time>``); must hold no sweep
+            unless ``resume``.
+        workers: worker processes of the embedded LocalCluster (default: one per core).
+        scheduler: a Dask scheduler's address (``tcp://HOST:8786``) to run on instead.
+        client: a ``distributed.Client`` of the caller's to run on (not closed here).
+        resume: run only the points without a row in ``out`` (the spec must be the same).
+        bags: keep each run's bag as ``out/bags/<point>/`` (on a cluster, on the worker's
+            host: give ``out`` on a shared file system); else no bag is left behind.
+        quiet: False prints the dashboard's address and a progress line on stderr.
+        stop_event: set it (from a signal handler, say) to stop the sweep.
+        plots: write ``out/plots/`` at the end.
+
+    Raises:
+        Robot2RError: a bad spec, argument or scheduler, before any run starts.
+    """
+    spec = _spec(spec)
+    _address(workers, scheduler, client)   # a bad argument stops the sweep before anything is written
+    out = Path(out) if out is not None else _default_out(spec)
+    results = tbl.ResultsTable(out, spec, resume=resume)
+    todo = [p for p in spec.points if p.id not in results.done]
+    values = {p.id: p.values for p in spec.points}
+    engine = _Engine(workers=workers, scheduler=scheduler, client=client) if todo else None
+    try:
+        results.begin()
+    except BaseException:
+        if engine is not None:
+            engine.close()
+        raise
+    progress = _Progress(len(spec.points), not quiet)
+    progress.done = len(results.rows)
+    progress.failed = sum(r['status'] != 'ok' for r in results.rows)
+    stopped = None
+    dashboard = engine.dashboard if engine is not None else None
+    try:
+        if engine is not None:
+            if not quiet and dashboard:
+                print(f'robot-2r-sweep: {len(todo)} of {len(spec.points)} points; Dask dashboard '
+                      f'{dashboard}', file=sys.stderr, flush=True)
+            stopped = _run(engine, spec, todo, values, results, out, bags, progress, stop_event)
+    finally:
+        progress.end()
+        if engine is not None:
+            engine.close()
+    if plots and results.rows and stopped is None:   # a stopped sweep draws once resumed to its end
+        from robot_2r.sweep import plots as plotting
+        plotting.write_plots(out / 'plots', spec, results.ordered())
+    frame = results.frame()
+    failed = [r['point'] for r in results.ordered() if r['status'] != 'ok']
+    return SweepResult(table=frame, out=out, failed=failed, points=len(spec.points), stopped=stopped,
+                       dashboard=dashboard)
+
+
+def _run(engine: _Engine, spec, todo, values, results, out, bags, progress, stop_event) -> str | None:
+    """Submit the points, write each row as it arrives; the stop's reason if stopped.
+
+    As many points are in flight as the cluster has worker threads, each submitted as a
+    thread frees: a point is on a worker only while it runs, so a worker's death counts
+    against the point it was running alone (Dask also counts the tasks queued on a dead
+    worker), and the running count is exact."""
+    from collections import deque
+
+    from distributed import Event, as_completed, wait
+
+    from robot_2r.sweep.task import run_point
+    sweep_id = uuid.uuid4().hex[:8]
+    stop_name = f'robot_2r-sweep-stop-{sweep_id}'
+    stop = Event(stop_name, client=engine.client)
+    waiting = deque((f'robot_2r-{sweep_id}-{t["point"]}', t) for t in _tasks(spec, todo, out, bags, stop_name))
+    in_flight: dict[str, Any] = {}
+    queue = as_completed()
+    stopped = None
+    deadline = math.inf
+
+    def top_up() -> None:
+        slots = engine.threads() - len(in_flight)
+        while waiting and slots > 0:
+            key, task = waiting.popleft()
+            in_flight[key] = future = engine.client.submit(run_point, task, key=key, pure=False)
+            queue.add(future)
+            slots -= 1
+        progress.running = len(in_flight)
+    try:
+        while waiting or in_flight:
+            if stopped is None and stop_event is not None and stop_event.is_set():
+                stopped = getattr(stop_event, 'name', None) or 'a stop request'
+                stop.set()       # the running points stop between steps
+                waiting.clear()  # and no new one starts
+                deadline = time.monotonic() + STOP_GRACE
+            if time.monotonic() > deadline:
+                break
+            top_up()
+            if not queue.has_ready():
+                progress.show()
+                try:   # back as soon as a point is done, or to look at the stop request
+                    wait(list(in_flight.values()), timeout=POLL, return_when='FIRST_COMPLETED')
+                except TimeoutError:
+                    pass
+                continue
+            done = queue.next_batch(block=False)
+            for future in done:
+                del in_flight[future.key]
+            top_up()   # the freed workers start their next points before the rows are written
+            for future in done:
+                _record(future, future.key.rsplit('-', 1)[1], values, results, progress)
+                future.release()
+            progress.show(force=not progress.tty)
+    except KeyboardInterrupt:
+        stopped = 'SIGINT'
+        stop.set()
+    finally:
+        engine.client.cancel(list(in_flight.values()))
+    return stopped
+
+
+def _record(future, point: str, values, results: tbl.ResultsTable, progress: _Progress) -> None:
+    """The row of a finished future, written; a stopped run's result is dropped."""
+    if future.cancelled():
+        return
+    try:
+        outcome = future.result()
+    except Exception as err:  # noqa: BLE001 - a lost task is a failed row, never the sweep's end
+        outcome = _lost(point, err)
+    if outcome.get('status') == 'stopped':
+        return
+    results.add(tbl.row(point, values[point], outcome))
+    progress.done += 1
+    progress.failed += outcome.get('status') != 'ok'
