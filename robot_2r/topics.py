@@ -1,12 +1,22 @@
 """The suite's topic contract: names, message types, units, frames and QoS (docs/design.md).
 
 Pure data, so that nodes, the recorder, the analysis and the tests name the same topics;
-the QoS profiles (``DATA_QOS``, ``LATCHED_QOS``, ``READY_QOS``) are rclpy objects built on
-first use, so importing this module imports no ROS. Every stamp is simulation time.
+the QoS profiles (``DATA_QOS``, ``DATA_WRITER_QOS``, ``LATCHED_QOS``, ``READY_QOS``) are rclpy
+objects built on first use, so importing this module imports no ROS. Every stamp is
+simulation time.
 
-Data topics are reliable, keep-all and volatile: lockstep needs every message delivered
-exactly once. The latched topics (the contact object, readiness reports) are reliable,
-transient-local, depth 1, so a late reader still gets the latest sample.
+Data topics are reliable and volatile: lockstep needs every message delivered exactly once.
+Their readers keep all (``DATA_QOS``); their writers keep the last WRITER_DEPTH samples
+(``DATA_WRITER_QOS``). A keep-all writer keeps each sample until every reliable reader has
+acknowledged it: a reader that never does (a paused ``ros2 topic echo``) fills its history
+(Fast DDS: 5000 samples) and the next publish blocks, then fails. A keep-last writer drops
+its oldest sample instead, lost only for a reader that has not acknowledged it by then, and
+the suite's readers acknowledge each sample on arrival, a step or a retransmission (a
+heartbeat period, 0.1 s) behind; the recorder's progress (RECORDED_TOPIC) keeps lockstep
+within RECORDER_WINDOW steps of the bag. History is no part of DDS QoS matching: a reader
+of any history matches these writers. The latched topics (the contact object, readiness
+reports) are reliable, transient-local, depth 1, so a late reader still gets the latest
+sample.
 """
 from __future__ import annotations
 
@@ -77,11 +87,16 @@ PUBLISHES = {
 # Readiness reports of the suite's own nodes (std_msgs/String, JSON), latched.
 READY_TOPIC = '/robot_2r/ready'
 # The recorder's progress (rosgraph_msgs/Clock: the latest step every recorded topic has
-# reached), so the plant keeps within a few steps of it: a writer of depth 10 (rclpy's
-# default) then never overwrites a sample the recorder has yet to receive.
+# reached), so that in lockstep the plant keeps within a few steps of it (its
+# RECORDER_WINDOW): a writer of WRITER_DEPTH then never drops a sample the recorder has yet
+# to receive.
 RECORDED_TOPIC = '/robot_2r/recorded'
+# Samples a data writer keeps for readers that have not acknowledged them (DATA_WRITER_QOS):
+# 1 s at the default step (1 ms) free-running in real time, 100 heartbeat periods (0.1 s,
+# robot_2r/fastdds.py) of retransmissions, far beyond lockstep's window of 8 steps.
+WRITER_DEPTH = 1000
 
-_QOS = ('DATA_QOS', 'LATCHED_QOS', 'READY_QOS')
+_QOS = ('DATA_QOS', 'DATA_WRITER_QOS', 'LATCHED_QOS', 'READY_QOS')
 
 
 def __getattr__(name: str):
@@ -91,8 +106,10 @@ def __getattr__(name: str):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     data = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+    writer = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=WRITER_DEPTH,
+                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
     latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    globals().update(DATA_QOS=data, LATCHED_QOS=latched, READY_QOS=latched)
+    globals().update(DATA_QOS=data, DATA_WRITER_QOS=writer, LATCHED_QOS=latched, READY_QOS=latched)
     return globals()[name]

@@ -27,7 +27,7 @@ from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import EndWithUpstream, ReadyReporter, Rejections, StepClock, StepGate, declare_parameters
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.markers import arm_markers
-from robot_2r.topics import DATA_QOS
+from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS
 
 NODE_NAME = 'arm_display'
 
@@ -56,7 +56,7 @@ class ArmDisplay(SuiteNode):
         self.published = 0
         self.last_ns = -1
         self.gate = StepGate(step_ns(p['dt']))  # only the run's next step, as every node
-        self.pub = self.create_publisher(MarkerArray, topics.ARM_MARKERS, DATA_QOS)
+        self.pub = self.create_publisher(MarkerArray, topics.ARM_MARKERS, DATA_WRITER_QOS)
         self.binding = Binding(self, self.rejections)  # each input from the run's publisher only
         source = self.binding.subscribe(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS)
         self.binding.subscribe(PoseStamped, topics.TARGET_POSE, self.on_target, DATA_QOS)

@@ -25,7 +25,7 @@ from robot_2r.msgtypes import message_class, typestore
 from robot_2r.nodes.base import SuiteNode, run, spin_until_quiet
 from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import ReadyReporter, Rejections, StepClock, StepGate, declare_parameters
-from robot_2r.topics import DATA_QOS, LATCHED_QOS
+from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, LATCHED_QOS
 
 NODE_NAME = 'bag_recorder'
 RUN_OVER_QUIET = 0.3  # s of wall time without a message, after the plant has gone, before stopping
@@ -111,7 +111,7 @@ class BagRecorder(SuiteNode):
         self._last_wall: dict[str, float] = {}  # and when it came (wall clock)
         self._clocks = 0
         self._settle_since: float | None = None
-        self.pub_progress = self.create_publisher(Clock, topics.RECORDED_TOPIC, DATA_QOS)
+        self.pub_progress = self.create_publisher(Clock, topics.RECORDED_TOPIC, DATA_WRITER_QOS)
         self.create_timer(0.05, self.report_progress, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         # A parameter-change connection only once there is a change: no empty topic in a bag.
         connections = {t: None if t == topics.PARAMETER_CHANGES else

@@ -29,7 +29,7 @@ from robot_2r.nodes.common import (
 )
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.markers import object_marker
-from robot_2r.topics import DATA_QOS, LATCHED_QOS
+from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, LATCHED_QOS
 
 NODE_NAME = 'contact_emulator'
 
@@ -49,8 +49,8 @@ class ContactEmulator(SuiteNode):
         self.answer = LastAnswer(step_ns(p['dt']))  # only the next step on the grid
         self.binding = Binding(self, self.rejections)
         self.contact_steps = 0
-        self.pub_wrench = self.create_publisher(WrenchStamped, topics.CONTACT_WRENCH, DATA_QOS)
-        self.pub_state = (self.create_publisher(Vector3Stamped, topics.CONTACT_STATE, DATA_QOS)
+        self.pub_wrench = self.create_publisher(WrenchStamped, topics.CONTACT_WRENCH, DATA_WRITER_QOS)
+        self.pub_state = (self.create_publisher(Vector3Stamped, topics.CONTACT_STATE, DATA_WRITER_QOS)
                           if p['publish_diagnostics'] else None)
         self.pub_markers = self.create_publisher(MarkerArray, topics.CONTACT_MARKERS, LATCHED_QOS)
         self.pub_markers.publish(MarkerArray(markers=[object_marker(self.shape)]))

@@ -26,7 +26,7 @@ from robot_2r.nodes.common import (
     declare_parameters,
 )
 from robot_2r.nodes.live import LiveParameters
-from robot_2r.topics import DATA_QOS
+from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS
 
 NODE_NAME = 'impedance_controller'
 
@@ -54,12 +54,12 @@ class ImpedanceController(SuiteNode):
         self.pose = None      # (ns, p~)
         self.twist = None     # (ns, v~)
         self.commands = 0
-        self.pub_cmd = self.create_publisher(JointState, topics.EFFORT_COMMAND, DATA_QOS)
+        self.pub_cmd = self.create_publisher(JointState, topics.EFFORT_COMMAND, DATA_WRITER_QOS)
         pubs = [self.pub_cmd]
         self.pub_force = self.pub_terms = None
         if p['publish_diagnostics']:
-            self.pub_force = self.create_publisher(WrenchStamped, topics.CONTROLLER_FORCE, DATA_QOS)
-            self.pub_terms = self.create_publisher(JointState, topics.CONTROLLER_TERMS, DATA_QOS)
+            self.pub_force = self.create_publisher(WrenchStamped, topics.CONTROLLER_FORCE, DATA_WRITER_QOS)
+            self.pub_terms = self.create_publisher(JointState, topics.CONTROLLER_TERMS, DATA_WRITER_QOS)
             pubs += [self.pub_force, self.pub_terms]
         # Hot-path topics travel as raw CDR (see conversions): decoded and checked here,
         # from the one publisher each input is bound to (robot_2r.nodes.binding).

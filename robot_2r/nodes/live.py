@@ -23,7 +23,7 @@ from robot_2r import config as cfg
 from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns, step_ns
-from robot_2r.topics import DATA_QOS
+from robot_2r.topics import DATA_WRITER_QOS
 
 __all__ = ['LiveParameters', 'change_record', 'plain']
 
@@ -70,7 +70,7 @@ class LiveParameters:
         self._dt_ns = step_ns(values['dt']) if 'dt' in values else None
         self.armed = False
         self.applied: list[dict[str, Any]] = []   # the records published, in order
-        self._pub = node.create_publisher(String, topics.PARAMETER_CHANGES, DATA_QOS)
+        self._pub = node.create_publisher(String, topics.PARAMETER_CHANGES, DATA_WRITER_QOS)
         node.add_on_set_parameters_callback(self._on_set)
 
     def _on_set(self, parameters: list[Parameter]) -> SetParametersResult:

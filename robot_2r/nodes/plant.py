@@ -34,7 +34,7 @@ from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import Rejections, StepClock, declare_parameters
 from robot_2r.nodes.graph import can_match, writers_to_match
 from robot_2r.nodes.live import LiveParameters
-from robot_2r.topics import DATA_QOS, READY_QOS, READY_TOPIC
+from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, READY_QOS, READY_TOPIC
 
 NODE_NAME = 'plant'
 PROGRESS_PERIOD = 2.0  # s of wall time between progress files (robot-2r-sim shows them)
@@ -104,9 +104,9 @@ class Plant(SuiteNode):
         self.resends = 0
 
         self.rejections = Rejections(self)
-        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, DATA_QOS)
-        self.pub_state = self.create_publisher(JointState, topics.JOINT_STATES, DATA_QOS)
-        self.pub_ext = (self.create_publisher(JointState, topics.EXTERNAL_EFFORT, DATA_QOS)
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, DATA_WRITER_QOS)
+        self.pub_state = self.create_publisher(JointState, topics.JOINT_STATES, DATA_WRITER_QOS)
+        self.pub_ext = (self.create_publisher(JointState, topics.EXTERNAL_EFFORT, DATA_WRITER_QOS)
                         if self.use_contact and self.params['publish_diagnostics'] else None)
         # Hot-path topics travel as raw CDR (see conversions): decoded and checked here,
         # from the one publisher each input is bound to (robot_2r.nodes.binding).

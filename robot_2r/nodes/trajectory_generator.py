@@ -26,7 +26,7 @@ from robot_2r.nodes.common import (
 )
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.markers import ellipse_marker
-from robot_2r.topics import DATA_QOS, LATCHED_QOS
+from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, LATCHED_QOS
 
 NODE_NAME = 'trajectory_generator'
 
@@ -43,8 +43,8 @@ class TrajectoryGenerator(SuiteNode):
         self.rejections = Rejections(self)
         self.answer = LastAnswer(step_ns(p['dt']))  # only the next step on the grid
         self.binding = Binding(self, self.rejections)
-        self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_QOS)
-        self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_QOS)
+        self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_WRITER_QOS)
+        self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_WRITER_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, topics.TARGET_MARKERS, LATCHED_QOS)
         self.pub_markers.publish(MarkerArray(markers=[ellipse_marker(self.ellipse)]))
         source = self.binding.subscribe(Clock, topics.CLOCK, self.on_clock, DATA_QOS)
