@@ -169,7 +169,9 @@ def _exit(code: int) -> None:
 
 
 def _spin(node: SuiteNode, executor, context, stop: dict) -> int:
-    from robot_2r.nodes.common import lean_garbage_collection
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+
+    from robot_2r.nodes.common import lean_garbage_collection, rcl_failure
     # Spin in C++ until the node finishes (or every 0.1 s, to see a signal): returning to a
     # Python loop after each callback costs a good part of a lockstep step.
     finished = Future()
@@ -191,6 +193,8 @@ def _spin(node: SuiteNode, executor, context, stop: dict) -> int:
     except Robot2RError as err:
         print(f'{node.get_name()}: error: {err}', file=sys.stderr)
         code = 1
+    except rclpy_implementation.RCLError as err:  # a publish the middleware refused, say:
+        node.failure = node.failure or rcl_failure(err)  # one line below, and in the plant's summary
     except Exception:  # an unexpected failure: its traceback, and the node still closes
         import traceback
         traceback.print_exc()

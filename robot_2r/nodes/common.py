@@ -3,7 +3,8 @@ declared from the schema (:func:`declare_parameters`), the readiness report our 
 the plant (:class:`ReadyReporter`), rejected-message accounting (:class:`Rejections`), the
 node's clock set from the steps it handles (:class:`StepClock`), the answer kept for a
 repeated step (:class:`LastAnswer`), the end of a node started on its own
-(:class:`EndWithUpstream`) and the flush of a node's writers on its way out.
+(:class:`EndWithUpstream`), the flush of a node's writers on its way out, and the one line
+for an rcl error in a callback (:func:`rcl_failure`).
 """
 from __future__ import annotations
 
@@ -160,6 +161,13 @@ def own_writers(node: Node, topic: str, prefix: str | None = None) -> list[str]:
                 and (prefix is None or gid.startswith(prefix)):
             found.append(gid)
     return found
+
+
+def rcl_failure(err: Exception) -> str:
+    """One line for an rcl error raised in a callback (rclpy's RCLError: a publish the
+    middleware refused, say), without the C source locations rcl appends."""
+    text = ' '.join(str(err).split(', at ')[0].split()) or type(err).__name__
+    return f'rcl error in a callback: {text}'
 
 
 def flush_publishers(node: Node, limit: float = 2.0) -> None:

@@ -105,9 +105,10 @@ def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quie
 
 def _spin_run(executor, context, plant, recorder, config, *, domain_id, quiet, stop_event) -> RunResult:
     from rclpy.clock import Clock, ClockType
+    from rclpy.impl.implementation_singleton import rclpy_implementation
     from rclpy.task import Future
 
-    from robot_2r.nodes.common import lean_garbage_collection
+    from robot_2r.nodes.common import lean_garbage_collection, rcl_failure
     duration = config['plant']['duration']
     wall0 = time.monotonic()
     # The executor spins in C++ until this future completes, rather than returning to a
@@ -147,7 +148,11 @@ def _spin_run(executor, context, plant, recorder, config, *, domain_id, quiet, s
     supervisor = plant.create_timer(SIGNAL_POLL, supervise, clock=Clock(clock_type=ClockType.STEADY_TIME))
     with lean_garbage_collection():
         while context.ok() and not done.done():
-            executor.spin_until_future_complete(done, timeout_sec=SIGNAL_POLL)
+            try:
+                executor.spin_until_future_complete(done, timeout_sec=SIGNAL_POLL)
+            except rclpy_implementation.RCLError as err:  # a publish refused: the run fails in one line
+                plant.fail(rcl_failure(err))
+                break
             if stop_event is not None and stop_event.is_set():
                 break
     plant.destroy_timer(supervisor)
