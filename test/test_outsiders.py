@@ -1,23 +1,28 @@
 """Outsiders (issue: "Nothing outside a run can stall it, corrupt it or crash it"): a
-stranger flooding every input topic of a run on its ROS domain, and a second run started on
-a domain that already has one."""
+stranger flooding every input topic of a run on its ROS domain, a reliable reader outside
+the run that stops acknowledging, and a second run started on a domain that already has one."""
 from __future__ import annotations
 
 import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from robot_2r import topics
-from robot_2r.domain import DomainLock
+from robot_2r.domain import DomainLock, ros_environment
 from robot_2r.model.simtime import NS_PER_S
 from robot_2r.testing.stranger import Stranger as _Stranger
 from test.markers import only_jazzy, per_message
 from test.test_reliability import DT_NS, Peer, SimRun, check_bag, payloads, wait_until
 
 DURATION_NS = NS_PER_S   # the runs here last 1 s
+STALLED_READER = Path(__file__).resolve().with_name('stalled_reader.py')
+# The stalled-reader runs: 7000 steps, more than a keep-all writer holds for a reader that
+# never acknowledges (Fast DDS: 5000 samples) after the few hundred before it stops.
+STALL_DURATION = 7
 
 
 def Stranger(domain_id: int):  # noqa: N802 - the flood of robot_2r.testing.stranger, for these 1 s runs
@@ -227,3 +232,49 @@ def test_an_outside_controller_is_bound_by_its_first_answer(tmp_path, mode):
     from robot_2r.testing import read_bag_messages
     commands = read_bag_messages(result.bag, topics=[topics.EFFORT_COMMAND])[topics.EFFORT_COMMAND]
     assert len(commands) == ex.STEPS and not any(list(m.effort) == [5.0, -5.0] for _, m in commands)
+
+
+@pytest.fixture(scope='module')
+def clean_long_wall(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp('clean_long_wall')
+    run = SimRun(tmp, 'clean', '--scenario', 'contact_wall', '--duration', str(STALL_DURATION))
+    assert run.finish() == 0, run.stderr[-5:]
+    return payloads(run.bag)
+
+
+@pytest.mark.parametrize('pace', [(), ('--real-time', '1')], ids=['lockstep', 'free-running'])
+def test_a_stalled_reader_outside_the_run_changes_nothing(tmp_path, clean_long_wall, pace):
+    """A reliable keep-all reader of /joint_states in another process (a paused ``ros2
+    topic echo``) that stops acknowledging early in a 7 s contact_wall run: the run goes to
+    its end (exit 0, no traceback) and its bag is complete, in lockstep equal to the bag of
+    a run without it, message by message. (With keep-all writers the plant's publish
+    failed 5000 samples after the reader stopped.)"""
+    lock = DomainLock(use_env=False)
+    out = tmp_path / 'reader.out'
+    try:
+        env = ros_environment(lock.domain_id)
+        with open(out, 'w') as f:
+            reader = subprocess.Popen([sys.executable, str(STALLED_READER), topics.JOINT_STATES], env=env,
+                                      stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        try:
+            wait_until(lambda: 'subscribed' in out.read_text() or reader.poll() is not None, 30, 'the reader')
+            assert reader.poll() is None, out.read_text()
+            run = SimRun(tmp_path, 'run', '--scenario', 'contact_wall', '--duration', str(STALL_DURATION),
+                         *pace, env=env)
+            wait_until(lambda: 'stopping' in out.read_text(), 60, 'the reader to stop', run)
+            wait_until(lambda: open(f'/proc/{reader.pid}/stat').read().rsplit(')', 1)[1].split()[0] == 'T',
+                       10, 'the reader stopped')
+            code = run.finish()
+        finally:
+            reader.kill()
+            reader.wait()
+    finally:
+        lock.release()
+    assert code == 0, run.stderr[-10:]
+    assert not any('Traceback' in line for line in run.stderr)
+    assert run.summary['steps'] == STALL_DURATION * 1000 and run.summary['failure'] is None
+    counts = check_bag(run.bag)  # every per-step topic's stamps 0, dt, 2 dt, ... without a gap
+    assert all(counts[t] == STALL_DURATION * 1000 for t in clean_long_wall
+               if t not in topics.LATCHED_TOPICS + topics.EVENT_TOPICS), counts
+    if not pace:
+        assert payloads(run.bag) == clean_long_wall
