@@ -40,7 +40,7 @@ from robot_2r.msgtypes import message_class
 from robot_2r.replay.bag import RecordedBag, as_bag
 from robot_2r.replay.player import spin_for
 from robot_2r.testing import isolated_context, make_executor
-from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS
+from robot_2r.topics import DATA_QOS
 from robot_2r.wire import stamp_from_cdr
 
 __all__ = ['ControllerCheck', 'Mismatch', 'check_controller', 'compare_messages']
@@ -232,7 +232,7 @@ class _Checker(Node):
 
     def __init__(self, context, outputs: Sequence[str]):
         super().__init__('controller_replay_check', context=context)
-        self.pubs = {t: self.create_publisher(message_class(topics.TYPES[t]), t, DATA_WRITER_QOS)
+        self.pubs = {t: self.create_publisher(message_class(topics.TYPES[t]), t, DATA_QOS)
                      for t in _INPUTS}
         self.answers: dict[str, dict[int, bytes]] = {t: {} for t in outputs}
         self.extra_answers: dict[str, int] = {t: 0 for t in outputs}

@@ -34,7 +34,7 @@ from robot_2r.model.simtime import NS_PER_S
 from robot_2r.msgtypes import message_class
 from robot_2r.replay.bag import RecordedBag, as_bag
 from robot_2r.testing import make_executor
-from robot_2r.topics import DATA_WRITER_QOS, LATCHED_QOS
+from robot_2r.topics import DATA_QOS, LATCHED_QOS
 
 try:
     from rclpy._rclpy_pybind11 import RCLError as _PublishError
@@ -154,7 +154,7 @@ class BagReplayer(Node):
             or list(self.replayed)
         super().__init__(node_name, context=context)
         self.publishers_by_topic = {
-            t: self.create_publisher(cls, t, LATCHED_QOS if t in topics.LATCHED_TOPICS else DATA_WRITER_QOS)
+            t: self.create_publisher(cls, t, LATCHED_QOS if t in topics.LATCHED_TOPICS else DATA_QOS)
             for t, cls in classes.items()}
         self.counts = {t: 0 for t in self.replayed}
         self._clock_msg = Clock()
