@@ -6,9 +6,9 @@ objects built on first use, so importing this module imports no ROS. Every stamp
 simulation time.
 
 Data topics are reliable and volatile: lockstep needs every message delivered exactly once.
-Their readers keep all (``DATA_QOS``); their writers keep the last WRITER_DEPTH samples
-(``DATA_WRITER_QOS``). A keep-all writer keeps each sample until every reliable reader has
-acknowledged it: a reader that never does (a paused ``ros2 topic echo``) fills its history
+Their readers keep all (``DATA_QOS``); a run's writers keep the last WRITER_DEPTH samples
+(``DATA_WRITER_QOS``; the replay of a bag writes keep-all, held back by a slow reader). A
+keep-all writer keeps each sample until every reliable reader has acknowledged it: a reader that never does (a paused ``ros2 topic echo``) fills its history
 (Fast DDS: 5000 samples) and the next publish blocks, then fails. A keep-last writer drops
 its oldest sample instead, lost only for a reader that has not acknowledged it by then, and
 the suite's readers acknowledge each sample on arrival, a step or a retransmission (a
