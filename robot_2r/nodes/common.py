@@ -17,6 +17,7 @@ from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time
@@ -328,6 +329,12 @@ class EndWithUpstream:
 
     def _check(self) -> None:
         node = self._node
-        if not node.finished and self._answered() and self._subscription.get_publisher_count() == 0:
+        if node.finished or not self._answered():
+            return
+        try:
+            count = self._subscription.get_publisher_count()
+        except InvalidHandle:
+            return  # the node is being destroyed: a timer event already queued still comes
+        if count == 0:
             node.get_logger().info(f'the writer of {self._subscription.topic_name} has gone: the run is over')
             node.mark_finished()
