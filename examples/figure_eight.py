@@ -46,6 +46,7 @@ class FigureEight(Node):
         self.create_subscription(Clock, '/clock', self.on_clock, QOS)
 
     def on_clock(self, msg):
+        self._seen_run = True  # a message of the run: its writer was here, however short it was
         stamp = msg.clock
         t = stamp.sec + stamp.nanosec * 1e-9  # exactly as the suite reads a stamp
         wt = self.w * t

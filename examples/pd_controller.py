@@ -54,6 +54,7 @@ class PdController(Node):
         return (0.5 * self.m1 + self.m2) * self.g * self.l1 * math.cos(q1) + n2, n2
 
     def on_state(self, state):
+        self._seen_run = True  # a message of the run: its writer was here, however short it was
         q, qd = state.position, state.velocity
         n = self.gravity(q[0], q[1])
         cmd = JointState()

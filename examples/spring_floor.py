@@ -43,6 +43,7 @@ class SpringFloor(Node):
         self.create_subscription(JointState, '/joint_states', self.on_state, QOS)
 
     def on_state(self, state):
+        self._seen_run = True  # a message of the run: its writer was here, however short it was
         q1, q2 = state.position[0], state.position[1]
         y = self.l1 * math.sin(q1) + self.l2 * math.sin(q1 + q2)
         wrench = WrenchStamped()
