@@ -206,17 +206,6 @@ def pair_runs(runs: Sequence[Run]) -> list[tuple[Run | None, Run | None]]:
     return [(max(free, key=lambda f: _match_score(f, c)) if free else None, c) for c in contact]
 
 
-def _clean(value: Any) -> Any:
-    """JSON-safe: NaN and inf become null."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    return value
-
-
 def _check_args(args: argparse.Namespace) -> list[tuple[int, str, Path]]:
     """Reject bad arguments before anything is read; return the exports to write."""
     if args.gif and not args.out:
@@ -306,10 +295,10 @@ def run(args: argparse.Namespace) -> int:
         report = {'settings': {'settle_s': args.settle, 'threshold_m': args.threshold,
                                'converge_tolerance_m': args.converge_tol},
                   'runs': results, 'fig3_3c': pair_info}
-        (out / 'metrics.json').write_text(json.dumps(_clean(report), indent=2) + '\n')
+        (out / 'metrics.json').write_text(json.dumps(metrics.json_safe(report), indent=2) + '\n')
         written.append(out / 'metrics.json')
     if args.json:
-        print(json.dumps(_clean(results), indent=2))
+        print(json.dumps(metrics.json_safe(results), indent=2))
     else:
         print(format_table(results, names))
         if written:

@@ -306,3 +306,19 @@ def _object_description(run: Run) -> dict[str, Any] | None:
     fields = {name: list(value) if isinstance(value, tuple) else value
               for name, value in asdict(shape).items()}
     return {'shape': kind, **fields}
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` (a metrics entry: dicts, lists, tuples, floats) as metrics.json holds it:
+    NaN and inf become None (JSON null), tuples lists.
+
+    >>> json_safe({'a': float('nan'), 'b': (1.5, float('inf'))})
+    {'a': None, 'b': [1.5, None]}
+    """
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value

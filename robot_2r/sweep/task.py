@@ -51,8 +51,7 @@ def metrics_entry(bag: Path) -> dict[str, Any]:
     that file holds it: NaN and inf as None, through JSON."""
     from robot_2r.analysis import metrics
     from robot_2r.analysis.bag import load_run
-    from robot_2r.analysis.cli import _clean
-    return json.loads(json.dumps(_clean(metrics.compute(load_run(bag)))))
+    return json.loads(json.dumps(metrics.json_safe(metrics.compute(load_run(bag)))))
 
 
 def _worker():
