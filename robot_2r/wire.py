@@ -17,9 +17,9 @@ messages (the same :func:`check_frame`, :func:`check_joint_names` and
 from __future__ import annotations
 
 import math
-import operator
 import struct
 from collections.abc import Sequence
+from math import isfinite
 
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import NS_PER_S
@@ -27,10 +27,11 @@ from robot_2r.topics import BASE_FRAME, JOINT_NAMES, TERM_NAMES
 
 __all__ = ['stamp_from_cdr', 'stamp_of_marker_array', 'EFFORT', 'JOINTS', 'JOINT_STATE', 'POSE', 'TORQUE_TERMS', 'TWIST', 'VECTOR3', 'WRENCH',
            'JointStateCodec', 'StampedVectorCodec', 'check_frame', 'check_joint_names',
-           'decode_clock', 'decode_header', 'decode_joint_state', 'encode_clock',
+           'decode_clock', 'decode_header', 'decode_joint_state', 'encode_clock', 'encode_state',
            'encode_contact_state', 'encode_pose', 'encode_twist', 'encode_wrench', 'finite_pair',
-           'read_effort_raw', 'read_force_raw', 'read_joint_state_raw', 'read_point_raw',
-           'read_velocity_raw']
+           'read_effort_floats', 'read_effort_raw', 'read_force_floats', 'read_force_raw',
+           'read_joint_state_raw', 'read_point_floats', 'read_point_raw', 'read_state_floats',
+           'read_velocity_floats', 'read_velocity_raw']
 
 JOINTS = list(JOINT_NAMES)
 
@@ -119,41 +120,89 @@ class JointStateCodec:
             parts.append(count)
         self.counts = tuple(parts)
         self.body = struct.Struct(fmt)
-        # read_own: where the body starts, the whole size, and which unpacked values are
-        # the three array counts and which the doubles
         self._body_at = _AFTER_STAMP + len(self.prefix.tail)
         self._size = self._body_at + self.body.size
-        at, i = [], 0
-        for count in self.counts:
-            at.append(i)
-            i += 1 + count
-        self._counts_of = operator.itemgetter(*at)
-        self._doubles_of = operator.itemgetter(*(j for j in range(i) if j not in at))
+        # The whole message as one Struct: the encapsulation header, the stamp, then each
+        # run of doubles with the fixed bytes before it (frame, names, counts, padding) as
+        # one bytes field, so that encode is one pack and read_floats one unpack.
+        self._fixed, self.whole = self._layout()
 
-    def encode(self, ns: int, position, velocity, effort) -> bytes:
-        sec, nanosec = divmod(ns, NS_PER_S)
+    def _values(self, position, velocity, effort) -> list:
+        """The body's pack arguments: each array's count, then its doubles."""
         values = []
         for count, seq in zip(self.counts, (position, velocity, effort)):
             values.append(count)
             if count:
                 values.extend(float(v) for v in seq)
-        return _HEADER + _STAMP.pack(sec, nanosec) + self.prefix.tail + self.body.pack(*values)
+        return values
+
+    def _layout(self) -> tuple[tuple[bytes, ...], struct.Struct]:
+        """The fixed bytes before each run of doubles (the first run's include the frame and
+        names), and the Struct of the whole message: header, stamp, then for each run its
+        fixed bytes and its doubles."""
+        marked = self.prefix.tail + self.body.pack(*self._values(*([0.0] * c for c in self.counts)))
+        fmt, fixed, at = '<4siI', [], 0
+        tail = len(self.prefix.tail)
+        offset = tail  # walk the body's format: counts (4 bytes) and runs of doubles
+        for count in self.counts:
+            offset += _pad(_AFTER_STAMP + offset - 4, 4) + 4
+            if count:
+                offset += _pad(_AFTER_STAMP + offset - 4, 8)
+                fixed.append(marked[at:offset])
+                fmt += f'{offset - at}s{count}d'
+                offset += 8 * count
+                at = offset
+        if at != len(marked):
+            raise AssertionError('a JointState layout that ends in fixed bytes')  # never: effort is last
+        return tuple(fixed), struct.Struct(fmt)
+
+    def encode(self, ns: int, position, velocity, effort) -> bytes:
+        doubles = []
+        for count, seq in zip(self.counts, (position, velocity, effort)):
+            if count:
+                values = [float(v) for v in seq]
+                if len(values) != count:
+                    raise struct.error(f'expected {count} values, got {len(values)}')
+                doubles += values
+        return self.encode_floats(ns, *doubles)
 
     def encode_effort(self, ns: int, effort) -> bytes:
         return self.encode(ns, (), (), effort)
+
+    def encode_floats(self, ns: int, *doubles: float) -> bytes:
+        """The message stamped ``ns``: ``doubles`` are the arrays' values in order
+        (position, velocity, effort; only effort for an effort-only codec), floats."""
+        sec, nanosec = divmod(ns, NS_PER_S)
+        fixed = self._fixed
+        if len(fixed) == 1:
+            return self.whole.pack(_HEADER, sec, nanosec, fixed[0], *doubles)
+        n = self.n
+        return self.whole.pack(_HEADER, sec, nanosec, fixed[0], *doubles[:n], fixed[1], *doubles[n:2 * n],
+                               fixed[2], *doubles[2 * n:])
 
     def read_own(self, data: bytes) -> tuple[int, tuple[float, ...]] | None:
         """(stamp ns, the doubles in order: position, velocity, effort) when ``data`` has
         exactly the layout :meth:`encode` writes (same names, frame, padding, array
         lengths); None otherwise, and the general decoder takes over. The suite's own
         messages always match, so the lockstep path skips re-reading the names."""
-        if len(data) != self._size or data[_AFTER_STAMP:self._body_at] != self.prefix.tail:
+        own = self.read_floats(data)
+        return None if own is None else (own[0], own[1:])
+
+    def read_floats(self, data: bytes) -> tuple | None:
+        """(stamp ns, *doubles) when ``data`` has exactly the layout :meth:`encode` writes,
+        byte for byte but for the stamp and the doubles; None otherwise."""
+        if len(data) != self._size:
             return None
-        values = self.body.unpack_from(data, self._body_at)
-        if self._counts_of(values) != self.counts:
+        values = self.whole.unpack(data)
+        fixed = self._fixed
+        if values[0] != _HEADER or values[3] != fixed[0]:
             return None
-        sec, nanosec = _STAMP.unpack_from(data, 4)
-        return sec * NS_PER_S + nanosec, self._doubles_of(values)
+        if len(fixed) == 1:
+            return (values[1] * NS_PER_S + values[2], *values[4:])
+        n = self.n
+        if values[4 + n] != fixed[1] or values[5 + 2 * n] != fixed[2]:
+            return None
+        return (values[1] * NS_PER_S + values[2], *values[4:4 + n], *values[5 + n:5 + 2 * n], *values[6 + 2 * n:])
 
 
 def _read_string(data: bytes, off: int) -> tuple[str, int]:
@@ -208,25 +257,47 @@ def decode_joint_state(data: bytes):
     return ns, names, position, velocity, effort
 
 
+def _not_finite(what: str, a: float, b: float) -> Robot2RError:
+    return Robot2RError(f'{what}: not finite ({a!r}, {b!r})')
+
+
+def read_effort_floats(data: bytes) -> tuple[int, float, float]:
+    """(stamp ns, tau1, tau2) from a serialised /effort_command; Robot2RError if malformed."""
+    own = EFFORT.read_floats(data)
+    if own is None:
+        ns, names, _p, _v, effort = decode_joint_state(data)
+        check_joint_names(names)
+        return (ns, *finite_pair(effort, 'effort'))
+    if not (isfinite(own[1]) and isfinite(own[2])):
+        raise _not_finite('effort', own[1], own[2])
+    return own
+
+
 def read_effort_raw(data: bytes) -> tuple[int, tuple[float, float]]:
     """(stamp ns, (tau1, tau2)) from a serialised /effort_command; Robot2RError if malformed."""
-    own = EFFORT.read_own(data)
-    if own is not None:
-        return own[0], finite_pair(own[1], 'effort')
-    ns, names, _p, _v, effort = decode_joint_state(data)
+    ns, a, b = read_effort_floats(data)
+    return ns, (a, b)
+
+
+def read_state_floats(data: bytes) -> tuple[int, float, float, float, float]:
+    """(stamp ns, q1, q2, qd1, qd2) from a serialised /joint_states; Robot2RError if malformed."""
+    if len(data) == _STATE_SIZE:  # JOINT_STATE.read_floats, written out: the hot path
+        head, sec, nanosec, f0, q1, q2, f1, qd1, qd2, f2, _e1, _e2 = _STATE_UNPACK(data)
+        if head == _HEADER and f0 == _STATE_F0 and f1 == _STATE_F1 and f2 == _STATE_F2:
+            if not (isfinite(q1) and isfinite(q2)):
+                raise _not_finite('position', q1, q2)
+            if not (isfinite(qd1) and isfinite(qd2)):
+                raise _not_finite('velocity', qd1, qd2)
+            return sec * NS_PER_S + nanosec, q1, q2, qd1, qd2
+    ns, names, position, velocity, _e = decode_joint_state(data)
     check_joint_names(names)
-    return ns, finite_pair(effort, 'effort')
+    return (ns, *finite_pair(position, 'position'), *finite_pair(velocity, 'velocity'))
 
 
 def read_joint_state_raw(data: bytes):
     """(stamp ns, (q1, q2), (qd1, qd2)) from a serialised /joint_states."""
-    own = JOINT_STATE.read_own(data)
-    if own is not None:
-        ns, (q1, q2, qd1, qd2, _e1, _e2) = own
-        return ns, finite_pair((q1, q2), 'position'), finite_pair((qd1, qd2), 'velocity')
-    ns, names, position, velocity, _e = decode_joint_state(data)
-    check_joint_names(names)
-    return ns, finite_pair(position, 'position'), finite_pair(velocity, 'velocity')
+    ns, q1, q2, qd1, qd2 = read_state_floats(data)
+    return ns, (q1, q2), (qd1, qd2)
 
 
 class StampedVectorCodec:
@@ -240,10 +311,28 @@ class StampedVectorCodec:
         self.body = _doubles_struct(self.prefix.length, count)
         self._body_at = _AFTER_STAMP + len(self.prefix.tail)
         self._size = self._body_at + self.body.size
+        # the whole message as one Struct: header, stamp, the frame (with the padding
+        # before the doubles) as one bytes field, the doubles
+        self._fixed = self.prefix.tail + b'\x00' * _pad(self.prefix.length, 8)
+        self.whole = struct.Struct(f'<4siI{len(self._fixed)}s{count}d')
 
     def encode(self, ns: int, *values: float) -> bytes:
         sec, nanosec = divmod(ns, NS_PER_S)
-        return _HEADER + _STAMP.pack(sec, nanosec) + self.prefix.tail + self.body.pack(*values)
+        return self.whole.pack(_HEADER, sec, nanosec, self._fixed, *values)
+
+    def read_pair(self, data: bytes, what: str) -> tuple[int, float, float]:
+        """(stamp ns, first, second double) of a message in frame base (or ''), both
+        finite; Robot2RError naming ``what`` otherwise."""
+        if len(data) == self._size:
+            values = self.whole.unpack(data)
+            if values[0] == _HEADER and values[3] == self._fixed:  # the layout encode() writes
+                a, b = values[4], values[5]
+                if not (isfinite(a) and isfinite(b)):
+                    raise _not_finite(what, a, b)
+                return values[1] * NS_PER_S + values[2], a, b
+        ns, frame, values = self.decode(data)
+        check_frame(frame)
+        return (ns, *finite_pair(values[:2], what))
 
     def decode(self, data: bytes) -> tuple[int, str, tuple[float, ...]]:
         if len(data) == self._size and data[_AFTER_STAMP:self._body_at] == self.prefix.tail:
@@ -266,6 +355,15 @@ VECTOR3 = StampedVectorCodec(3)
 JOINT_STATE = JointStateCodec()
 EFFORT = JointStateCodec(with_state=False)
 TORQUE_TERMS = JointStateCodec(TERM_NAMES, with_state=False)
+_STATE_SIZE, _STATE_UNPACK, _STATE_PACK = JOINT_STATE._size, JOINT_STATE.whole.unpack, JOINT_STATE.whole.pack
+_STATE_F0, _STATE_F1, _STATE_F2 = JOINT_STATE._fixed
+
+
+def encode_state(ns: int, q1: float, q2: float, qd1: float, qd2: float, e1: float, e2: float) -> bytes:
+    """/joint_states stamped ``ns``: position (q1, q2) rad, velocity (qd1, qd2) rad/s and
+    effort (e1, e2) N m, floats (``JOINT_STATE.encode``, written out: the hot path)."""
+    sec, nanosec = divmod(ns, NS_PER_S)
+    return _STATE_PACK(_HEADER, sec, nanosec, _STATE_F0, q1, q2, _STATE_F1, qd1, qd2, _STATE_F2, e1, e2)
 
 
 def encode_clock(ns: int) -> bytes:
@@ -296,22 +394,34 @@ def encode_contact_state(ns: int, penetration: float, distance: float, in_contac
     return VECTOR3.encode(ns, float(penetration), float(distance), 1.0 if in_contact else 0.0)
 
 
+def read_point_floats(data: bytes) -> tuple[int, float, float]:
+    """(stamp ns, x, y) m of a serialised /target_pose; Robot2RError if malformed."""
+    return POSE.read_pair(data, 'target position')
+
+
+def read_velocity_floats(data: bytes) -> tuple[int, float, float]:
+    """(stamp ns, x, y) m/s of a serialised /target_twist (linear); Robot2RError if malformed."""
+    return TWIST.read_pair(data, 'target velocity')
+
+
+def read_force_floats(data: bytes) -> tuple[int, float, float]:
+    """(stamp ns, x, y) N of a serialised /contact/wrench (force); Robot2RError if malformed."""
+    return WRENCH.read_pair(data, 'force')
+
+
 def read_point_raw(data: bytes) -> tuple[int, tuple[float, float]]:
-    ns, frame, values = POSE.decode(data)
-    check_frame(frame)
-    return ns, finite_pair(values[:2], 'target position')
+    ns, x, y = POSE.read_pair(data, 'target position')
+    return ns, (x, y)
 
 
 def read_velocity_raw(data: bytes) -> tuple[int, tuple[float, float]]:
-    ns, frame, values = TWIST.decode(data)
-    check_frame(frame)
-    return ns, finite_pair(values[:2], 'target velocity')
+    ns, x, y = TWIST.read_pair(data, 'target velocity')
+    return ns, (x, y)
 
 
 def read_force_raw(data: bytes) -> tuple[int, tuple[float, float]]:
-    ns, frame, values = WRENCH.decode(data)
-    check_frame(frame)
-    return ns, finite_pair(values[:2], 'force')
+    ns, x, y = WRENCH.read_pair(data, 'force')
+    return ns, (x, y)
 
 
 _STAMP_BE = struct.Struct('>iI')  # a big-endian sender's header stamp

@@ -193,17 +193,36 @@ def _solve_2x2(m11: float, m12: float, m22: float, r1: float, r2: float) -> tupl
 def external_torque(q: ArrayLike, f_ext: ArrayLike, params: ArmParameters) -> Vector:
     """Joint torques J(q)^T f of a force f (N, base frame) acting on point C, N m."""
     q1, q2 = _q(q)
+    return np.array(external_torque_floats(q1, q2, float(f_ext[0]), float(f_ext[1]), params))
+
+
+def external_torque_floats(q1: float, q2: float, fx: float, fy: float,
+                           params: ArmParameters) -> tuple[float, float]:
+    """:func:`external_torque` on plain floats: J(q)^T (fx, fy), N m."""
     q12 = q1 + q2
     s1, c1, s12, c12 = math.sin(q1), math.cos(q1), math.sin(q12), math.cos(q12)
-    fx, fy = float(f_ext[0]), float(f_ext[1])
     l1, l2 = params.l1, params.l2
-    return np.array(((-l1 * s1 - l2 * s12) * fx + (l1 * c1 + l2 * c12) * fy,
-                     -l2 * s12 * fx + l2 * c12 * fy))
+    return ((-l1 * s1 - l2 * s12) * fx + (l1 * c1 + l2 * c12) * fy,
+            -l2 * s12 * fx + l2 * c12 * fy)
 
 
 def end_effector_mobility(q: ArrayLike, params: ArmParameters) -> Matrix:
     """J M^-1 J^T (1/kg): the acceleration of point C per newton applied at C, base frame."""
     q1, q2 = _q(q)
+    _px, _py, _j11, _j12, _j21, _j22, a, off, d = end_effector_terms(q1, q2, params)
+    return np.array(((a, off), (off, d)))
+
+
+def end_effector_terms(q1: float, q2: float, params: ArmParameters) -> tuple[float, ...]:
+    """Point C's kinematics at (q1, q2) rad as plain floats, for the contact emulator's
+    step: its position (px, py) m (:func:`forward_kinematics`), the Jacobian's entries
+    j11, j12, j21, j22 m/rad (:func:`jacobian`, row by row) and the mobility J M^-1 J^T
+    1/kg as (m11, m12, m22) (:func:`end_effector_mobility`, symmetric), each computed as
+    those functions compute it, to the last bit, from one evaluation of the sines.
+
+    >>> end_effector_terms(0.0, 0.0, ArmParameters())[:6]
+    (0.8, 0.0, -0.0, -0.0, 0.8, 0.4)
+    """
     q12 = q1 + q2
     s1, c1, s12, c12 = math.sin(q1), math.cos(q1), math.sin(q12), math.cos(q12)
     l1, l2 = params.l1, params.l2
@@ -215,7 +234,8 @@ def end_effector_mobility(q: ArrayLike, params: ArmParameters) -> Matrix:
     r11, r12 = j11 * a11 + j12 * a12, j11 * a12 + j12 * a22
     r21, r22 = j21 * a11 + j22 * a12, j21 * a12 + j22 * a22
     off = r11 * j21 + r12 * j22
-    return np.array(((r11 * j11 + r12 * j12, off), (off, r21 * j21 + r22 * j22)))
+    px, py = l1 * c1 + l2 * c12, l1 * s1 + l2 * s12
+    return px, py, j11, j12, j21, j22, r11 * j11 + r12 * j12, off, r21 * j21 + r22 * j22
 
 
 def forward_dynamics(q: ArrayLike, qd: ArrayLike, tau: ArrayLike, params: ArmParameters,

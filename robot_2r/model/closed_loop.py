@@ -16,13 +16,13 @@ from numpy.typing import NDArray
 from robot_2r.model.arm import (
     ArmParameters,
     end_effector_mobility,
-    external_torque,
+    external_torque_floats,
     forward_kinematics,
     gravity_vector,
     jacobian,
 )
 from robot_2r.model.control import ImpedanceGains, impedance_control
-from robot_2r.model.integrate import rk4_step
+from robot_2r.model.integrate import arm_constants, friction_rows, rk4_floats
 from robot_2r.model.simtime import seconds_from_ns
 from robot_2r.model.trajectory import Ellipse, target
 
@@ -55,6 +55,9 @@ class PlantSettings:
     def __post_init__(self) -> None:
         object.__setattr__(self, 'torque_limit', tuple(float(v) for v in self.torque_limit))
         object.__setattr__(self, '_has_friction', bool(np.any(np.asarray(self.friction) != 0.0)))
+        # what plant_step_floats needs every step, computed once
+        object.__setattr__(self, '_constants', arm_constants(self.arm))
+        object.__setattr__(self, '_friction_rows', friction_rows(self.friction) if self._has_friction else None)
 
 
 def saturate(tau: Vector, limit: Vector) -> tuple[Vector, bool]:
@@ -73,17 +76,34 @@ def plant_step(q: Vector, qd: Vector, tau_command: Vector, force: Vector | None,
     external joint torque applied, J(q_k)^T F_k (N m, zero without a force), and whether
     the command was saturated.
     """
-    tau, saturated = saturate(tau_command, settings.torque_limit)
+    f = None if force is None else (float(force[0]), float(force[1]))
+    q1, q2, w1, w2, a1, a2, e1, e2, saturated = plant_step_floats(
+        float(q[0]), float(q[1]), float(qd[0]), float(qd[1]), float(tau_command[0]), float(tau_command[1]),
+        f, settings)
+    tau_ext = _ZERO2 if f is None else np.array((e1, e2))
+    return np.array((q1, q2)), np.array((w1, w2)), np.array((a1, a2)), tau_ext, saturated
+
+
+def plant_step_floats(q1: float, q2: float, w1: float, w2: float, t1: float, t2: float,
+                      force: tuple[float, float] | None, settings: PlantSettings) -> tuple:
+    """:func:`plant_step` on plain floats, the plant node's step: the state (q1, q2) rad,
+    (w1, w2) rad/s, the command (t1, t2) N m and the contact force (fx, fy) N or None.
+    Returns (q1, q2, w1, w2) at t_k+1, the torque applied (a1, a2), the external torque
+    (e1, e2) (0.0 without a force) and whether the command was saturated: the very floats
+    :func:`plant_step` returns in its arrays."""
+    lim1, lim2 = settings.torque_limit
+    a1 = min(max(t1, -lim1), lim1)
+    a2 = min(max(t2, -lim2), lim2)
+    u1, u2 = a1, a2
     if force is None:
-        tau_ext = _ZERO2
-        ext = None
+        e1 = e2 = 0.0
     else:
-        tau_ext = external_torque(q, force, settings.arm)
-        ext = tau_ext
-    b = settings.friction if settings.has_friction else None
-    q_next, qd_next = rk4_step(q, qd, tau, settings.dt, settings.arm, tau_ext=ext, b=b,
-                               substeps=settings.substeps)
-    return q_next, qd_next, tau, tau_ext, saturated
+        e1, e2 = external_torque_floats(q1, q2, force[0], force[1], settings.arm)
+        u1 += e1
+        u2 += e2
+    q1, q2, w1, w2 = rk4_floats(q1, q2, w1, w2, u1, u2, settings.dt, settings._constants,
+                                settings._friction_rows, settings.substeps)
+    return q1, q2, w1, w2, a1, a2, e1, e2, (a1 != t1 or a2 != t2)
 
 
 def safe_torque(q: Vector, qd: Vector, arm: ArmParameters, damping: float) -> Vector:

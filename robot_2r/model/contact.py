@@ -270,17 +270,30 @@ def contact_force(p: ArrayLike, v: ArrayLike, shape: Shape,
     >>> contact_force((-0.1, 0.4), (-0.1, 0.5), wall, ContactParameters()).force.tolist()
     [0.0, 0.0]
     """
-    px, py = float(p[0]), float(p[1])
-    vx, vy = float(v[0]), float(v[1])
+    mob = None
+    if mobility is not None and dt is not None:
+        mob = (float(mobility[0][0]), float(mobility[0][1]), float(mobility[1][0]), float(mobility[1][1]))
+    fx, fy, delta, dist, in_contact, nx, ny, fn, ft = contact_floats(
+        float(p[0]), float(p[1]), float(v[0]), float(v[1]), shape, params, mob, dt)
+    return ContactResult(force=np.array((fx, fy)), penetration=delta, distance=dist,
+                         in_contact=in_contact, normal=np.array((nx, ny)), normal_force=fn,
+                         tangential_force=ft)
+
+
+def contact_floats(px: float, py: float, vx: float, vy: float, shape: Shape, params: ContactParameters,
+                   mobility: tuple[float, float, float, float] | None = None,
+                   dt: float | None = None) -> tuple:
+    """:func:`contact_force` on plain floats, the contact emulator's step: point C at (px, py)
+    m moving at (vx, vy) m/s; ``mobility`` row by row (m11, m12, m21, m22) 1/kg, the cap's
+    (used with ``dt``). Returns (fx, fy, penetration, distance, in_contact, nx, ny, Fn, Ft):
+    the fields of :class:`ContactResult` (force (fx, fy) N, normal (nx, ny)), the same floats."""
     if not (math.isfinite(px) and math.isfinite(py)):
         raise Robot2RError(f'p: must be finite, got ({px!r}, {py!r})')
     if not (math.isfinite(vx) and math.isfinite(vy)):
         raise Robot2RError(f'v: must be finite, got ({vx!r}, {vy!r})')
     dist, nx, ny = _distance(px, py, shape)
     if dist > 0.0:
-        return ContactResult(force=np.zeros(2), penetration=0.0, distance=dist,
-                             in_contact=False, normal=np.array((nx, ny)),
-                             normal_force=0.0, tangential_force=0.0)
+        return 0.0, 0.0, 0.0, dist, False, nx, ny, 0.0, 0.0
     delta = -dist
     delta_dot = -(vx * nx + vy * ny)
     x = delta / params.damping_depth
@@ -294,16 +307,15 @@ def contact_force(p: ArrayLike, v: ArrayLike, shape: Shape,
                                                   + params.slip_velocity * params.slip_velocity)
     if mobility is not None and dt is not None:
         tx, ty = -ny, nx
-        inv_mass = (tx * (float(mobility[0][0]) * tx + float(mobility[0][1]) * ty)
-                    + ty * (float(mobility[1][0]) * tx + float(mobility[1][1]) * ty))
+        m11, m12, m21, m22 = mobility
+        inv_mass = (tx * (m11 * tx + m12 * ty)
+                    + ty * (m21 * tx + m22 * ty))
         held = inv_mass * dt   # s/kg; <= 0: infinite effective mass along t, no cap
         if held > 0.0:
             cap = abs(v_t) / held
             if abs(ft) > cap:
                 ft = math.copysign(cap, ft)
-    return ContactResult(force=np.array((fn * nx - ft * ny, fn * ny + ft * nx)),
-                         penetration=delta, distance=dist, in_contact=True,
-                         normal=np.array((nx, ny)), normal_force=fn, tangential_force=ft)
+    return fn * nx - ft * ny, fn * ny + ft * nx, delta, dist, True, nx, ny, fn, ft
 
 
 def contact_potential_energy(penetration: float, params: ContactParameters) -> float:

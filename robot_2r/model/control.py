@@ -72,10 +72,27 @@ def impedance_control(q: ArrayLike, qd: ArrayLike, p_target: ArrayLike, v_target
     >>> np.round(terms.tau, 9).tolist()
     [255.69064, 123.92266]
     """
+    (g1, g2, f1, f2, i1, i2, fx, fy, px, py, vx, vy) = impedance_floats(
+        float(q[0]), float(q[1]), float(qd[0]), float(qd[1]), float(p_target[0]), float(p_target[1]),
+        float(v_target[0]), float(v_target[1]), params, gains)
+    return ControlTerms(tau=np.array((g1 + f1 + i1, g2 + f2 + i2)), tau_g=np.array((g1, g2)),
+                        tau_f=np.array((f1, f2)), tau_i=np.array((i1, i2)),
+                        force=np.array((fx, fy)), p=np.array((px, py)), v=np.array((vx, vy)))
+
+
+def impedance_floats(q1: float, q2: float, w1: float, w2: float, ptx: float, pty: float,
+                     vtx: float, vty: float, params: ArmParameters, gains: ImpedanceGains) -> tuple[float, ...]:
+    """:func:`impedance_control` on plain floats, the controller node's step: the state
+    (q1, q2) rad, (w1, w2) rad/s and the target (ptx, pty) m, (vtx, vty) m/s. Returns
+    (g1, g2, f1, f2, i1, i2, fx, fy, px, py, vx, vy): tau_g, tau_f, tau_i (N m), F (N), p
+    (m), v (m/s); tau = tau_g + tau_f + tau_i, summed in that order.
+
+    >>> impedance_floats(0.0, 0.0, 0.0, 0.0, 0.3, 0.5, 0.0, 0.0, ArmParameters(),
+    ...                  ImpedanceGains.isotropic())[6:8]
+    (-300.0, 300.0)
+    """
     # Scalar arithmetic: 2x2 numpy products cost more in overhead than the sums themselves,
     # and the controller evaluates this every step.
-    q1, q2 = float(q[0]), float(q[1])
-    w1, w2 = float(qd[0]), float(qd[1])
     q12 = q1 + q2
     s1, c1, s12, c12 = math.sin(q1), math.cos(q1), math.sin(q12), math.cos(q12)
     l1, l2 = params.l1, params.l2
@@ -83,8 +100,8 @@ def impedance_control(q: ArrayLike, qd: ArrayLike, p_target: ArrayLike, v_target
     j21, j22 = l1 * c1 + l2 * c12, l2 * c12
     px, py = l1 * c1 + l2 * c12, l1 * s1 + l2 * s12
     vx, vy = j11 * w1 + j12 * w2, j21 * w1 + j22 * w2
-    ex, ey = float(p_target[0]) - px, float(p_target[1]) - py
-    dx, dy = float(v_target[0]) - vx, float(v_target[1]) - vy
+    ex, ey = ptx - px, pty - py
+    dx, dy = vtx - vx, vty - vy
     (k11, k12), (k21, k22) = gains.K_rows
     (d11, d12), (d21, d22) = gains.D_rows
     (b11, b12), (b21, b22) = gains.b_rows
@@ -93,6 +110,4 @@ def impedance_control(q: ArrayLike, qd: ArrayLike, p_target: ArrayLike, v_target
     g1, g2 = _gravity(q1, q2, params)
     f1, f2 = b11 * w1 + b12 * w2, b21 * w1 + b22 * w2
     i1, i2 = j11 * fx + j21 * fy, j12 * fx + j22 * fy
-    return ControlTerms(tau=np.array((g1 + f1 + i1, g2 + f2 + i2)), tau_g=np.array((g1, g2)),
-                        tau_f=np.array((f1, f2)), tau_i=np.array((i1, i2)),
-                        force=np.array((fx, fy)), p=np.array((px, py)), v=np.array((vx, vy)))
+    return g1, g2, f1, f2, i1, i2, fx, fy, px, py, vx, vy

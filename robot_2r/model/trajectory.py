@@ -40,7 +40,18 @@ def target(t: float, ellipse: Ellipse) -> tuple[NDArray[np.float64], NDArray[np.
     >>> p.tolist(), np.round(v, 12).tolist()
     ([0.3, 0.5], [-0.0, 0.314159265359])
     """
+    px, py, vx, vy = target_floats(t, ellipse)
+    return np.array((px, py)), np.array((vx, vy))
+
+
+def target_floats(t: float, ellipse: Ellipse) -> tuple[float, float, float, float]:
+    """:func:`target` as plain floats (px, py, vx, vy), m and m/s: the trajectory
+    generator's step.
+
+    >>> target_floats(0.0, Ellipse())[:2]
+    (0.3, 0.5)
+    """
     ft = ellipse.f * t
     c, s = math.cos(ft), math.sin(ft)
-    return (np.array((ellipse.ax * c + ellipse.bx, ellipse.ay * s + ellipse.by)),
-            np.array((-ellipse.ax * ellipse.f * s, ellipse.ay * ellipse.f * c)))
+    return (ellipse.ax * c + ellipse.bx, ellipse.ay * s + ellipse.by,
+            -ellipse.ax * ellipse.f * s, ellipse.ay * ellipse.f * c)
