@@ -201,11 +201,15 @@ class StepClock:
 
     This reaches rclpy's ``Node._time_source`` (``detach_node()`` itself is public). Should
     an rclpy lack it, the node logs a warning and its clock follows /clock through rclpy's
-    own time source: correct, one subscription a node slower.
+    own time source: correct, one subscription a node slower. :meth:`set` hands the time
+    point to the clock's rcl handle (``Clock.handle.set_ros_time_override``) as
+    ``Clock.set_ros_time_override`` does, without building an ``rclpy.time.Time`` each
+    step (~3 us a call against ~1 us); an rclpy without those goes the public way.
     """
 
     def __init__(self, node: Node):
         self._clock = None
+        self._set = self._slow_set
         if not node.get_parameter('use_sim_time').value:
             return
         source = getattr(node, '_time_source', None)  # rclpy: Node._time_source, a TimeSource
@@ -217,6 +221,7 @@ class StepClock:
         if source.ros_time_is_active:
             source.detach_node()  # destroys its /clock subscription; the clock stays on ROS time
             self._clock = node.get_clock()
+            self._set = _fast_override(self._clock) or self._slow_set
 
     @property
     def fast(self) -> bool:
@@ -224,9 +229,30 @@ class StepClock:
         return self._clock is not None
 
     def set(self, ns: int) -> None:
-        """Simulation time t_k (ns) from now on."""
+        """Simulation time t_k (ns, >= 0) from now on."""
+        self._set(ns)
+
+    def _slow_set(self, ns: int) -> None:
         if self._clock is not None:
             self._clock.set_ros_time_override(Time(nanoseconds=ns))
+
+
+def _fast_override(clock) -> Callable[[int], None] | None:
+    """``ns -> clock.set_ros_time_override(Time(nanoseconds=ns))`` through the clock's rcl
+    handle, as that method does it (rclpy 7.1 and 9.1), or None if this rclpy has not the
+    parts (then the public method is used)."""
+    try:
+        from rclpy.impl.implementation_singleton import rclpy_implementation
+        point = rclpy_implementation.rcl_time_point_t
+        override = clock.handle.set_ros_time_override
+        ros_time = ClockType.ROS_TIME
+        point(0, ros_time)
+    except (AttributeError, ImportError, TypeError):
+        return None
+
+    def set_override(ns: int) -> None:
+        override(point(ns, ros_time))
+    return set_override
 
 
 @contextlib.contextmanager

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from functools import partial
 
+import numpy as np
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
@@ -14,8 +15,8 @@ from visualization_msgs.msg import MarkerArray
 from robot_2r import config as cfg
 from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
-from robot_2r.model.arm import end_effector_mobility, forward_kinematics, jacobian
-from robot_2r.model.contact import contact_force
+from robot_2r.model.arm import end_effector_terms
+from robot_2r.model.contact import contact_floats
 from robot_2r.model.simtime import step_ns
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.nodes.binding import Binding
@@ -47,6 +48,7 @@ class ContactEmulator(SuiteNode):
         self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
         self.answer = LastAnswer(step_ns(p['dt']))  # only the next step on the grid
+        self._reject = partial(self.rejections.reject, topics.JOINT_STATES)
         self.binding = Binding(self, self.rejections)
         self.contact_steps = 0
         self.pub_wrench = self.create_publisher(WrenchStamped, topics.CONTACT_WRENCH, DATA_WRITER_QOS)
@@ -75,26 +77,28 @@ class ContactEmulator(SuiteNode):
         """Answer the state of the next step (True); anything else is refused or, for a
         repeat of the last, answered again (False)."""
         try:
-            ns, q, qd = wire.read_joint_state_raw(data)
+            ns, q1, q2, qd1, qd2 = wire.read_state_floats(data)
         except Robot2RError as err:
             self.rejections.reject(topics.JOINT_STATES, str(err))
             return False
-        if not self.answer.admit(ns, partial(self.rejections.reject, topics.JOINT_STATES)):
+        if not self.answer.admit(ns, self._reject):
             return False
         self.ready.stop()  # from the first step on; a no-op after it
         self.step_clock.set(ns)
         if self.live.armed:
             self._apply_live(ns)
-        jac = jacobian(q, self.arm)
-        result = contact_force(forward_kinematics(q, self.arm), jac @ qd, self.shape,
-                               self.contact_params, mobility=end_effector_mobility(q, self.arm),
-                               dt=self.dt)
-        self.contact_steps += result.in_contact
-        answer = [(self.pub_wrench, wire.encode_wrench(ns, result.force))]
-        if self.pub_state is not None:
-            answer.append((self.pub_state, wire.encode_contact_state(
-                ns, result.penetration, result.distance, result.in_contact)))
-        self.answer.send(*answer)
+        px, py, j11, j12, j21, j22, m11, m12, m22 = end_effector_terms(q1, q2, self.arm)
+        # v = J qd as numpy's matrix product computes it (the monolithic loop's, to the bit)
+        vx, vy = (np.array(((j11, j12), (j21, j22))) @ np.array((qd1, qd2))).tolist()
+        fx, fy, penetration, distance, in_contact, *_ = contact_floats(
+            px, py, vx, vy, self.shape, self.contact_params, (m11, m12, m12, m22), self.dt)
+        self.contact_steps += in_contact
+        wrench = wire.encode_wrench(ns, (fx, fy))
+        if self.pub_state is None:
+            self.answer.send((self.pub_wrench, wrench))
+        else:
+            self.answer.send((self.pub_wrench, wrench), (self.pub_state, wire.encode_contact_state(
+                ns, penetration, distance, in_contact)))
         return True
 
 

@@ -12,7 +12,7 @@ from sensor_msgs.msg import JointState
 from robot_2r import config as cfg
 from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
-from robot_2r.model.control import impedance_control
+from robot_2r.model.control import impedance_floats
 from robot_2r.model.simtime import step_ns
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.nodes.binding import Binding
@@ -50,9 +50,9 @@ class ImpedanceController(SuiteNode):
         self.gates = {topic: StepGate(step_ns(p['dt'])) for topic in inputs}
         self._rejecters = {topic: partial(self.rejections.reject, topic) for topic in inputs}
         self.binding = Binding(self, self.rejections)
-        self.state = None     # (ns, q, qd)
-        self.pose = None      # (ns, p~)
-        self.twist = None     # (ns, v~)
+        self.state = None     # (ns, q1, q2, qd1, qd2)
+        self.pose = None      # (ns, x, y) of p~
+        self.twist = None     # (ns, x, y) of v~
         self.commands = 0
         self.pub_cmd = self.create_publisher(JointState, topics.EFFORT_COMMAND, DATA_WRITER_QOS)
         pubs = [self.pub_cmd]
@@ -71,64 +71,70 @@ class ImpedanceController(SuiteNode):
                                                 topics.TARGET_TWIST])
 
     def _read(self, topic: str, read, data: bytes):
-        """Decode and check a message; None if malformed or not the input's next step
-        (counted), or a repeat."""
+        """Decode and check a message: (ns, *values), or None if malformed or not the
+        input's next step (counted), or a repeat."""
         try:
-            ns, *values = read(data)
+            values = read(data)
         except Robot2RError as err:
             self.rejections.reject(topic, str(err))
             return None
+        ns = values[0]
         verdict = self.gates[topic].take(ns, self._rejecters[topic])
-        if verdict == StepGate.REPEAT:
-            if topic == topics.JOINT_STATES and ns == self.answered_ns:
-                self.answer.resend()  # the plant re-announced a step whose answer went missing
-            return None  # a target repeated with its clock: answered with the state above
-        return None if verdict is None else (ns, *values)
+        if verdict == StepGate.NEXT:
+            return values
+        if verdict == StepGate.REPEAT and topic == topics.JOINT_STATES and ns == self.answered_ns:
+            self.answer.resend()  # the plant re-announced a step whose answer went missing
+        return None  # refused, or a target repeated with its clock: answered with the state above
 
     def on_state(self, data: bytes) -> bool:
-        state = self._read(topics.JOINT_STATES, wire.read_joint_state_raw, data)
-        if state is not None:
-            self.state = state
-            self.step_clock.set(state[0])
-            self.try_answer()
-        return state is not None
+        state = self._read(topics.JOINT_STATES, wire.read_state_floats, data)
+        if state is None:
+            return False
+        self.state = state
+        self.step_clock.set(state[0])
+        self.try_answer()
+        return True
 
     def on_pose(self, data: bytes) -> bool:
-        pose = self._read(topics.TARGET_POSE, wire.read_point_raw, data)
-        if pose is not None:
-            self.pose = pose
-            self.try_answer()
-        return pose is not None
+        pose = self._read(topics.TARGET_POSE, wire.read_point_floats, data)
+        if pose is None:
+            return False
+        self.pose = pose
+        self.try_answer()
+        return True
 
     def on_twist(self, data: bytes) -> bool:
-        twist = self._read(topics.TARGET_TWIST, wire.read_velocity_raw, data)
-        if twist is not None:
-            self.twist = twist
-            self.try_answer()
-        return twist is not None
+        twist = self._read(topics.TARGET_TWIST, wire.read_velocity_floats, data)
+        if twist is None:
+            return False
+        self.twist = twist
+        self.try_answer()
+        return True
 
     def try_answer(self) -> None:
-        if self.state is None or self.pose is None or self.twist is None:
+        state, pose, twist = self.state, self.pose, self.twist
+        if state is None or pose is None or twist is None:
             return
-        ns = self.state[0]
-        if self.pose[0] != ns or self.twist[0] != ns:
+        ns, q1, q2, qd1, qd2 = state
+        if pose[0] != ns or twist[0] != ns:
             return
         if self.answered_ns < 0:
             self.ready.stop()
         if self.live.armed:
             gains = self.live.take(ns)
             self.gains = self.gains if gains is None else gains
-        terms = impedance_control(self.state[1], self.state[2], self.pose[1], self.twist[1],
-                                  self.arm, self.gains)
+        g1, g2, f1, f2, i1, i2, fx, fy, _px, _py, _vx, _vy = impedance_floats(
+            q1, q2, qd1, qd2, pose[1], pose[2], twist[1], twist[2], self.arm, self.gains)
         self.answered_ns = ns
         self.state = self.pose = self.twist = None
         self.commands += 1
-        answer = [(self.pub_cmd, wire.EFFORT.encode_effort(ns, terms.tau))]
-        if self.pub_force is not None:
-            answer.append((self.pub_force, wire.encode_wrench(ns, terms.force)))
-            answer.append((self.pub_terms, wire.TORQUE_TERMS.encode_effort(
-                ns, (*terms.tau_g, *terms.tau_f, *terms.tau_i))))
-        self.answer.send(*answer)
+        # tau = tau_g + tau_f + tau_i (eq. 3.9), summed as impedance_control sums it
+        command = wire.EFFORT.encode_floats(ns, g1 + f1 + i1, g2 + f2 + i2)
+        if self.pub_force is None:
+            self.answer.send((self.pub_cmd, command))
+        else:
+            self.answer.send((self.pub_cmd, command), (self.pub_force, wire.encode_wrench(ns, (fx, fy))),
+                             (self.pub_terms, wire.TORQUE_TERMS.encode_floats(ns, g1, g2, f1, f2, i1, i2)))
 
 
 def main(argv=None) -> int:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from math import isfinite
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
@@ -31,7 +32,7 @@ from robot_2r import config as cfg
 from robot_2r import topics, wire
 from robot_2r.arguments import writable_file
 from robot_2r.errors import Robot2RError
-from robot_2r.model.closed_loop import PlantSettings, plant_step, safe_torque
+from robot_2r.model.closed_loop import PlantSettings, plant_step_floats, safe_torque
 from robot_2r.model.simtime import step_ns
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.nodes.binding import Binding
@@ -61,6 +62,10 @@ def plant_settings(p: dict) -> PlantSettings:
         torque_limit=np.array(p['torque_limit'], dtype=float))
 
 
+def _pair(values) -> tuple[float, float]:
+    return float(values[0]), float(values[1])
+
+
 class Plant(SuiteNode):
     """The simulated arm. ``finished`` turns true when ``duration`` is reached; ``failure``
     holds a one-line reason when the run cannot go on (a stalled peer, say)."""
@@ -85,13 +90,15 @@ class Plant(SuiteNode):
         if p['summary_path']:
             writable_file('plant.summary_path', p['summary_path'])
 
-        self.q = np.array(p['initial_position'], dtype=float)
-        self.qd = np.array(p['initial_velocity'], dtype=float)
+        # The state and what was applied over the last step, as float pairs (the step's
+        # arithmetic is on floats: robot_2r.model.closed_loop.plant_step_floats); the
+        # properties q, qd, applied, applied_ext give them as arrays.
+        self._q = _pair(p['initial_position'])
+        self._qd = _pair(p['initial_velocity'])
         self.k = 0
-        self.applied = np.zeros(2)
-        self.applied_ext = np.zeros(2)
-        self.command: np.ndarray | None = None
-        self.force: np.ndarray | None = None
+        self._applied = self._ext = (0.0, 0.0)
+        self.command: tuple[float, float] | None = None   # (tau1, tau2) N m for the awaited step
+        self.force: tuple[float, float] | None = None     # (fx, fy) N for the awaited step
         self.saturated_steps = 0
         self.watchdog_steps = 0
         self.watchdog_active = False
@@ -131,6 +138,34 @@ class Plant(SuiteNode):
         self.create_subscription(Clock, topics.RECORDED_TOPIC, self.on_recorded, DATA_QOS, raw=True)
         self._start_deadline = time.monotonic() + p['start_timeout']
         self._poll = self.create_timer(0.01, self.poll, clock=self._steady)
+
+    @property
+    def q(self) -> np.ndarray:
+        """Joint angles (rad) at t_k."""
+        return np.array(self._q)
+
+    @q.setter
+    def q(self, value) -> None:
+        self._q = _pair(value)
+
+    @property
+    def qd(self) -> np.ndarray:
+        """Joint rates (rad/s) at t_k."""
+        return np.array(self._qd)
+
+    @qd.setter
+    def qd(self, value) -> None:
+        self._qd = _pair(value)
+
+    @property
+    def applied(self) -> np.ndarray:
+        """The actuator torque (N m) applied over the step ending at t_k."""
+        return np.array(self._applied)
+
+    @property
+    def applied_ext(self) -> np.ndarray:
+        """The external torque J^T F (N m) applied over the step ending at t_k."""
+        return np.array(self._ext)
 
     # --- start-up handshake and watchdogs ------------------------------------------------
     def on_ready(self, msg: String) -> None:
@@ -324,13 +359,13 @@ class Plant(SuiteNode):
         return self.k * self.settings.dt_ns
 
     def publish_state(self, *, clock: bool = True) -> None:
-        ns = self.stamp_ns
+        ns = self.k * self.settings.dt_ns
         self.step_clock.set(ns)
         if clock:
             self.pub_clock.publish(wire.encode_clock(ns))
-        self.pub_state.publish(wire.JOINT_STATE.encode(ns, self.q, self.qd, self.applied))
+        self.pub_state.publish(wire.encode_state(ns, *self._q, *self._qd, *self._applied))
         if self.pub_ext is not None:
-            self.pub_ext.publish(wire.EFFORT.encode_effort(ns, self.applied_ext))
+            self.pub_ext.publish(wire.EFFORT.encode_floats(ns, *self._ext))
 
     def resend_state(self, after: float) -> None:
         """Announce the awaited step again, ``after`` s without an answer. A reader that
@@ -362,19 +397,20 @@ class Plant(SuiteNode):
             return False
         return True
 
-    def _take(self, topic: str, read, data: bytes, slot_full: bool):
-        """Decode and check one input for the awaited step; None (counted) if refused."""
+    def _take(self, topic: str, read, data: bytes, slot_full: bool) -> tuple[float, float] | None:
+        """Decode and check one input for the awaited step: its pair of floats, or None
+        (counted) if refused."""
         if self.finished:
             return None
         try:
-            ns, value = read(data)
+            ns, a, b = read(data)
         except Robot2RError as err:
             self.rejections.reject(topic, str(err))
             return None
         if not self._accept(topic, ns, slot_full):
             return None
         self._answered = True
-        return np.array(value)
+        return a, b
 
     def on_ambiguous_input(self, reason: str) -> None:
         """Jazzy: a message on an input whose publisher cannot be told (binding). In
@@ -384,7 +420,7 @@ class Plant(SuiteNode):
 
     def on_command(self, data: bytes) -> bool:
         """Take a command for the awaited step (True) or refuse it (False, counted)."""
-        tau = self._take(topics.EFFORT_COMMAND, wire.read_effort_raw, data, self.command is not None)
+        tau = self._take(topics.EFFORT_COMMAND, wire.read_effort_floats, data, self.command is not None)
         if tau is None:
             return False
         self.command = tau
@@ -395,7 +431,7 @@ class Plant(SuiteNode):
 
     def on_wrench(self, data: bytes) -> bool:
         """Take a contact force for the awaited step (True) or refuse it (False, counted)."""
-        force = self._take(topics.CONTACT_WRENCH, wire.read_force_raw, data, self.force is not None)
+        force = self._take(topics.CONTACT_WRENCH, wire.read_force_floats, data, self.force is not None)
         if force is None:
             return False
         self.force = force
@@ -430,7 +466,9 @@ class Plant(SuiteNode):
             self.settings = settings
             self.params = {**self.params, **self.live.values}
 
-    def advance(self, tau: np.ndarray, force: np.ndarray | None) -> None:
+    def advance(self, tau, force) -> None:
+        """Step from t_k to t_k+1 under the command ``tau`` (a pair, N m) and the contact
+        force ``force`` (a pair, N, or None), held over the step; publish the next state."""
         if self.live.armed:
             self._take_live()
         last = self.steps_total is not None and self.k + 1 >= self.steps_total
@@ -439,15 +477,19 @@ class Plant(SuiteNode):
             # integrating lets the trajectory generator (another process, perhaps) work
             # while the plant does. /clock still precedes the state it belongs to.
             self.pub_clock.publish(wire.encode_clock((self.k + 1) * self.settings.dt_ns))
-        self.q, self.qd, self.applied, self.applied_ext, saturated = plant_step(
-            self.q, self.qd, tau, force, self.settings)
+        q1, q2 = self._q
+        qd1, qd2 = self._qd
+        q1, q2, qd1, qd2, a1, a2, e1, e2, saturated = plant_step_floats(
+            q1, q2, qd1, qd2, float(tau[0]), float(tau[1]),
+            None if force is None else (float(force[0]), float(force[1])), self.settings)
+        self._q, self._qd, self._applied, self._ext = (q1, q2), (qd1, qd2), (a1, a2), (e1, e2)
         if saturated:
             self.saturated_steps += 1
             self.get_logger().warning(
                 f'command saturated to the torque limit {self.params["torque_limit"]} N m '
                 f'({self.saturated_steps} steps so far)', throttle_duration_sec=1.0,
                 throttle_time_source_type=self._steady)
-        if not (np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.qd))):
+        if not (isfinite(q1) and isfinite(q2) and isfinite(qd1) and isfinite(qd2)):
             self.fail(f'state not finite at t = {(self.k + 1) * self.settings.dt:.3f} s')
             return
         self.k += 1
@@ -490,7 +532,7 @@ class Plant(SuiteNode):
                 'worst_lag': self.worst_lag, 'real_time_factor': self.rtf,
                 'resends': self.resends, 'failure': self.failure,
                 'strangers': self.binding.count,
-                'q': self.q.tolist(), 'qd': self.qd.tolist()}
+                'q': list(self._q), 'qd': list(self._qd)}
 
     def close(self) -> None:
         """On the way out (its publishers are flushed by the node runner)."""

@@ -13,7 +13,7 @@ from robot_2r import config as cfg
 from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns, step_ns
-from robot_2r.model.trajectory import target
+from robot_2r.model.trajectory import target_floats
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import (
@@ -42,6 +42,7 @@ class TrajectoryGenerator(SuiteNode):
         self.step_clock = StepClock(self)
         self.rejections = Rejections(self)
         self.answer = LastAnswer(step_ns(p['dt']))  # only the next step on the grid
+        self._reject = partial(self.rejections.reject, topics.CLOCK)
         self.binding = Binding(self, self.rejections)
         self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_WRITER_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_WRITER_QOS)
@@ -64,15 +65,15 @@ class TrajectoryGenerator(SuiteNode):
         except Robot2RError as err:
             self.rejections.reject(topics.CLOCK, str(err))
             return False
-        if not self.answer.admit(ns, partial(self.rejections.reject, topics.CLOCK), noun='time'):
+        if not self.answer.admit(ns, self._reject, noun='time'):
             return False
         self.ready.stop()  # from the first step on; a no-op after it
         self.step_clock.set(ns)
         if self.live.armed:
             self._apply_live(ns)
-        p, v = target(seconds_from_ns(ns), self.ellipse)
-        self.answer.send((self.pub_pose, wire.encode_pose(ns, p)),
-                         (self.pub_twist, wire.encode_twist(ns, v)))
+        px, py, vx, vy = target_floats(seconds_from_ns(ns), self.ellipse)
+        self.answer.send((self.pub_pose, wire.encode_pose(ns, (px, py))),
+                         (self.pub_twist, wire.encode_twist(ns, (vx, vy))))
         return True
 
 
