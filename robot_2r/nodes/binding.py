@@ -148,6 +148,9 @@ class Binding:
             else:
                 self._stray(topic, gid, 'not the publisher this input is bound to for the run')
         on_message.__signature__ = _WITH_INFO
+        # For robot_2r.nodes.local: a message of the publisher the topic is bound to may go
+        # straight to ``callback`` (what on_message does with it), one frame less a delivery.
+        on_message.bound_to = (bound, topic, callback)
         sub = self._node.create_subscription(msg_type, topic, on_message, qos, raw=True)
         self._subscriptions[topic] = sub
         return sub

@@ -314,7 +314,7 @@ class LastAnswer:
     first answer. Which steps it answers is a :class:`StepGate` on ``dt_ns``."""
 
     def __init__(self, dt_ns: int | None = None):
-        self._messages: list = []
+        self._messages: tuple = ()
         self._gate = StepGate(dt_ns)
 
     @property
@@ -334,8 +334,9 @@ class LastAnswer:
 
     def send(self, *messages) -> None:
         """Publish (publisher, bytes) pairs and keep them as the latest answer."""
-        self._messages = list(messages)
-        self.resend()
+        self._messages = messages
+        for publisher, data in messages:
+            publisher.publish(data)
 
     def resend(self) -> None:
         for publisher, data in self._messages:

@@ -51,6 +51,7 @@ class ContactEmulator(SuiteNode):
         self._reject = partial(self.rejections.reject, topics.JOINT_STATES)
         self.binding = Binding(self, self.rejections)
         self.contact_steps = 0
+        self._jac, self._qd, self._v = np.empty((2, 2)), np.empty(2), np.empty(2)  # J, qd, J qd of a step
         self.pub_wrench = self.create_publisher(WrenchStamped, topics.CONTACT_WRENCH, DATA_WRITER_QOS)
         self.pub_state = (self.create_publisher(Vector3Stamped, topics.CONTACT_STATE, DATA_WRITER_QOS)
                           if p['publish_diagnostics'] else None)
@@ -88,8 +89,12 @@ class ContactEmulator(SuiteNode):
         if self.live.armed:
             self._apply_live(ns)
         px, py, j11, j12, j21, j22, m11, m12, m22 = end_effector_terms(q1, q2, self.arm)
-        # v = J qd as numpy's matrix product computes it (the monolithic loop's, to the bit)
-        vx, vy = (np.array(((j11, j12), (j21, j22))) @ np.array((qd1, qd2))).tolist()
+        # v = J qd as numpy's matrix product computes it (the monolithic loop's, to the bit),
+        # into arrays made once
+        jac, qd, v = self._jac, self._qd, self._v
+        jac[0, 0], jac[0, 1], jac[1, 0], jac[1, 1], qd[0], qd[1] = j11, j12, j21, j22, qd1, qd2
+        np.matmul(jac, qd, out=v)
+        vx, vy = v.tolist()
         fx, fy, penetration, distance, in_contact, *_ = contact_floats(
             px, py, vx, vy, self.shape, self.contact_params, (m11, m12, m12, m22), self.dt)
         self.contact_steps += in_contact

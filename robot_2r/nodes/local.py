@@ -16,7 +16,9 @@ endpoints through it:
   joins mid-run gets every message published once it has matched;
 * a raw subscription of a volatile topic is local: its callback gets what the topic's
   local publishers publish, with a MessageInfo that names the publisher (its GID, as the
-  graph shows it, on Jazzy too), so robot_2r.nodes.binding attributes it exactly;
+  graph shows it, on Jazzy too), so robot_2r.nodes.binding attributes it exactly (a
+  message of the publisher a Binding's topic is bound to goes straight to the node's own
+  callback, which is what the Binding's callback would do with it: one frame less);
 * every endpoint is still a DDS endpoint: the graph, matching, the plant's readiness and
   discovery are as without the bus. What reaches a local subscription over DDS from a
   local publisher (written for an outside subscriber) is a copy of what the bus
@@ -48,11 +50,14 @@ import time
 import weakref
 from collections import deque
 from collections.abc import Callable
+from time import monotonic as _monotonic
 
 __all__ = ['LocalBus', 'LocalPublisher', 'bus_of', 'enable', 'is_local_qos']
 
 _ATTR = '_robot_2r_local_bus'  # the Context's attribute holding its bus
 _PAIR = object()  # the events executor passed (msg, info) as one argument
+_NOT_BOUND = object()  # equal to no GID
+_NONE: dict = {}  # the binding of a subscription that has none: no topic bound
 
 
 def enable(context) -> LocalBus:
@@ -95,13 +100,17 @@ def _own_gid(before: set[bytes], infos: Callable[[], list], node, limit: float =
 
 
 class _Local:
-    """One local subscription: its callback, whether it takes a MessageInfo, its node."""
+    """One local subscription: its callback, whether it takes a MessageInfo, its node; for
+    a callback of robot_2r.nodes.binding, its topic's binding (``bound``, ``topic``) and
+    the node's own callback (``direct``), which a message of the bound publisher goes to
+    straight (module doc)."""
 
-    __slots__ = ('callback', 'with_info', 'alive', 'gid', 'node')
+    __slots__ = ('callback', 'with_info', 'alive', 'gid', 'node', 'bound', 'topic', 'direct')
 
     def __init__(self, callback, with_info: bool, gid: bytes | None, node):
         self.callback, self.with_info, self.gid, self.node = callback, with_info, gid, node
         self.alive = True
+        self.bound, self.topic, self.direct = getattr(callback, 'bound_to', None) or (_NONE, None, None)
 
 
 def _takes_info(callback) -> bool:
@@ -173,6 +182,7 @@ class LocalBus:
         subs = self._subs.setdefault(topic, [])
         subs.append(_Local(callback, with_info, gid, node))
         for pub in self._pubs.get(topic, ()):
+            pub._targets = tuple(subs)
             pub.recount()
         return sub
 
@@ -213,6 +223,8 @@ class LocalBus:
             self._gids.get(topic, set()).difference_update(p.gid for p in gone)
             for p in gone:
                 p.node = None
+            for p in pubs:
+                p._targets = tuple(self._subs.get(topic, ()))
         nodes = {s.node for subs in self._subs.values() for s in subs} | \
             {p.node for pubs in self._pubs.values() for p in pubs}
         if self._host is node:
@@ -246,9 +258,12 @@ class LocalBus:
         self._raiser = node.create_timer(1e-9, self._raise, clock=steady)
         self._raiser.cancel()
 
-    def put(self, subs: list, data: bytes, info: dict) -> None:
-        """Queue ``data`` for ``subs`` (a topic's local subscriptions, as they are now)."""
-        self._queue.append((tuple(subs), data, info))
+    def put(self, subs, data: bytes, info: dict) -> None:
+        """Queue ``data`` for ``subs`` (a topic's local subscriptions, as they are now),
+        ``info`` the MessageInfo naming its publisher. (:meth:`LocalPublisher.publish` does
+        the same, written out.)"""
+        gid = info.get('publisher_gid')
+        self._queue.append((tuple(subs), data, info, None if gid is None else gid['data']))
         if not self._pending:
             self._wake()
 
@@ -291,15 +306,19 @@ class LocalBus:
         the executor back (the rest is drained at its next turn)."""
         self.drains += 1
         queue, clock = self._queue, time.perf_counter
+        pop = queue.popleft
         deadline = clock() + self.BUDGET
         failed = True
+        delivered = 0
         try:
             while queue:
-                subs, data, info = queue.popleft()
+                subs, data, info, gid = pop()
                 for sub in subs:
                     if sub.alive:
-                        self.delivered += 1
-                        if sub.with_info:
+                        delivered += 1
+                        if sub.bound.get(sub.topic, _NOT_BOUND) == gid:
+                            sub.direct(data)  # the binding's bound publisher: what its callback does
+                        elif sub.with_info:
                             sub.callback(data, info)
                         else:
                             sub.callback(data)
@@ -308,12 +327,21 @@ class LocalBus:
                     break
             failed = False
         finally:
+            self.delivered += delivered
             if failed:
                 pass  # _pending stays: _raise wakes the bus again once the error is out
             elif queue:
                 self._wake()
             else:
                 self._pending = False
+
+
+def _subscription_count(pub) -> Callable[[], int]:
+    """``pub.get_subscription_count`` without rclpy's Python layer around it (its handle's
+    own method, ~0.2 us against ~1 us: a LocalPublisher reads it at every publish), or
+    that method itself where the handle has none."""
+    count = getattr(getattr(pub, 'handle', None), 'get_subscription_count', None)
+    return count if callable(count) else pub.get_subscription_count
 
 
 class LocalPublisher:
@@ -330,7 +358,9 @@ class LocalPublisher:
 
     def __init__(self, bus: LocalBus, node, pub, gid: bytes | None, subs: list):
         self._bus, self.node, self._pub, self.gid, self._subs = bus, node, pub, gid, subs
-        self._put = bus.put
+        self._targets = tuple(subs)  # the local subscriptions as they are now (the bus renews it)
+        self._queue = bus._queue
+        self._count = _subscription_count(pub)
         self._info = {'publisher_gid': None if gid is None else {'data': gid},
                       'source_timestamp': 0, 'received_timestamp': 0,
                       'publication_sequence_number': None, 'reception_sequence_number': None}
@@ -356,12 +386,16 @@ class LocalPublisher:
     def publish(self, msg) -> None:
         """Queue ``msg`` for the topic's local subscriptions, and write it to DDS while a
         subscription off the bus is matched."""
-        if self._subs:
+        targets = self._targets
+        if targets:
             data = msg if isinstance(msg, bytes) else self._serialise(msg)
             self.local += 1
-            self._put(self._subs, data, self._info)
-        matched = self._pub.get_subscription_count()
-        if matched != self._matched or time.monotonic() >= self._next_look:
+            self._queue.append((targets, data, self._info, self.gid))  # LocalBus.put, written out
+            bus = self._bus
+            if not bus._pending:
+                bus._wake()
+        matched = self._count()
+        if matched != self._matched or _monotonic() >= self._next_look:
             self.recount(matched)
         if self._outside:
             self.written += 1
@@ -377,7 +411,7 @@ class LocalPublisher:
         """Look again whether a subscription off the bus is on the topic: one in the graph
         that is not a local subscription, or more matched than there are local ones."""
         if matched is None:
-            matched = self._pub.get_subscription_count()
+            matched = self._count()
         self._matched = matched
         self._next_look = time.monotonic() + self.RECOUNT
         if self.node is None:
