@@ -20,9 +20,11 @@ from test.test_reliability import DT_NS, Peer, SimRun, check_bag, payloads, wait
 
 DURATION_NS = NS_PER_S   # the runs here last 1 s
 STALLED_READER = Path(__file__).resolve().with_name('stalled_reader.py')
-# The stalled-reader runs: 7000 steps, more than a keep-all writer holds for a reader that
-# never acknowledges (Fast DDS: 5000 samples) after the few hundred before it stops.
-STALL_DURATION = 7
+# The stalled-reader runs: 15,000 steps, more than a keep-all writer holds for a reader that
+# never acknowledges (Fast DDS: 5000 samples) after the several thousand before it stops
+# (it reads for 0.5 s of wall time after its first sample; in one process the run steps at
+# 4-7 kHz).
+STALL_DURATION = 15
 
 
 def Stranger(domain_id: int):  # noqa: N802 - the flood of robot_2r.testing.stranger, for these 1 s runs
@@ -245,7 +247,7 @@ def clean_long_wall(tmp_path_factory):
 @pytest.mark.parametrize('pace', [(), ('--real-time', '1')], ids=['lockstep', 'free-running'])
 def test_a_stalled_reader_outside_the_run_changes_nothing(tmp_path, clean_long_wall, pace):
     """A reliable keep-all reader of /joint_states in another process (a paused ``ros2
-    topic echo``) that stops acknowledging early in a 7 s contact_wall run: the run goes to
+    topic echo``) that stops acknowledging early in a 15 s contact_wall run: the run goes to
     its end (exit 0, no traceback) and its bag is complete, in lockstep equal to the bag of
     a run without it, message by message. (With keep-all writers the plant's publish
     failed 5000 samples after the reader stopped.)"""

@@ -210,8 +210,11 @@ class StepClock:
     def __init__(self, node: Node):
         self._clock = None
         self._set = self._slow_set
-        if not node.get_parameter('use_sim_time').value:
-            return
+        if node.get_parameter('use_sim_time').value:
+            self._detach(node)
+        self.set = self._set  # the instance's own: one call frame less a step
+
+    def _detach(self, node: Node) -> None:
         source = getattr(node, '_time_source', None)  # rclpy: Node._time_source, a TimeSource
         if source is None or not hasattr(source, 'detach_node'):
             node.get_logger().warning(

@@ -144,18 +144,10 @@ class Plant(SuiteNode):
         """Joint angles (rad) at t_k."""
         return np.array(self._q)
 
-    @q.setter
-    def q(self, value) -> None:
-        self._q = _pair(value)
-
     @property
     def qd(self) -> np.ndarray:
         """Joint rates (rad/s) at t_k."""
         return np.array(self._qd)
-
-    @qd.setter
-    def qd(self, value) -> None:
-        self._qd = _pair(value)
 
     @property
     def applied(self) -> np.ndarray:
