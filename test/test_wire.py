@@ -142,6 +142,41 @@ def test_own_layout_shortcut_agrees_with_the_general_decoder():
         assert wire.POSE.decode(wire.encode_pose(ns, q)) == (ns, 'base', (*q, 0.0, 0.0, 0.0, 0.0, 1.0))
 
 
+def test_float_readers_and_encoders_are_the_pair_readers_flattened():
+    """The nodes' hot path: encode_state and encode_floats write the bytes encode writes,
+    and each read_*_floats returns what its read_*_raw returns, flattened, on the suite's
+    own layout and on rclpy's serialisation of another frame name; a non-finite value is
+    refused with the same reason."""
+    for ns in STAMPS:
+        q, qd, tau = (tuple(rng.normal(size=2).tolist()) for _ in range(3))
+        state = wire.encode_state(ns, *q, *qd, *tau)
+        assert state == wire.JOINT_STATE.encode(ns, q, qd, tau) == wire.JOINT_STATE.encode_floats(ns, *q, *qd, *tau)
+        effort = wire.EFFORT.encode_floats(ns, *tau)
+        assert effort == wire.EFFORT.encode_effort(ns, tau)
+        terms = tuple(rng.normal(size=6).tolist())
+        assert wire.TORQUE_TERMS.encode_floats(ns, *terms) == wire.TORQUE_TERMS.encode_effort(ns, terms)
+        assert wire.read_state_floats(state) == (ns, *q, *qd)
+        assert wire.read_effort_floats(effort) == (ns, *tau)
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, NS_PER_S)
+        msg.header.frame_id = 'elsewhere'
+        msg.name, msg.position, msg.velocity, msg.effort = ['joint1', 'joint2'], list(q), list(qd), list(tau)
+        typed = bytes(serialize_message(msg))
+        assert wire.read_state_floats(typed) == (ns, *q, *qd) and wire.read_effort_floats(typed) == (ns, *tau)
+        for read_floats, read_raw, encode in ((wire.read_point_floats, wire.read_point_raw, wire.encode_pose),
+                                              (wire.read_velocity_floats, wire.read_velocity_raw, wire.encode_twist),
+                                              (wire.read_force_floats, wire.read_force_raw, wire.encode_wrench)):
+            data = encode(ns, q)
+            assert read_floats(data) == (ns, *q) and read_raw(data) == (ns, q)
+    bad = wire.encode_state(5, 0.1, math.nan, 0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(Robot2RError, match=r'position: not finite \(0.1, nan\)'):
+        wire.read_state_floats(bad)
+    with pytest.raises(Robot2RError, match='velocity: not finite'):
+        wire.read_state_floats(wire.encode_state(5, 0.1, 0.2, math.inf, 0.0, 0.0, 0.0))
+    with pytest.raises(Robot2RError, match='force: not finite'):
+        wire.read_force_floats(wire.encode_wrench(5, (math.inf, 0.0)))
+
+
 def test_messages_off_the_own_layout_take_the_general_decoder():
     """Same length but another joint name, stray padding bytes or another frame: the
     shortcut declines and the general decoder reads (or refuses) the message."""

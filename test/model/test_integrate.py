@@ -230,3 +230,51 @@ def test_local_error_is_fifth_order(rng, arm):
         ratios.append(errs[0] / errs[1])
     assert all(26.0 < r < 38.0 for r in ratios), ratios
     assert 30.0 < float(np.median(ratios)) < 34.0
+
+
+def composed_rk4(q, qd, u, dt, params, b, substeps):
+    """The RK4 step with each stage's acceleration composed of robot_2r.model.arm's own
+    functions (C(q, qd) qd, N(q), M(q) and the 2x2 solve), as floats in the same order."""
+    from robot_2r.model.arm import _coriolis, _gravity, _mass_entries, _solve_2x2
+    q1, q2, w1, w2 = float(q[0]), float(q[1]), float(qd[0]), float(qd[1])
+    u1, u2 = float(u[0]), float(u[1])
+    (b11, b12), (b21, b22) = b
+
+    def accel(a1, a2, v1, v2):
+        t1 = u1 - (b11 * v1 + b12 * v2)
+        t2 = u2 - (b21 * v1 + b22 * v2)
+        c1, c2 = _coriolis(a2, v1, v2, params)
+        n1, n2 = _gravity(a1, a2, params)
+        m11, m12, m22 = _mass_entries(a2, params)
+        return _solve_2x2(m11, m12, m22, t1 - c1 - n1, t2 - c2 - n2)
+
+    h = dt / substeps
+    half, sixth = 0.5 * h, h / 6.0
+    for _ in range(substeps):
+        k1a1, k1a2 = accel(q1, q2, w1, w2)
+        k2w1, k2w2 = w1 + half * k1a1, w2 + half * k1a2
+        k2a1, k2a2 = accel(q1 + half * w1, q2 + half * w2, k2w1, k2w2)
+        k3w1, k3w2 = w1 + half * k2a1, w2 + half * k2a2
+        k3a1, k3a2 = accel(q1 + half * k2w1, q2 + half * k2w2, k3w1, k3w2)
+        k4w1, k4w2 = w1 + h * k3a1, w2 + h * k3a2
+        k4a1, k4a2 = accel(q1 + h * k3w1, q2 + h * k3w2, k4w1, k4w2)
+        q1 += sixth * (w1 + 2.0 * k2w1 + 2.0 * k3w1 + k4w1)
+        q2 += sixth * (w2 + 2.0 * k2w2 + 2.0 * k3w2 + k4w2)
+        w1 += sixth * (k1a1 + 2.0 * k2a1 + 2.0 * k3a1 + k4a1)
+        w2 += sixth * (k1a2 + 2.0 * k2a2 + 2.0 * k3a2 + k4a2)
+    return [q1, q2], [w1, w2]
+
+
+def test_the_inlined_model_equals_the_arm_functions_bit_for_bit(rng, arm):
+    """rk4_step evaluates M, C qd and N written out with the arm's constants taken once:
+    the very floats of the arm module's functions, stage by stage, with and without
+    friction, over 1-3 sub-steps."""
+    for i in range(300):
+        p = arm(inertia=bool(i % 2))
+        q, qd = random_state(rng)
+        tau = rng.uniform(-300, 300, 2)
+        b = random_friction(rng) if i % 3 else np.zeros((2, 2))
+        dt, substeps = rng.uniform(1e-4, 1e-2), int(rng.integers(1, 4))
+        got = rk4_step(q, qd, tau, dt, p, b=b, substeps=substeps)
+        want = composed_rk4(q, qd, tau, dt, p, b, substeps)
+        assert [got[0].tolist(), got[1].tolist()] == list(want)
