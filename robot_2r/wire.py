@@ -28,6 +28,7 @@ from robot_2r.topics import BASE_FRAME, JOINT_NAMES, TERM_NAMES
 __all__ = ['stamp_from_cdr', 'stamp_of_marker_array', 'EFFORT', 'JOINTS', 'JOINT_STATE', 'POSE', 'TORQUE_TERMS', 'TWIST', 'VECTOR3', 'WRENCH',
            'JointStateCodec', 'StampedVectorCodec', 'check_frame', 'check_joint_names',
            'decode_clock', 'decode_header', 'decode_joint_state', 'encode_clock',
+           'own_layout_stamp',
            'encode_contact_state', 'encode_pose', 'encode_twist', 'encode_wrench', 'finite_pair',
            'read_effort_raw', 'read_force_raw', 'read_joint_state_raw', 'read_point_raw',
            'read_velocity_raw']
@@ -333,3 +334,60 @@ def stamp_of_marker_array(data: bytes) -> int:
         return 0
     sec, nanosec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 8)
     return sec * NS_PER_S + nanosec
+
+
+
+
+def _layout_judge(encode, count: int, finite: int):
+    """The judge of :func:`own_layout_stamp` for messages ``encode(doubles)`` writes (stamp
+    0, ``count`` doubles): one unpack of the whole message, whose fixed bytes (everything
+    but the stamp and the doubles, padding included) must be the encoder's, and whose first
+    ``finite`` doubles must be finite."""
+    zero = encode([0.0] * count)
+    # each double a value whose eight bytes are all non-zero: where the two encodings
+    # differ are the doubles
+    marked = encode([struct.unpack('<d', bytes([0x11 * (i % 7 + 1)] * 7 + [0x3f]))[0] for i in range(count)])
+    fmt, at = '<4siI', _AFTER_STAMP
+    for start in [a for a in range(_AFTER_STAMP, len(zero), 8) if zero[a:a + 8] != marked[a:a + 8]] + [len(zero)]:
+        fmt += f'{start - at}s' if start > at else ''
+        fmt += 'd' if start < len(zero) else ''
+        at = start + 8
+    layout = struct.Struct(fmt)
+    values = layout.unpack(zero)
+    fixed = [i for i, v in enumerate(values) if isinstance(v, bytes)]
+    checked = [i for i, v in enumerate(values) if isinstance(v, float)][:finite]
+    fixed_of = operator.itemgetter(*fixed, 0)   # (a tuple even for one field)
+    expected = fixed_of(values)
+    doubles_of = operator.itemgetter(*checked, 1) if checked else operator.itemgetter(1, 1)
+    size, unpack = layout.size, layout.unpack
+
+    def judge(data: bytes) -> int | None:
+        if len(data) != size:
+            return None
+        v = unpack(data)
+        if fixed_of(v) != expected or 0.0 * sum(doubles_of(v)) != 0.0:
+            return None   # another layout, or a double not finite (or so large their sum is not)
+        return v[1] * NS_PER_S + v[2]
+    return judge
+
+
+def own_layout_stamp(codec: JointStateCodec | StampedVectorCodec | None, finite: int = 0):
+    """A quick judge of a serialised message for a reader of it (the bag recorder): a
+    function giving the stamp (ns) of a message that has exactly the layout ``codec``
+    encodes (little-endian header, the codec's frame and names, array lengths, zero
+    padding) and whose first ``finite`` doubles are finite, else None; ``codec`` None
+    judges a rosgraph_msgs/Clock (12 bytes). Every message it gives a stamp for, the
+    topic's ``read_*_raw`` (or :func:`decode_clock`) takes, and its stamp is the one
+    :func:`stamp_from_cdr` reads; on None the full reader judges (the suite's own
+    messages never need it).
+
+    >>> judge = own_layout_stamp(POSE, 2)
+    >>> judge(encode_pose(1_500_000, (0.3, 0.5))), judge(encode_pose(0, (float('nan'), 0.5)))
+    (1500000, None)
+    """
+    if codec is None:
+        return _layout_judge(lambda _v: encode_clock(0), 0, 0)
+    if isinstance(codec, JointStateCodec):
+        a, b = codec.counts[0], codec.counts[0] + codec.counts[1]
+        return _layout_judge(lambda v: codec.encode(0, v[:a], v[a:b], v[b:]), sum(codec.counts), finite)
+    return _layout_judge(lambda v: codec.encode(0, *v), codec.count, finite)

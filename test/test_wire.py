@@ -177,3 +177,45 @@ def test_raw_and_typed_readers_refuse_with_the_same_reason():
         conversions.read_joint_state(state)
     assert str(raw.value) == str(typed.value) == \
         "joint names ['joint2', 'joint1'], expected ['joint1', 'joint2']"
+
+
+JUDGED = [  # (codec or None for Clock, finite doubles, the full reader, an own message at ns)
+    (wire.JOINT_STATE, 4, wire.read_joint_state_raw, lambda ns: wire.JOINT_STATE.encode(ns, (0.1, -0.2), (1.5, 2.0), (0.3, 0.4))),
+    (wire.EFFORT, 2, wire.read_effort_raw, lambda ns: wire.EFFORT.encode_effort(ns, (0.5, -1.25))),
+    (wire.POSE, 2, wire.read_point_raw, lambda ns: wire.encode_pose(ns, (0.3, 0.5))),
+    (wire.TWIST, 2, wire.read_velocity_raw, lambda ns: wire.encode_twist(ns, (-0.1, 0.02))),
+    (wire.WRENCH, 2, wire.read_force_raw, lambda ns: wire.encode_wrench(ns, (3.0, -4.0))),
+    (None, 0, wire.decode_clock, wire.encode_clock),
+]
+
+
+@pytest.mark.parametrize('codec, finite, read, own', JUDGED, ids=['joint_state', 'effort', 'pose', 'twist',
+                                                                   'wrench', 'clock'])
+def test_own_layout_stamp_passes_only_what_the_full_reader_takes(codec, finite, read, own):
+    """The recorder's quick judge: the suite's own messages get their stamp; every byte of
+    one changed in turn (to 0x00, 0xff, 0x7f), a double made NaN or infinite, a byte cut
+    or added: whatever it still gives a stamp for, the full reader takes, with the stamp
+    stamp_from_cdr reads, and what the reader refuses, it declines."""
+    judge = wire.own_layout_stamp(codec, finite)
+    for ns in STAMPS:
+        data = own(ns)
+        assert judge(data) == ns == wire.stamp_from_cdr(data)
+    data = own(1_500_000_123)
+    variants = [data[:-1], data + b'\x00', bytes(serialize_message(Clock())) if codec is not None else b'']
+    for at in range(len(data)):
+        variants += [data[:at] + bytes([value]) + data[at + 1:] for value in (0x00, 0xff, 0x7f)]
+    for at in range(wire._AFTER_STAMP, len(data) - 7):
+        variants += [data[:at] + np.float64(bad).tobytes() + data[at + 8:] for bad in (np.nan, np.inf, -np.inf)]
+    passed = refused = 0
+    for variant in variants:
+        stamp = judge(variant)
+        try:
+            read(variant)
+            taken = True
+        except (Robot2RError, IndexError, ValueError, wire.struct.error):
+            taken = False
+        if stamp is not None:
+            assert taken and stamp == wire.stamp_from_cdr(variant), variant
+            passed += 1
+        refused += not taken
+    assert passed > len(data) and refused > 0

@@ -14,17 +14,18 @@ import time
 
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import StoragePlugin
 from rosgraph_msgs.msg import Clock
 
 from robot_2r import topics, wire
 from robot_2r.arguments import writable_folder
 from robot_2r.errors import Robot2RError
+from robot_2r.mcap_writer import BagWriter
 from robot_2r.model.simtime import step_ns
 from robot_2r.msgtypes import message_class, typestore
 from robot_2r.nodes.base import SuiteNode, run, spin_until_quiet
 from robot_2r.nodes.binding import Binding
-from robot_2r.nodes.common import ReadyReporter, Rejections, StepClock, StepGate, declare_parameters
+from robot_2r.nodes.common import ReadyReporter, Rejections, StepClock, declare_parameters
 from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, LATCHED_QOS
 
 NODE_NAME = 'bag_recorder'
@@ -37,6 +38,17 @@ SETTLE = 0.1          # s of wall time without a message, once every step is in,
 _READERS = {topics.CLOCK: wire.decode_clock, topics.JOINT_STATES: wire.read_joint_state_raw,
             topics.TARGET_POSE: wire.read_point_raw, topics.TARGET_TWIST: wire.read_velocity_raw,
             topics.EFFORT_COMMAND: wire.read_effort_raw, topics.CONTACT_WRENCH: wire.read_force_raw}
+
+
+# The suite's own messages, judged at a glance (wire.own_layout_stamp); others go to _READERS.
+_JUDGES = {topics.CLOCK: wire.own_layout_stamp(None),
+           topics.JOINT_STATES: wire.own_layout_stamp(wire.JOINT_STATE, 4),
+           topics.EFFORT_COMMAND: wire.own_layout_stamp(wire.EFFORT, 2),
+           topics.TARGET_POSE: wire.own_layout_stamp(wire.POSE, 2),
+           topics.TARGET_TWIST: wire.own_layout_stamp(wire.TWIST, 2),
+           topics.CONTACT_WRENCH: wire.own_layout_stamp(wire.WRENCH, 2)}
+
+
 def stamp_of_change(data: bytes) -> int:
     """Simulation time (ns) of a serialised /robot_2r/parameter_changes String: the
     ``stamp_ns`` of its JSON, the t_k from which the change applies (0 if it has none)."""
@@ -58,10 +70,6 @@ def _same_values(a, b) -> bool:
     if isinstance(a, (list, tuple)):
         return isinstance(b, (list, tuple)) and len(a) == len(b) and all(map(_same_values, a, b))
     return bool(a == b)
-
-
-def _ignore(_reason: str) -> None:
-    """A stranger's well-formed message the recorder writes anyway: no rejection."""
 
 
 class BagRecorder(SuiteNode):
@@ -87,7 +95,7 @@ class BagRecorder(SuiteNode):
         self.path = path
         store = typestore()
         plugin = StoragePlugin.MCAP if p['storage'] == 'mcap' else StoragePlugin.SQLITE3
-        self._writer = Writer(path, version=9, storage_plugin=plugin)
+        self._writer = BagWriter(path, version=9, storage_plugin=plugin)
         self._writer.open()
         if p['run_config']:
             self._writer.set_custom_data(topics.BAG_CONFIG_KEY, p['run_config'])
@@ -136,85 +144,103 @@ class BagRecorder(SuiteNode):
         self._refusing = True
 
     def _callback(self, topic: str, connection):
-        counts, write = self.counts, self._write
+        """The subscription callback of ``topic``: the gate (malformed, off the grid, a
+        repeat, a stranger's first word), then the write, the counts and the progress. It
+        runs once per message on every recorded topic, so the suite's own message (the
+        layout the wire encoders write, judged by :func:`robot_2r.wire.own_layout_stamp`)
+        takes a straight path; anything else goes through the topic's full reader."""
+        counts = self.counts
         has_stamp = topic not in topics.LATCHED_TOPICS and topic not in topics.EVENT_TOPICS
         stamp_of = stamp_of_change if topic == topics.PARAMETER_CHANGES else wire.stamp_of_marker_array
         is_clock = topic == topics.CLOCK
         check = self.expected > 0
+        dt_ns = self._dt_ns
 
         recent: collections.deque = collections.deque(maxlen=4)
-        last = [-1, b'']  # stamp and bytes of the topic's last step taken
+        last = [-1, b'', 0]  # stamp and bytes of the topic's last step taken, the next step's stamp
         last_ns, last_wall = self._last_ns, self._last_wall
         msgtype = topics.TYPES[topic]
         conn = [connection]
-        gate = StepGate(self._dt_ns)
-        read = _READERS.get(topic)
+        read, judge = _READERS.get(topic), _JUDGES.get(topic)
         reject = self.rejections.reject
         bound, from_suite_node = self.binding.bound, self.binding.from_suite_node
+        monotonic = time.monotonic
 
         def on_message(data: bytes) -> bool | None:
-            self._last_message = time.monotonic()
+            self._last_message = now = monotonic()
             if data in recent:
                 # a step the plant re-announced, answered again: the same bytes, kept once
                 self.repeats += 1
-                return
+                return None
             step = True
             if has_stamp:
                 # Gated like the nodes' inputs: malformed or off the step grid is not written;
                 # a well-formed message on the grid that is not the topic's next step (a
                 # free-running answer that skipped a step) is written but is not one of the
                 # run's steps. Other publishers' messages never get here (the binding).
-                try:
-                    ns = wire.stamp_from_cdr(data)
-                    if read is not None:
-                        read(data)
-                except (Robot2RError, struct.error, IndexError) as err:
-                    reject(topic, str(err) or 'malformed')
-                    return
-                if ns % self._dt_ns:
+                ns = None if judge is None else judge(data)
+                if ns is None:
+                    try:
+                        ns = wire.stamp_from_cdr(data)
+                        if read is not None:
+                            read(data)
+                    except (Robot2RError, struct.error, IndexError) as err:
+                        reject(topic, str(err) or 'malformed')
+                        return None
+                if ns % dt_ns:
                     reject(topic, f'stamp {ns} ns is off the step grid')
-                    return
+                    return None
                 if ns == last[0] and self._same_message(msgtype, last[1], data):
                     self.repeats += 1  # the same answer again, serialised with other padding
-                    return
-                step = gate.take(ns, _ignore) == StepGate.NEXT
+                    return None
+                step = ns == last[2]   # the next step: t_0 = 0 first, then the last taken + dt
                 if not step and topic not in bound and not from_suite_node(topic) \
                         and (check or not 0 <= ns <= self.last_clock_ns):
                     # anyone's, as yet: an outside node's topic is bound by its first step (in
                     # lockstep) or its first answer to a step the plant has announced
                     reject(topic, f'stamp {ns} ns before the topic\'s first step')
-                    return
+                    return None
                 if step:
-                    last[0], last[1] = ns, data
-                if step and is_clock:
-                    if self.last_clock_ns < 0:
-                        self.ready.stop()
-                        if check:  # lockstep: every writer of the run is matched by now
-                            self.binding.freeze()
-                    self.last_clock_ns = ns
-                    self.step_clock.set(ns)
+                    last[0], last[1], last[2] = ns, data, ns + dt_ns
+                    if is_clock:
+                        self._clock_step(ns)
             else:
                 ns = stamp_of(data)
             if conn[0] is None:
                 conn[0] = self._writer.add_connection(topic, msgtype, typestore=self._store)
-            if not write(conn[0], ns, data):
-                return   # not in the bag: not counted
+            if self._refusing:
+                return None   # not in the bag: not counted
+            try:
+                self._writer.write(conn[0], ns, data)
+            except Exception as err:  # noqa: BLE001 - the writer's errors are not one type
+                self._write_failed(err)
+                return None
             if not step:
                 self.others += 1  # (not in ``recent``: the run's own step may come with its bytes)
                 return True  # written: the topic's publisher is bound
             recent.append(data)
             if has_stamp:
                 last_ns[topic] = ns
-                last_wall[topic] = self._last_message
+                last_wall[topic] = now
                 if is_clock:
                     self._clocks += 1
                     if self._clocks % PROGRESS_EVERY == 0:
                         self.report_progress()
             counts[topic] += 1
-            if check and not self.finished and counts[topic] >= self.expected and self.complete():
+            if check and counts[topic] >= self.expected and not self.finished and self.complete():
                 self._settle()
             return True  # one of the run's steps, written: the topic's publisher is bound
         return on_message
+
+    def _clock_step(self, ns: int) -> None:
+        """The run's step ``ns`` on /clock: the recorder's clock follows it; the first one
+        ends the wait for readiness and, in lockstep, freezes the binding."""
+        if self.last_clock_ns < 0:
+            self.ready.stop()
+            if self.expected > 0:  # lockstep: every writer of the run is matched by now
+                self.binding.freeze()
+        self.last_clock_ns = ns
+        self.step_clock.set(ns)
 
     def _settle(self) -> None:
         """Every per-step topic is complete: finish now, or, with occasional topics (the arm
@@ -269,19 +295,11 @@ class BagRecorder(SuiteNode):
     def complete(self) -> bool:
         return all(self.counts[t] >= self.expected for t in self.step_topics)
 
-    def _write(self, connection, ns: int, data: bytes) -> bool:
-        """Write one message (bag timestamp ``ns``, simulation time in ns); whether it was
-        written. A failed write (a full disk, say) records :attr:`failure` and finishes the
-        run (``on_finished``), keeping what is written."""
-        if self._refusing:
-            return False
-        try:
-            self._writer.write(connection, ns, data)
-        except Exception as err:  # noqa: BLE001 - the writer's errors are not one type
-            self.failure = self.failure or f'writing the bag failed: {err}'
-            self.mark_finished()
-            return False
-        return True
+    def _write_failed(self, err: Exception) -> None:
+        """A failed write (a full disk, say): :attr:`failure` says so and the run finishes
+        (``on_finished``), keeping what is written; the message is not counted."""
+        self.failure = self.failure or f'writing the bag failed: {err}'
+        self.mark_finished()
 
     def drain(self, executor, quiet_for: float = 0.2, limit: float = 3.0) -> None:
         """On a stop signal: keep taking messages until none came for ``quiet_for`` s (at
