@@ -22,6 +22,9 @@ rosbags and with the ``mcap`` library.
 """
 from __future__ import annotations
 
+import contextlib
+import itertools
+import os
 import struct
 from importlib.metadata import version
 from pathlib import Path
@@ -60,8 +63,9 @@ class McapStorage:
         if compression != CompressionMode.NONE:
             raise WriterError(f'{type(self).__name__} writes uncompressed MCAP only, not {compression.name}')
         self.path = path / f'{path.name}.mcap'
-        self.bio = self.path.open('xb')
-        self.bio.write(MAGIC + _record(0x01, _string('ros2') + _string(library)))
+        self._file = self.path.open('xb', buffering=0)
+        self._pos = 0   # bytes of the file written in full
+        self._emit(MAGIC + _record(0x01, _string('ros2') + _string(library)))
         self._schemas: dict[str, int] = {}     # message type -> schema id
         self._schema_records: list[bytes] = []
         self._channel_records: list[bytes] = []
@@ -70,6 +74,21 @@ class McapStorage:
         self.message_start_time = _NO_START
         self.message_end_time = 0
         self._new_chunk()
+
+    def _emit(self, data: bytes) -> None:
+        """Append ``data`` to the file, all of it or nothing: a write that fails (a full
+        disk, a file size limit) is cut off again, so the file ends after the last whole
+        record written (robot-2r-recover reads such a file), and the error is raised."""
+        view, done = memoryview(data), 0
+        try:
+            while done < len(view):
+                done += self._file.write(view[done:])
+        except OSError:
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._file.fileno(), self._pos)
+                self._file.seek(self._pos)
+            raise
+        self._pos += done
 
     def _new_chunk(self) -> None:
         self._buffer = bytearray()   # the open chunk's records made so far
@@ -100,7 +119,8 @@ class McapStorage:
 
     def _append(self, record: bytes) -> None:
         """A schema or channel record into the open chunk, after what is queued."""
-        self._make()
+        self._buffer, self._index, self._start, self._end = self._render()
+        self._queued = []
         self._buffer += record
         self._size = len(self._buffer)
 
@@ -110,51 +130,56 @@ class McapStorage:
 
     def add(self, channel: int, timestamp: int, data: bytes) -> None:
         """Queue one message (log and publish time ``timestamp``, ns); the chunk is written
-        once it holds over CHUNK_SIZE bytes (an OSError of the file comes out of here)."""
+        once it holds over CHUNK_SIZE bytes. Should that write fail (an OSError of the
+        file: a full disk), the message is not in the bag and the error is raised."""
         self._queued.append((channel, timestamp, data))
         self._size += _MESSAGE_SIZE + len(data)
         if self._size > CHUNK_SIZE:
-            self.close_chunk()
+            try:
+                self.close_chunk()
+            except BaseException:
+                self._queued.pop()
+                self._size -= _MESSAGE_SIZE + len(data)
+                raise
 
-    def _make(self) -> None:
-        """The queued messages' records, appended to the chunk's, and their index entries."""
+    def _render(self) -> tuple[bytearray, dict[int, list[int]], int, int]:
+        """The open chunk with its queued messages made into records: (its records, its
+        index: channel -> [log time, offset in the chunk, ...], first and last log time),
+        the chunk itself unchanged."""
         queued = self._queued
         if not queued:
-            return
-        pack, index, parts = _MESSAGE.pack, self._index, []
-        offset = len(self._buffer)
-        for channel, timestamp, data in queued:
-            size = len(data)
-            parts.append(pack(0x05, 22 + size, channel, 0, timestamp, timestamp))
-            parts.append(data)
+            return self._buffer, self._index, self._start, self._end
+        pack = _MESSAGE.pack
+        records = [pack(0x05, 22 + len(data), channel, 0, timestamp, timestamp) + data
+                   for channel, timestamp, data in queued]
+        offsets = itertools.accumulate(map(len, records), initial=len(self._buffer))
+        index = {channel: list(entries) for channel, entries in self._index.items()}
+        for (channel, timestamp, _), offset in zip(queued, offsets):
             entries = index.get(channel)
             if entries is None:
                 entries = index[channel] = []
             entries += (timestamp, offset)
-            offset += _MESSAGE_SIZE + size
         times = [t for _, t, _ in queued]
-        self._start, self._end = min(self._start, min(times)), max(self._end, max(times))
-        self._buffer += b''.join(parts)
-        self._queued = []
+        return (self._buffer + b''.join(records), index,
+                min(self._start, min(times)), max(self._end, max(times)))
 
     def close_chunk(self) -> None:
-        """Write the open chunk, its message indexes, and keep its chunk index."""
-        self._make()
-        chunk = self._buffer
-        start, end = self._start, self._end
+        """Write the open chunk and its message indexes (one write: all or nothing), and
+        keep its chunk index. Should the write fail, the chunk stays open as it was (the
+        next ``add`` tries again) and the error is raised."""
+        chunk, index, start, end = self._render()
         head = struct.pack('<QQQI', start, end, len(chunk), 0) + _string('') + _U64.pack(len(chunk))
-        chunk_start = self.bio.tell()
-        self.bio.write(bytes((0x06,)) + _U64.pack(len(head) + len(chunk)) + head)
-        self.bio.write(chunk)
+        chunk_start = self._pos
         chunk_end = chunk_start + 9 + len(head) + len(chunk)
         offsets, indexes, at = [], [], chunk_end
-        for channel, entries in self._index.items():
+        for channel, entries in index.items():
             offsets.append(_U16.pack(channel) + _U64.pack(at))
             body = _U16.pack(channel) + _U32.pack(len(entries) * 8) + struct.pack(f'<{len(entries)}Q', *entries)
             indexes.append(_record(0x07, body))
             at += 9 + len(body)
+        self._emit(b''.join([bytes((0x06,)), _U64.pack(len(head) + len(chunk)), head, chunk, *indexes]))
+        for channel, entries in index.items():
             self.channel_stats[channel] += len(entries) // 2
-        self.bio.write(b''.join(indexes))
         self._chunk_indexes.append(
             struct.pack('<QQQQI', start, end, chunk_start, chunk_end - chunk_start, len(offsets) * 10)
             + b''.join(offsets) + _U64.pack(at - chunk_end) + _string('') + _U64.pack(len(chunk))
@@ -164,47 +189,46 @@ class McapStorage:
         self._new_chunk()
 
     def close(self, version: int, metadata: str) -> None:  # noqa: ARG002 - the protocol's
-        """Write the open chunk, the metadata record, the summary and the footer (rosbags'
-        order and offsets), and close the file."""
+        """Write the open chunk, then the metadata record, the summary and the footer
+        (rosbags' order and offsets) in one write, and close the file. Should a write fail,
+        the file keeps its whole chunks and the error is raised (``abort`` closes it)."""
         if self._size:
             self.close_chunk()
-        bio = self.bio
-        metadata_start = bio.tell()
+        parts: list[bytes] = []
+        at = self._pos
+
+        def put(record: bytes) -> int:
+            nonlocal at
+            parts.append(record)
+            at += len(record)
+            return at
+        metadata_start = at
         serialized = _string('serialized_metadata') + _string(metadata)
-        bio.write(_record(0x0C, _string('rosbag2') + _string(serialized)))
-        metadata_end = bio.tell()
-        bio.write(_record(0x0F, _U32.pack(0)))
-        schema_start = bio.tell()
-        bio.write(b''.join(self._schema_records))
-        channel_start = bio.tell()
-        bio.write(b''.join(self._channel_records))
-        chunk_start = bio.tell()
-        bio.write(b''.join(_record(0x08, index) for index in self._chunk_indexes))
-        metadata_index_start = bio.tell()
-        bio.write(_record(0x0D, _U64.pack(metadata_start) + _U64.pack(metadata_end - metadata_start)
-                          + _string('rosbag2')))
-        statistics_start = bio.tell()
+        metadata_end = put(_record(0x0C, _string('rosbag2') + _string(serialized)))
+        schema_start = put(_record(0x0F, _U32.pack(0)))
+        channel_start = put(b''.join(self._schema_records))
+        chunk_start = put(b''.join(self._channel_records))
+        metadata_index_start = put(b''.join(_record(0x08, index) for index in self._chunk_indexes))
+        statistics_start = put(_record(0x0D, _U64.pack(metadata_start) + _U64.pack(metadata_end - metadata_start)
+                                       + _string('rosbag2')))
         stats = sorted(self.channel_stats.items())
-        bio.write(_record(0x0B, struct.pack('<QHIIIIQQI', sum(self.channel_stats.values()), len(self._schemas),
-                                            len(self._channel_records), 0, 1, len(self._chunk_indexes),
-                                            self.message_start_time, self.message_end_time, len(stats) * 10)
-                          + b''.join(_U16.pack(c) + _U64.pack(n) for c, n in stats)))
-        summary_offsets_start = bio.tell()
+        summary_offsets_start = put(_record(0x0B, struct.pack(
+            '<QHIIIIQQI', sum(self.channel_stats.values()), len(self._schemas), len(self._channel_records), 0, 1,
+            len(self._chunk_indexes), self.message_start_time, self.message_end_time, len(stats) * 10)
+            + b''.join(_U16.pack(c) + _U64.pack(n) for c, n in stats)))
         groups = [(0x03, schema_start, channel_start), (0x04, channel_start, chunk_start),
-                  (0x08, chunk_start, metadata_index_start)]
+                  (0x08, chunk_start, metadata_index_start), (0x0D, metadata_index_start, statistics_start),
+                  (0x0B, statistics_start, summary_offsets_start)]
         for opcode, first, after in groups:
-            if first != after:
-                bio.write(_record(0x0E, bytes((opcode,)) + _U64.pack(first) + _U64.pack(after - first)))
-        bio.write(_record(0x0E, b'\x0d' + _U64.pack(metadata_index_start)
-                          + _U64.pack(statistics_start - metadata_index_start)))
-        bio.write(_record(0x0E, b'\x0b' + _U64.pack(statistics_start)
-                          + _U64.pack(summary_offsets_start - statistics_start)))
-        bio.write(_record(0x02, _U64.pack(schema_start) + _U64.pack(summary_offsets_start) + _U32.pack(0)) + MAGIC)
-        bio.close()
+            if first != after or opcode in (0x0D, 0x0B):
+                put(_record(0x0E, bytes((opcode,)) + _U64.pack(first) + _U64.pack(after - first)))
+        put(_record(0x02, _U64.pack(schema_start) + _U64.pack(summary_offsets_start) + _U32.pack(0)) + MAGIC)
+        self._emit(b''.join(parts))
+        self._file.close()
 
     def abort(self) -> None:
         """Close the file without summary and footer."""
-        self.bio.close()
+        self._file.close()
 
     def counts(self) -> dict[int, int]:
         """Messages per channel id so far, the open chunk's included."""

@@ -5,10 +5,14 @@ reads back message by message as rosbags' does, through rosbags and the mcap lib
 indexed reader (summary, statistics, chunk and message indexes)."""
 from __future__ import annotations
 
+import ast
 import random
+import subprocess
+import sys
 from importlib.metadata import version
 
 import pytest
+import yaml
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
 from robot_2r import topics
@@ -99,8 +103,7 @@ def test_while_writing_the_file_holds_what_rosbags_would_have_written(tmp_path):
                 conn[topic] = writer.add_connection(topic, topics.TYPES[topic], typestore=store)
             writer.write(conn[topic], ns, data)
         if i % 97 == 0 or i == len(messages) - 1:
-            for writer in writers:
-                writer.storage.bio.flush()
+            writers[1].storage.bio.flush()   # (ours writes unbuffered)
             on_disk = [f.read_bytes() for f in files]
             assert on_disk[0] == on_disk[1], i
             sizes.add(len(on_disk[0]))
@@ -145,3 +148,59 @@ def test_compressed_mcap_is_refused(tmp_path):
     writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     with pytest.raises(WriterError, match='uncompressed'):
         writer.open()
+
+
+FULL_DISK = r'''
+import resource, sys
+from pathlib import Path
+from rosbags.rosbag2 import StoragePlugin
+from robot_2r import topics
+from robot_2r.mcap_writer import BagWriter
+from robot_2r.msgtypes import typestore
+from robot_2r.recover import complete_prefix
+
+bag, limit = Path(sys.argv[1]), int(sys.argv[2])
+soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+writer = BagWriter(bag, version=9, storage_plugin=StoragePlugin.MCAP)
+writer.open()
+conn = writer.add_connection(topics.CLOCK, topics.TYPES[topics.CLOCK], typestore=typestore())
+resource.setrlimit(resource.RLIMIT_FSIZE, (limit, hard))   # python ignores SIGXFSZ: writes fail
+written, failed = [], []
+for k in range(60000):
+    data = b'\x00\x01\x00\x00' + k.to_bytes(8, 'little') + bytes(k % 50)
+    try:
+        writer.write(conn, k, data)
+        written.append(k)
+    except OSError as err:
+        failed.append((k, err.errno))
+        if len(failed) == 3:
+            break
+mcap = bag / f'{bag.name}.mcap'
+size = mcap.stat().st_size
+end, complete = complete_prefix(mcap.read_bytes())
+resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))    # space again: the next write goes on
+for k in range(60000, 60010):
+    writer.write(conn, k, b'\x00\x01\x00\x00' + k.to_bytes(8, 'little'))
+    written.append(k)
+writer.close()
+print(repr((written, failed, size, end, complete)))
+'''
+
+
+def test_a_full_disk_fails_the_write_that_closes_a_chunk_and_loses_nothing_else(tmp_path):
+    """A real write failure (a file size limit, RLIMIT_FSIZE, in a process of its own): the
+    write whose chunk does not fit raises the OSError and that message is not in the bag;
+    the file keeps only whole chunks meanwhile (robot-2r-recover's complete prefix is the
+    whole file); once there is room again, writing goes on and the closed bag holds every
+    message whose write returned, and metadata.yaml counts them."""
+    done = subprocess.run([sys.executable, '-c', FULL_DISK, str(tmp_path / 'bag'), str(3 * CHUNK_SIZE // 2)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    written, failed, size, end, complete = ast.literal_eval(done.stdout.strip())
+    assert [errno for _, errno in failed] == [27, 27, 27]   # EFBIG, the message's own write
+    assert CHUNK_SIZE < size < 3 * CHUNK_SIZE // 2 and end == size and not complete
+    with Reader(tmp_path / 'bag') as reader:
+        got = [ns for _, ns, _ in reader.messages()]
+    assert got == written and not set(got) & {k for k, _ in failed}
+    meta = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['message_count'] == len(written)

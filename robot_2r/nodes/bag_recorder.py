@@ -8,6 +8,7 @@ reason it can see (done, SIGINT, SIGTERM, an error)."""
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import struct
 import time
@@ -144,40 +145,30 @@ class BagRecorder(SuiteNode):
         self._refusing = True
 
     def _callback(self, topic: str, connection):
-        """The subscription callback of ``topic``: the gate (malformed, off the grid, a
-        repeat, a stranger's first word), then the write, the counts and the progress. It
-        runs once per message on every recorded topic, so the suite's own message (the
-        layout the wire encoders write, judged by :func:`robot_2r.wire.own_layout_stamp`)
-        takes a straight path; anything else goes through the topic's full reader."""
+        """The subscription callback of ``topic``. A per-step topic's message is gated like
+        the nodes' inputs: malformed (the topic's wire reader refuses it) or off the step
+        grid is not written; the topic's next step (t_0 = 0 first, then the last taken +
+        dt) is written and counted; anything else on the grid goes to :meth:`_not_next`
+        (a repeat, a stranger's first word, or written but no step of the run). Other
+        publishers' messages never get here (the binding). This runs for every message on
+        every recorded topic, so the next step of the suite's own layout (judged by
+        :func:`robot_2r.wire.own_layout_stamp`) takes a straight path."""
         counts = self.counts
         has_stamp = topic not in topics.LATCHED_TOPICS and topic not in topics.EVENT_TOPICS
         stamp_of = stamp_of_change if topic == topics.PARAMETER_CHANGES else wire.stamp_of_marker_array
         is_clock = topic == topics.CLOCK
-        check = self.expected > 0
+        expected = self.expected
         dt_ns = self._dt_ns
-
-        recent: collections.deque = collections.deque(maxlen=4)
+        recent: collections.deque = collections.deque(maxlen=4)  # the bytes of the last steps taken
         last = [-1, b'', 0]  # stamp and bytes of the topic's last step taken, the next step's stamp
         last_ns, last_wall = self._last_ns, self._last_wall
-        msgtype = topics.TYPES[topic]
-        conn = [connection]
+        conn = [connection]  # (a parameter change's connection is made at the first change)
         read, judge = _READERS.get(topic), _JUDGES.get(topic)
-        reject = self.rejections.reject
-        bound, from_suite_node = self.binding.bound, self.binding.from_suite_node
-        monotonic = time.monotonic
+        reject, monotonic = self.rejections.reject, time.monotonic
 
         def on_message(data: bytes) -> bool | None:
             self._last_message = now = monotonic()
-            if data in recent:
-                # a step the plant re-announced, answered again: the same bytes, kept once
-                self.repeats += 1
-                return None
-            step = True
             if has_stamp:
-                # Gated like the nodes' inputs: malformed or off the step grid is not written;
-                # a well-formed message on the grid that is not the topic's next step (a
-                # free-running answer that skipped a step) is written but is not one of the
-                # run's steps. Other publishers' messages never get here (the binding).
                 ns = None if judge is None else judge(data)
                 if ns is None:
                     try:
@@ -187,27 +178,18 @@ class BagRecorder(SuiteNode):
                     except (Robot2RError, struct.error, IndexError) as err:
                         reject(topic, str(err) or 'malformed')
                         return None
-                if ns % dt_ns:
-                    reject(topic, f'stamp {ns} ns is off the step grid')
-                    return None
-                if ns == last[0] and self._same_message(msgtype, last[1], data):
-                    self.repeats += 1  # the same answer again, serialised with other padding
-                    return None
-                step = ns == last[2]   # the next step: t_0 = 0 first, then the last taken + dt
-                if not step and topic not in bound and not from_suite_node(topic) \
-                        and (check or not 0 <= ns <= self.last_clock_ns):
-                    # anyone's, as yet: an outside node's topic is bound by its first step (in
-                    # lockstep) or its first answer to a step the plant has announced
-                    reject(topic, f'stamp {ns} ns before the topic\'s first step')
-                    return None
-                if step:
-                    last[0], last[1], last[2] = ns, data, ns + dt_ns
-                    if is_clock:
-                        self._clock_step(ns)
+                if ns != last[2]:
+                    return self._not_next(topic, conn[0], ns, data, last, recent)
+                last[0], last[1], last[2] = ns, data, ns + dt_ns
+                if is_clock:
+                    self._clock_step(ns)
+            elif data in recent:
+                self.repeats += 1  # the latched sample again (a late reader's copy)
+                return None
             else:
                 ns = stamp_of(data)
-            if conn[0] is None:
-                conn[0] = self._writer.add_connection(topic, msgtype, typestore=self._store)
+                if conn[0] is None:
+                    conn[0] = self._writer.add_connection(topic, topics.TYPES[topic], typestore=self._store)
             if self._refusing:
                 return None   # not in the bag: not counted
             try:
@@ -215,9 +197,6 @@ class BagRecorder(SuiteNode):
             except Exception as err:  # noqa: BLE001 - the writer's errors are not one type
                 self._write_failed(err)
                 return None
-            if not step:
-                self.others += 1  # (not in ``recent``: the run's own step may come with its bytes)
-                return True  # written: the topic's publisher is bound
             recent.append(data)
             if has_stamp:
                 last_ns[topic] = ns
@@ -226,11 +205,41 @@ class BagRecorder(SuiteNode):
                     self._clocks += 1
                     if self._clocks % PROGRESS_EVERY == 0:
                         self.report_progress()
-            counts[topic] += 1
-            if check and counts[topic] >= self.expected and not self.finished and self.complete():
+            counts[topic] = count = counts[topic] + 1
+            if count >= expected > 0 and not self.finished and self.complete():
                 self._settle()
             return True  # one of the run's steps, written: the topic's publisher is bound
         return on_message
+
+    def _not_next(self, topic: str, connection, ns: int, data: bytes, last: list, recent) -> bool | None:
+        """A well-formed message on ``topic`` at ``ns`` that is not its next step: refused
+        off the step grid; a repeat (the bytes of one of the last steps, which the plant
+        re-announced and a node answered again, or the last step's values serialised with
+        other padding) is kept once; before the topic is bound, a stamp no step of the run
+        explains is a stranger's, refused; anything else (a free-running answer that
+        skipped a step, a stranger's step ahead) is written but is no step of the run.
+        True when written (the topic's publisher is bound)."""
+        if ns % self._dt_ns:
+            self.rejections.reject(topic, f'stamp {ns} ns is off the step grid')
+            return None
+        if data in recent or (ns == last[0] and self._same_message(topics.TYPES[topic], last[1], data)):
+            self.repeats += 1
+            return None
+        if topic not in self.binding.bound and not self.binding.from_suite_node(topic) \
+                and (self.expected > 0 or not 0 <= ns <= self.last_clock_ns):
+            # anyone's, as yet: an outside node's topic is bound by its first step (in
+            # lockstep) or its first answer to a step the plant has announced
+            self.rejections.reject(topic, f'stamp {ns} ns before the topic\'s first step')
+            return None
+        if self._refusing:
+            return None
+        try:
+            self._writer.write(connection, ns, data)
+        except Exception as err:  # noqa: BLE001 - the writer's errors are not one type
+            self._write_failed(err)
+            return None
+        self.others += 1  # (not in ``recent``: the run's own step may come with its bytes)
+        return True
 
     def _clock_step(self, ns: int) -> None:
         """The run's step ``ns`` on /clock: the recorder's clock follows it; the first one
@@ -308,11 +317,22 @@ class BagRecorder(SuiteNode):
         spin_until_quiet(executor, lambda: sum(self.counts.values()), quiet_for=quiet_for, limit=limit)
 
     def close(self) -> None:
-        """Write what is queued and close the bag with its metadata. Safe to call twice."""
+        """Write what is queued and close the bag with its metadata. Safe to call twice.
+        Should that fail (a full disk), :attr:`failure` says so, the file is closed as it
+        is (its whole chunks, which robot-2r-recover rebuilds a bag from) and nothing is
+        raised."""
         if self._closed:
             return
         self._closed = True
-        self._writer.close()
+        try:
+            self._writer.close()
+        except Exception as err:  # noqa: BLE001 - the writer's errors are not one type
+            with contextlib.suppress(Exception):
+                self._writer.abort()
+            self.failure = self.failure or f'writing the bag failed: {err}'
+            self.get_logger().error(f'bag not closed: {self.path}: {err} (its complete chunks are kept: '
+                                    f'robot-2r-recover {self.path} rebuilds it from them)')
+            return
         self.get_logger().info(f'bag closed: {self.path} ({json.dumps(self.counts)})')
 
 
