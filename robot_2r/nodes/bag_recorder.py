@@ -1,10 +1,12 @@
 """bag_recorder: records every topic of the suite, raw, to a rosbag2 bag (storage mcap,
-metadata version 9) with ``rosbags``; each message is timestamped with its simulation
-time, read from the header stamp inside the CDR bytes it received (so nothing is
-re-serialised). Messages are written in the callback that takes them, into the MCAP chunk
-buffer (no writer thread: a GIL hand-off a message costs more than the write; see
+metadata version 9) with :class:`robot_2r.mcap_writer.BagWriter` (rosbags' Writer, a lean
+MCAP storage); each message is timestamped with its simulation time, read from the header
+stamp inside the CDR bytes it received (so nothing is re-serialised). Messages are written
+in the callback that takes them: queued for their MCAP chunk, whose records are made when
+it closes (no writer thread: a GIL hand-off a message costs more than the write; see
 docs/performance.md). The bag is closed, metadata and all, when the node stops for any
-reason it can see (done, SIGINT, SIGTERM, an error)."""
+reason it can see (done, SIGINT, SIGTERM, an error); a close that fails (a full disk) is
+the recording's failure, and the file keeps its whole chunks for robot-2r-recover."""
 from __future__ import annotations
 
 import collections
