@@ -141,8 +141,8 @@ def _spin_run(executor, context, plant, recorder, config, *, domain_id, quiet, s
     done = Future()
 
     def check_done() -> None:
-        if plant.failure or (plant.finished and (recorder is None or recorder.finished
-                                                 or recorder.expected == 0)):
+        if plant.failure or (recorder is not None and recorder.failure) or \
+                (plant.finished and (recorder is None or recorder.finished or recorder.expected == 0)):
             if not done.done():
                 done.set_result(True)
     plant.on_finished.append(check_done)

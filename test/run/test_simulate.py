@@ -82,3 +82,25 @@ def test_extra_nodes_must_be_built_on_the_runs_context(tmp_path):
     assert not result.ok and 'extra_nodes: pass a callable' in result.failure
     with pytest.raises(robot_2r.Robot2RError, match="needs mode='in-process'"):
         robot_2r.simulate('free', mode='processes', extra_nodes=[Node], record=False)
+
+
+def test_a_bag_that_cannot_be_written_ends_the_run_at_once(tmp_path):
+    """In one process, a write the disk refuses (a real file size limit, RLIMIT_FSIZE, of
+    1.5 MiB: the bag's second chunk does not fit) fails the run with the writer's error in
+    one line, there and then: the plant does not step on unrecorded for its stall timeout."""
+    import resource
+    import subprocess
+    import sys
+    import time
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (3 << 19, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+    started = time.monotonic()
+    done = subprocess.run([sys.executable, '-m', 'robot_2r.sim', '--scenario', 'contact_wall', '--duration', '20',
+                           '--bag', str(tmp_path / 'bag'), '--quiet'],
+                          capture_output=True, text=True, timeout=120, preexec_fn=limit)
+    took = time.monotonic() - started
+    assert done.returncode == 1, done.stderr
+    assert 'robot-2r-sim: run failed: writing the bag failed: [Errno 27] File too large' in done.stderr, done.stderr
+    assert 'Traceback' not in done.stderr and 'stalled' not in done.stderr
+    assert took < 15, f'{took:.1f} s: the run went on after the recorder failed'
