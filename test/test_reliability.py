@@ -166,6 +166,18 @@ def clean_run(tmp_path_factory) -> tuple[Path, dict]:
     return run.bag, payloads(run.bag)
 
 
+STRAY_RUN = 6.0  # s simulated: long enough for the stray to hear 1000 states at its own pace
+
+
+@pytest.fixture(scope='module')
+def clean_stray_run(tmp_path_factory) -> dict:
+    """A solo run of the free scenario as long as the same-domain stray's (STRAY_RUN s)."""
+    tmp = tmp_path_factory.mktemp('clean-stray')
+    run = SimRun(tmp, 'clean', '--scenario', 'free', '--duration', str(STRAY_RUN))
+    assert run.finish() == 0, run.stderr
+    return payloads(run.bag)
+
+
 # --- 1. bad configuration ---------------------------------------------------------------------
 def _files(tmp_path: Path) -> dict[str, Path]:
     texts = {
@@ -636,20 +648,22 @@ def test_a_stray_publisher_on_another_domain_cannot_drive_the_arm(tmp_path, clea
 
 
 @per_message
-def test_a_stray_publisher_on_the_same_domain_is_rejected_and_counted(tmp_path, clean_run):
+def test_a_stray_publisher_on_the_same_domain_is_rejected_and_counted(tmp_path, clean_stray_run):
     """The run and the stray on one ROS_DOMAIN_ID set explicitly: every stray command (NaN,
     wrong names, stamps from the future or the past) is rejected and counted in the summary,
     and the arm moves exactly as in the clean run: the bag equals the clean run's, with
     not one of the stray's messages in it (the recorder binds each topic to the run's
-    publisher, as the plant does; test_outsiders sends impostors with the awaited stamps)."""
-    _, clean = clean_run
+    publisher, as the plant does; test_outsiders sends impostors with the awaited stamps).
+    The stray hears the states best-effort and answers each with four typed publishes, so it
+    hears those it has time for: the run lasts STRAY_RUN s for it to hear over 1000."""
+    clean = clean_stray_run
     lock = DomainLock(use_env=False)
     try:
         with Stray(lock.domain_id) as stray:
             env = {**os.environ, 'ROS_DOMAIN_ID': str(lock.domain_id)}
             params = tmp_path / 'stray.yaml'
             params.write_text(Stray.PARAMS)
-            run = SimRun(tmp_path, 'run', '--scenario', 'free', '--duration', '2', '--params-file', str(params),
+            run = SimRun(tmp_path, 'run', '--scenario', 'free', '--duration', str(STRAY_RUN), '--params-file', str(params),
                          env=env)
             assert run.finish() == 0, run.stderr
             sent, states = stray.sent, stray.states

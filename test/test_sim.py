@@ -257,12 +257,12 @@ def test_progress_line_says_how_far_behind_its_pace_a_run_is(capsys):
 
 
 def test_free_running_that_cannot_keep_its_pace_says_so(capfd):
-    """200x (5 us of wall time a step) cannot be kept here: the summary says so, and how far
-    behind the run fell at worst."""
-    assert sim.main(['--duration', '0.2', '--no-bag', '--quiet', '--json', '--real-time', '200']) == 0
+    """1000x (1 us of wall time a step) cannot be kept here: the summary says so, and how far
+    behind the run fell at worst (2000 steps: over 0.05 s behind at any step over 26 us)."""
+    assert sim.main(['--duration', '2', '--no-bag', '--quiet', '--json', '--real-time', '1000']) == 0
     summary = json.loads(capfd.readouterr().out)
-    assert summary['behind'] and summary['real_time_asked'] == 200.0
-    assert summary['worst_lag_s'] > 0.05 and summary['real_time_factor'] < 200.0
+    assert summary['behind'] and summary['real_time_asked'] == 1000.0
+    assert summary['worst_lag_s'] > 0.05 and summary['real_time_factor'] < 1000.0
 
 
 @pytest.mark.parametrize('lag, line', [
