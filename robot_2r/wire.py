@@ -17,7 +17,6 @@ messages (the same :func:`check_frame`, :func:`check_joint_names` and
 from __future__ import annotations
 
 import math
-import operator
 import struct
 from collections.abc import Sequence
 from math import isfinite
@@ -322,16 +321,25 @@ class StampedVectorCodec:
         sec, nanosec = divmod(ns, NS_PER_S)
         return self.whole.pack(_HEADER, sec, nanosec, self._fixed, *values)
 
+    def read_floats(self, data: bytes) -> tuple | None:
+        """(stamp ns, *doubles) when ``data`` has exactly the layout :meth:`encode` writes,
+        byte for byte but for the stamp and the doubles; None otherwise."""
+        if len(data) != self._size:
+            return None
+        values = self.whole.unpack(data)
+        if values[0] != _HEADER or values[3] != self._fixed:
+            return None
+        return (values[1] * NS_PER_S + values[2], *values[4:])
+
     def read_pair(self, data: bytes, what: str) -> tuple[int, float, float]:
         """(stamp ns, first, second double) of a message in frame base (or ''), both
         finite; Robot2RError naming ``what`` otherwise."""
-        if len(data) == self._size:
-            values = self.whole.unpack(data)
-            if values[0] == _HEADER and values[3] == self._fixed:  # the layout encode() writes
-                a, b = values[4], values[5]
-                if not (isfinite(a) and isfinite(b)):
-                    raise _not_finite(what, a, b)
-                return values[1] * NS_PER_S + values[2], a, b
+        own = self.read_floats(data)
+        if own is not None:
+            ns, a, b = own[0], own[1], own[2]
+            if not (isfinite(a) and isfinite(b)):
+                raise _not_finite(what, a, b)
+            return ns, a, b
         ns, frame, values = self.decode(data)
         check_frame(frame)
         return (ns, *finite_pair(values[:2], what))
@@ -447,41 +455,6 @@ def stamp_of_marker_array(data: bytes) -> int:
     return sec * NS_PER_S + nanosec
 
 
-
-
-def _layout_judge(encode, count: int, finite: int):
-    """The judge of :func:`own_layout_stamp` for messages ``encode(doubles)`` writes (stamp
-    0, ``count`` doubles): one unpack of the whole message, whose fixed bytes (everything
-    but the stamp and the doubles, padding included) must be the encoder's, and whose first
-    ``finite`` doubles must be finite."""
-    zero = encode([0.0] * count)
-    # each double a value whose eight bytes are all non-zero: where the two encodings
-    # differ are the doubles
-    marked = encode([struct.unpack('<d', bytes([0x11 * (i % 7 + 1)] * 7 + [0x3f]))[0] for i in range(count)])
-    fmt, at = '<4siI', _AFTER_STAMP
-    for start in [a for a in range(_AFTER_STAMP, len(zero), 8) if zero[a:a + 8] != marked[a:a + 8]] + [len(zero)]:
-        fmt += f'{start - at}s' if start > at else ''
-        fmt += 'd' if start < len(zero) else ''
-        at = start + 8
-    layout = struct.Struct(fmt)
-    values = layout.unpack(zero)
-    fixed = [i for i, v in enumerate(values) if isinstance(v, bytes)]
-    checked = [i for i, v in enumerate(values) if isinstance(v, float)][:finite]
-    fixed_of = operator.itemgetter(*fixed, 0)   # (a tuple even for one field)
-    expected = fixed_of(values)
-    doubles_of = operator.itemgetter(*checked, 1) if checked else operator.itemgetter(1, 1)
-    size, unpack = layout.size, layout.unpack
-
-    def judge(data: bytes) -> int | None:
-        if len(data) != size:
-            return None
-        v = unpack(data)
-        if fixed_of(v) != expected or 0.0 * sum(doubles_of(v)) != 0.0:
-            return None   # another layout, or a double not finite (or so large their sum is not)
-        return v[1] * NS_PER_S + v[2]
-    return judge
-
-
 def own_layout_stamp(codec: JointStateCodec | StampedVectorCodec | None, finite: int = 0):
     """A quick judge of a serialised message for a reader of it (the bag recorder): a
     function giving the stamp (ns) of a message that has exactly the layout ``codec``
@@ -497,8 +470,17 @@ def own_layout_stamp(codec: JointStateCodec | StampedVectorCodec | None, finite:
     (1500000, None)
     """
     if codec is None:
-        return _layout_judge(lambda _v: encode_clock(0), 0, 0)
-    if isinstance(codec, JointStateCodec):
-        a, b = codec.counts[0], codec.counts[0] + codec.counts[1]
-        return _layout_judge(lambda v: codec.encode(0, v[:a], v[a:b], v[b:]), sum(codec.counts), finite)
-    return _layout_judge(lambda v: codec.encode(0, *v), codec.count, finite)
+        def judge_clock(data: bytes) -> int | None:
+            if len(data) != _AFTER_STAMP or data[:4] != _HEADER:
+                return None
+            sec, nanosec = _STAMP.unpack_from(data, 4)
+            return sec * NS_PER_S + nanosec
+        return judge_clock
+    read, last = codec.read_floats, 1 + finite
+
+    def judge(data: bytes) -> int | None:
+        own = read(data)
+        if own is None or not isfinite(sum(own[1:last])):
+            return None   # another layout, or a double not finite (or so large their sum is not)
+        return own[0]
+    return judge
