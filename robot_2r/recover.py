@@ -30,9 +30,9 @@ from pathlib import Path
 from robot_2r import topics
 from robot_2r.arguments import plain_help
 from robot_2r.errors import Robot2RError
+from robot_2r.mcap_writer import MAGIC
 from robot_2r.msgtypes import typestore
 
-MAGIC = b'\x89MCAP0\r\n'
 RECOVERED_KEY = 'robot_2r.recovered'
 KEPT_METADATA = 'metadata.yaml.before-recovery'
 PROG = 'robot-2r-recover'

@@ -192,13 +192,8 @@ class BagRecorder(SuiteNode):
                 ns = stamp_of(data)
                 if conn[0] is None:
                     conn[0] = self._writer.add_connection(topic, topics.TYPES[topic], typestore=self._store)
-            if self._refusing:
+            if not self._write(conn[0], ns, data):
                 return None   # not in the bag: not counted
-            try:
-                self._writer.write(conn[0], ns, data)
-            except Exception as err:  # noqa: BLE001 - the writer's errors are not one type
-                self._write_failed(err)
-                return None
             recent.append(data)
             if has_stamp:
                 last_ns[topic] = ns
@@ -233,12 +228,7 @@ class BagRecorder(SuiteNode):
             # lockstep) or its first answer to a step the plant has announced
             self.rejections.reject(topic, f'stamp {ns} ns before the topic\'s first step')
             return None
-        if self._refusing:
-            return None
-        try:
-            self._writer.write(connection, ns, data)
-        except Exception as err:  # noqa: BLE001 - the writer's errors are not one type
-            self._write_failed(err)
+        if not self._write(connection, ns, data):
             return None
         self.others += 1  # (not in ``recent``: the run's own step may come with its bytes)
         return True
@@ -306,11 +296,20 @@ class BagRecorder(SuiteNode):
     def complete(self) -> bool:
         return all(self.counts[t] >= self.expected for t in self.step_topics)
 
-    def _write_failed(self, err: Exception) -> None:
-        """A failed write (a full disk, say): :attr:`failure` says so and the run finishes
-        (``on_finished``), keeping what is written; the message is not counted."""
-        self.failure = self.failure or f'writing the bag failed: {err}'
-        self.mark_finished()
+    def _write(self, connection, ns: int, data: bytes) -> bool:
+        """Write one message (bag timestamp ``ns``, simulation time in ns); whether it was
+        written. Nothing is written once the recording is refused (Jazzy, a topic that
+        cannot be attributed); a failed write (a full disk, say) records :attr:`failure`
+        and finishes the run (``on_finished``), keeping what is written."""
+        if self._refusing:
+            return False
+        try:
+            self._writer.write(connection, ns, data)
+        except Exception as err:  # noqa: BLE001 - the writer's errors are not one type
+            self.failure = self.failure or f'writing the bag failed: {err}'
+            self.mark_finished()
+            return False
+        return True
 
     def drain(self, executor, quiet_for: float = 0.2, limit: float = 3.0) -> None:
         """On a stop signal: keep taking messages until none came for ``quiet_for`` s (at
