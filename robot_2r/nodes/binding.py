@@ -18,11 +18,14 @@ The callbacks see raw CDR bytes; a callback returns true when it took the messag
 run's (that binds an unbound topic).
 
 On Jazzy (rclpy 7.1) MessageInfo names no publisher. There a message is taken as from the
-one publisher matched on its topic (``get_publisher_count() == 1``; its GID from the graph,
-looked up once), and the rules above apply to that GID. While more than one publisher is
-matched on an input, whose a message is cannot be told: every message there is dropped and
-counted, each publisher logged once as a stranger, and ``on_ambiguous`` is called with the
-reason: the plant, in lockstep, then fails the run at once, and the recorder fails the
+one publisher matched on its topic, read at each message from the subscription's matched
+status (how many are matched now, how many have ever matched): its GID from the graph,
+looked up when a publisher has matched or left since, and the rules above apply to that
+GID. While no other publisher has matched since, the messages are that one's, even its
+last ones taken after it left. While more than one publisher is matched on an input, or
+when another has matched since and the graph shows more than one, whose a message is cannot
+be told: every message there is dropped and counted, each publisher logged once as a
+stranger, and ``on_ambiguous`` is called with the reason: the plant, in lockstep, then fails the run at once, and the recorder fails the
 recording (on another node's input a lockstep run stalls, and the plant fails it after
 ``stall_timeout``). None of a stranger's messages is
 ever applied; a stranger on an input stops a run there instead of being left out of it.
@@ -34,6 +37,7 @@ import time
 from collections.abc import Callable
 
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import QoSSubscriptionEventType, SubscriptionEventCallbacks
 from rclpy.node import Node
 
 from robot_2r import topics
@@ -66,6 +70,26 @@ def with_message_info(callback: Callable[[object, bytes], object]) -> Callable:
         return callback(msg, None if gid is None else gid['data'])
     deliver.__signature__ = _WITH_INFO
     return deliver
+
+
+def _matched_status(subscription):
+    """The matched-status handle of an rclpy ``subscription`` made with a ``matched`` event
+    callback (:func:`_matched_events`): ``take_event()`` returns how many publishers are
+    matched now (``current_count``) and have ever been (``total_count``), read at once, not
+    through an executor. rclpy destroys it with the subscription (a handle of one's own
+    would keep the subscription, its node and the Context's participant alive)."""
+    for handler in subscription.event_handlers:
+        if handler.event_type == QoSSubscriptionEventType.RCL_SUBSCRIPTION_MATCHED:
+            return handler._EventHandler__event  # rclpy has no public reader for it
+    raise LookupError(f'{subscription.topic_name}: made without a matched event callback')
+
+
+def _matched_events() -> dict:
+    """create_subscription's keywords for a matched event handler (nothing on Kilted, whose
+    messages name their publisher)."""
+    if message_info_names_publisher():
+        return {}
+    return {'event_callbacks': SubscriptionEventCallbacks(matched=lambda status: None)}
 
 
 def message_info_names_publisher() -> bool:
@@ -114,8 +138,9 @@ class Binding:
         self._looked: dict[str, float] = {}
         self._known: dict[str, set[bytes]] = {}  # topic -> every GID seen on it
         self._strays: set[bytes] = set()
-        self._sole: dict[str, bytes] = {}         # Jazzy: topic -> GID of its one matched publisher
-        self._ambiguous: dict[str, tuple[int, float]] = {}  # Jazzy: topic -> (matched, when) last looked
+        # Jazzy: topic -> (GID of its one matched publisher, publishers ever matched then)
+        self._sole: dict[str, tuple[bytes, int]] = {}
+        self._ambiguous: dict[str, tuple[tuple[int, int], float]] = {}  # Jazzy: topic -> (status, when) last looked
         self._timer = None
 
     @property
@@ -134,10 +159,13 @@ class Binding:
             gid = info.get('publisher_gid')
             if gid is not None:
                 gid = gid['data']
-            else:  # Jazzy: the topic's one matched publisher, if it has one
-                matched = sub.get_publisher_count()
-                gid = self._sole.get(topic) if matched == 1 else None
-                if gid is None and (gid := self._sole_publisher(topic, matched)) is None:
+            else:  # Jazzy: the topic's one matched publisher, if none other has matched since
+                status = matches.take_event()
+                matched, total = status.current_count, status.total_count
+                sole = self._sole.get(topic)
+                if matched <= 1 and sole is not None and sole[1] == total:
+                    gid = sole[0]
+                elif (gid := self._sole_publisher(topic, matched, total)) is None:
                     return
             own = bound.get(topic)
             if gid == own:
@@ -151,55 +179,61 @@ class Binding:
         # For robot_2r.nodes.local: a message of the publisher the topic is bound to may go
         # straight to ``callback`` (what on_message does with it), one frame less a delivery.
         on_message.bound_to = (bound, topic, callback)
-        sub = self._node.create_subscription(msg_type, topic, on_message, qos, raw=True)
+        sub = self._node.create_subscription(msg_type, topic, on_message, qos, raw=True, **_matched_events())
         self._subscriptions[topic] = sub
+        matches = None if message_info_names_publisher() else _matched_status(sub)
         return sub
 
-    def _sole_publisher(self, topic: str, matched: int) -> bytes | None:
+    def _sole_publisher(self, topic: str, matched: int, total: int) -> bytes | None:
         """Jazzy, where a message names no publisher: the GID of the one publisher matched on
-        ``topic`` (kept for the next messages), or None when whose the message is cannot be
-        told: it is then dropped and counted. The graph is looked at once for each matched
-        count (and again after RELOOK s while it does not show the one matched), so that a
-        stranger's flood costs a count a message, as on Kilted. ``matched``: the topic's
-        subscription's matched publishers now."""
+        ``topic`` (kept for the next messages, until another matches), or None when whose
+        the message is cannot be told: it is then dropped and counted. The graph is looked
+        at once for each matched status (and again after RELOOK s while it does not show
+        the one matched), so that a stranger's flood costs a count a message, as on Kilted.
+        ``matched``, ``total``: the topic's subscription's publishers matched now and ever."""
         now = time.monotonic()
         seen = self._ambiguous.get(topic)
-        if seen is None or seen[0] != matched or (matched == 1 and now - seen[1] >= self.RELOOK):
-            self._ambiguous[topic] = (matched, now)
+        if seen is None or seen[0] != (matched, total) or (matched == 1 and now - seen[1] >= self.RELOOK):
+            self._ambiguous[topic] = ((matched, total), now)
             graph = self._graph(topic)
             gid = self._matched_one(topic, graph) if matched == 1 else None
             if gid is not None:
-                self._sole[topic] = gid
+                self._sole[topic] = (gid, total)
                 self._ambiguous.pop(topic, None)
                 return gid
-            if matched > 1:
+            if matched > 1 or (matched == 1 and topic in self._sole and len(graph) > 1):
                 self._cannot_tell(topic, matched, graph)
-        self._rejections.reject(topic, f'{matched} publishers matched and, on this rclpy (Jazzy), a message '
-                                       'does not name its publisher: whose it is cannot be told')
+        self._rejections.reject(topic, f'{matched} publishers matched, {total} ever, and, on this rclpy (Jazzy), a '
+                                       'message does not name its publisher: whose it is cannot be told')
         return None
 
     def _matched_one(self, topic: str, graph: dict[bytes, str]) -> bytes | None:
-        """Jazzy: which publisher in ``graph`` is the one matched on ``topic`` (others there
-        are not matched, so never deliver): the bound one, else the suite node's, else the
-        only one; None when the graph cannot say."""
-        bound, role = self.bound.get(topic), self._of_role(topic, graph)
-        if bound in graph:
-            return bound
-        if len(role) == 1:
-            return next(iter(role))
-        return next(iter(graph)) if len(graph) == 1 else None
+        """Jazzy, one publisher matched on ``topic`` now: which one in ``graph`` it is. The
+        only one the graph shows; before any message of the topic was attributed, also the
+        suite node's among others (those are not matched, so never deliver). Once one was,
+        another has matched since (:meth:`_sole_publisher`): the graph may still show one
+        that has left, so it must show just one. None when the graph cannot say."""
+        if len(graph) == 1:
+            return next(iter(graph))
+        if topic in self._sole:
+            return None
+        role = self._of_role(topic, graph)
+        return next(iter(role)) if len(role) == 1 else None
 
     def _cannot_tell(self, topic: str, matched: int, graph: dict[bytes, str]) -> None:
-        """Jazzy, more than one publisher matched on ``topic``: each one not bound is logged
-        once as a stranger, and ``on_ambiguous`` told why."""
+        """Jazzy, more than one publisher matched on ``topic``, or one that the graph cannot
+        name since another matched: each one not bound is logged once as a stranger, and
+        ``on_ambiguous`` told why."""
         for other in graph:
             if other != self.bound.get(topic):
                 self._note(topic, other, 'sends to this input; on Jazzy its messages cannot be told from the '
                                          "run's, so every message there is dropped")
         if self._on_ambiguous is not None:
-            self._on_ambiguous(f'{matched} publishers matched on {topic} ({", ".join(sorted(set(graph.values())))})'
-                               ' and, on this rclpy (Jazzy), a message does not name its publisher: whose it is '
-                               'cannot be told; Kilted tells them apart')
+            names = ', '.join(sorted(set(graph.values())))
+            what = f'{matched} publishers matched on {topic} ({names})' if matched > 1 else \
+                f'another publisher matched on {topic} since its messages were last told apart ({names})'
+            self._on_ambiguous(f'{what} and, on this rclpy (Jazzy), a message does not name its publisher: '
+                               'whose it is cannot be told; Kilted tells them apart')
 
     def _graph(self, topic: str) -> dict[bytes, str]:
         """The graph's publishers on ``topic`` (GID -> node name), the node's own left out."""
@@ -281,7 +315,6 @@ class Binding:
 
     def look(self) -> None:
         """Count each publisher that has joined an input since the node's first step."""
-        self._sole.clear()  # Jazzy: the matched publisher is looked up again
         for topic, known in self._known.items():
             for gid, name in self._graph(topic).items():
                 if gid not in known:

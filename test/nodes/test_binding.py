@@ -124,6 +124,76 @@ def test_a_publisher_joining_an_input_mid_run_is_counted_once(make_node, probe, 
     assert plant.failure is None
 
 
+def _clock(ns: int):
+    from rosgraph_msgs.msg import Clock
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = divmod(ns, 1_000_000_000)
+    return msg
+
+
+def _listening(probe, spin):
+    """A node with a Binding on /clock (its callback takes every message as the run's):
+    the binding, what the callback got, the subscription, what ``on_ambiguous`` was told."""
+    from rosgraph_msgs.msg import Clock
+
+    from robot_2r.nodes.common import Rejections
+    from robot_2r.topics import DATA_QOS
+    listener = probe('listener')
+    ambiguous: list[str] = []
+    binding = Binding(listener, Rejections(listener), on_ambiguous=ambiguous.append)
+    got: list[bytes] = []
+    sub = binding.subscribe(Clock, topics.CLOCK, lambda data: got.append(data) or True, DATA_QOS)
+    return binding, got, sub, ambiguous
+
+
+@pytest.mark.parametrize('when', ['after it left', 'while it was there'])
+def test_a_publisher_that_takes_the_bound_ones_place_is_never_taken_for_it(probe, spin, when):
+    """The plant's /clock publisher sends a step (it binds the topic) and leaves; a
+    stranger's publisher matches (after, or while both were matched, with no message in
+    between) and sends. Kilted drops it by its GID. On Jazzy the one publisher matched is
+    again one, but it is another: not one of its messages is taken as the bound one's."""
+    from rosgraph_msgs.msg import Clock
+    binding, got, sub, ambiguous = _listening(probe, spin)
+    plant, stranger = probe('plant'), probe('stranger')
+    first = plant.pub(topics.CLOCK, Clock)
+    spin(lambda: sub.get_publisher_count() == 1, what='the plant matched')
+    first.publish(_clock(0))
+    spin(lambda: got, what='the first step')
+    if when == 'while it was there':
+        other = stranger.pub(topics.CLOCK, Clock)
+        spin(lambda: sub.get_publisher_count() == 2, what='the stranger matched')
+        plant.destroy_publisher(first)
+    else:
+        plant.destroy_publisher(first)
+        spin(lambda: sub.get_publisher_count() == 0, what='the plant gone')
+        other = stranger.pub(topics.CLOCK, Clock)
+    spin(lambda: sub.get_publisher_count() == 1 and other.get_subscription_count() == 1, what='one matched')
+    for k in range(1, 6):
+        other.publish(_clock(k * 1_000_000))
+    spin(lambda: binding._rejections.counts.get(topics.CLOCK, 0) >= 5, what='the stranger dropped')
+    assert len(got) == 1 and binding.bound[topics.CLOCK] is not None
+    if NAMES_PUBLISHER:
+        assert not ambiguous and binding.count == 1  # a stray, counted once
+
+
+def test_the_bound_publishers_last_messages_are_taken_after_it_left(probe, spin, spin_idle):
+    """Messages of the bound publisher still queued when it leaves (a process's last
+    steps) are its own: taken, on Jazzy too, where no publisher is matched any more."""
+    from rosgraph_msgs.msg import Clock
+    binding, got, sub, ambiguous = _listening(probe, spin)
+    plant = probe('plant')
+    pub = plant.pub(topics.CLOCK, Clock)
+    spin(lambda: sub.get_publisher_count() == 1, what='the plant matched')
+    pub.publish(_clock(0))
+    spin(lambda: got, what='the first step')
+    for k in range(1, 4):
+        pub.publish(_clock(k * 1_000_000))
+    plant.destroy_publisher(pub)
+    spin(lambda: len(got) == 4 or binding._rejections.counts, what='the last steps')
+    spin_idle()
+    assert len(got) == 4 and not binding._rejections.counts and not ambiguous
+
+
 def test_a_binding_without_messages_has_no_strangers(make_node):
     plant = make_node(Plant, duration=0.0, **PLANT)
     assert isinstance(plant.binding, Binding) and plant.binding.count == 0 and plant.binding.bound == {}
