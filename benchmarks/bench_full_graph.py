@@ -90,17 +90,23 @@ def _bag_messages(bag: Path) -> int | None:
         return None
 
 
-def run_graph_variants(variants, *, duration: float, repeat: int, workdir: Path, stage) -> dict:
+def run_graph_variants(variants, *, duration: float, repeat: int, workdir: Path, stage,
+                       paired=None) -> dict:
     """Each (key, label, run_graph options) ``repeat`` times, the variants interleaved so that
     a slow spell of this noisy VM hits them alike; per variant, the run of median real-time
-    factor, with every run's real-time factor and median step under 'repeats'."""
+    factor, with every run's real-time factor and median step under 'repeats'. ``paired``:
+    {key: callable}, timed just before each run of that variant (the monolithic loop: a
+    ratio of two figures from the same spell), its figure under 'repeats' 'paired_us'."""
     runs: dict[str, list[dict]] = {key: [] for key, _, _ in variants}
+    paired = paired or {}
     for i in range(max(repeat, 1)):
         for key, label, options in variants:
             stage(f'{label} ({i + 1}/{max(repeat, 1)})')
             folder = workdir / f'{key}-{i}'
             folder.mkdir()
+            before = paired[key]() if key in paired else None
             runs[key].append(run_graph(duration, workdir=folder, **options))
+            runs[key][-1]['paired_us'] = before
     out = {}
     for key, results in runs.items():
         ranked = sorted((r for r in results if not r.get('failure')),
@@ -108,6 +114,8 @@ def run_graph_variants(variants, *, duration: float, repeat: int, workdir: Path,
         chosen = dict(ranked[len(ranked) // 2])
         chosen['repeats'] = {'real_time_factor': [r.get('real_time_factor') for r in results],
                              'median_us': [r.get('median_us') for r in results],
+                             'mean_us': [r.get('mean_us') for r in results],
+                             'paired_us': [r.get('paired_us') for r in results],
                              'failures': [r.get('failure') for r in results if r.get('failure')]}
         out[key] = chosen
     return out

@@ -19,7 +19,9 @@
    step: no controller F and torque terms, no /contact/state, no /plant/external_effort),
    both modes: what a batch user gets by leaving the per-step extras out;
 3. the monolithic closed loop (``robot_2r.model.closed_loop.simulate`` with contact), per
-   step: the ceiling of a Python implementation;
+   step: the ceiling of a Python implementation (best of three at the start, and once more
+   just before each in-process run with the bag, for ratios of two figures of the same
+   spell of the VM);
 4. the model functions per call (timeit), and the analysis (load + metrics) time and peak
    memory of a 60 s contact bag (the bag of benchmarks/bench_analysis.py);
 5. the memory over the full-graph run: RSS of this process (in-process run) and of the
@@ -28,7 +30,8 @@
 6. local delivery (robot_2r/nodes/local.py): the floor through the bus, and the design
    candidates (how the executor is woken, bytes or message objects);
 
-then the ratios full-graph / floor and full-graph / monolithic, and the issues' targets.
+then the ratios full-graph / floor and full-graph / monolithic (also per repeat against the
+monolithic loop timed just before it, the median of those), and the issues' targets.
 
 One measurement a file, this one runs them all (``make bench``) and writes the JSON:
 bench_floor.py (1), bench_full_graph.py (2, 2b, 2c, 5), bench_model.py (3, 4: model
@@ -58,6 +61,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import sys
 import tempfile
 import time
@@ -137,8 +141,11 @@ def main(argv: list[str] | None = None) -> int:
                       dict(processes=True, diagnostics=False)),
                      ('processes_no_bag', 'full graph, processes, no bag', dict(processes=True, record=False))]
     with tempfile.TemporaryDirectory(prefix='bench_graph_') as tmp:
-        res['graph'] = run_graph_variants(variants, duration=args.duration, repeat=args.repeat,
-                                          workdir=Path(tmp), stage=stage)
+        # the monolithic loop again just before each in-process run with the bag: the two
+        # figures of each ratio from the same spell of the VM (docs/performance.md, Noise)
+        res['graph'] = run_graph_variants(
+            variants, duration=args.duration, repeat=args.repeat, workdir=Path(tmp), stage=stage,
+            paired={'in_process': lambda: run_monolithic(args.duration, repeats=1)['mean_us_best']})
     res['recording_cost'] = recording_cost(res['graph'])
     if not args.skip_processes:
         stage('two hosts (network namespaces)')
@@ -160,6 +167,10 @@ def main(argv: list[str] | None = None) -> int:
         'full graph / monolithic, in-process (median/mean)': _ratio(gi.get('median_us'), mono),
         'full graph / monolithic, processes (mean/mean)': _ratio(gp.get('mean_us'), mono),
         'full graph in-process, CPU per step / monolithic (mean)': _ratio(gi.get('cpu_per_step_us_in_process'), mono),
+        'full graph / monolithic timed just before, in-process (median/mean, median of repeats)':
+            _paired_ratio(gi, 'median_us'),
+        'full graph / monolithic timed just before, in-process (mean/mean, median of repeats)':
+            _paired_ratio(gi, 'mean_us'),
         'floor through the local bus / floor, in-process (median)': _ratio(
             res['local']['floor_local'].get('median_us'), fi.get('median_us')),
     }
@@ -173,6 +184,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f'results written to {out}')
     failed = [r['failure'] for r in res['graph'].values() if r.get('failure')]
     return 1 if failed else 0
+
+
+def _paired_ratio(graph: dict, figure: str) -> float | None:
+    """The median over a variant's repeats of its ``figure`` over the monolithic loop's mean
+    timed just before that repeat."""
+    reps = graph.get('repeats', {})
+    pairs = [a / b for a, b in zip(reps.get(figure, []), reps.get('paired_us', [])) if a and b]
+    return statistics.median(pairs) if pairs else None
 
 
 if __name__ == '__main__':

@@ -39,6 +39,9 @@ def test_bench_graph_runs_every_stage_and_writes_its_json(tmp_path):
     assert local['floor_local']['n'] == 300 and local['floor_local']['written_to_dds'] == 0
     assert {'task_per_message_us', 'timer_per_message_us', 'one_queue_us'} <= set(local['wakeups'])
     assert 'full graph in-process / monolithic <= 4 (median/mean)' in res['targets']
+    paired = res['graph']['in_process']['repeats']['paired_us']  # the monolithic loop before the run
+    assert len(paired) == 1 and paired[0] > 0
+    assert res['ratios']['full graph / monolithic timed just before, in-process (median/mean, median of repeats)'] > 0
     assert 'targets (issue 6)' in proc.stdout
 
 
