@@ -1,7 +1,10 @@
 """The one figure robot-2r-sim prints after a run: RMS tracking error, from the bag.
 
 It streams the two topics it needs, so its memory does not grow with the run (the full
-analysis, robot-2r-analyze, holds every topic in arrays)."""
+analysis, robot-2r-analyze, holds every topic in arrays), and reads only their records
+when the bag is one indexed MCAP file, as the recorder writes it
+(:mod:`robot_2r.analysis.mcap_index`; rosbags reads every record: 0.05 against 0.14 s for
+a 10 s run)."""
 from __future__ import annotations
 
 import math
@@ -18,6 +21,7 @@ def rms_tracking_error(bag: Path) -> float | None:
     from robot_2r import config as cfg
     from robot_2r import topics, wire
     from robot_2r.analysis.bag import config_from_custom, custom_data
+    from robot_2r.analysis.mcap_index import indexed_messages
     from robot_2r.model.arm import forward_kinematics
     path = Path(bag)
     try:
@@ -25,11 +29,16 @@ def rms_tracking_error(bag: Path) -> float | None:
             config, _source = config_from_custom(custom_data(reader, path))
             arm = cfg.arm_parameters(config[cfg.SHARED])
             wanted = [c for c in reader.connections if c.topic in (topics.JOINT_STATES, topics.TARGET_POSE)]
+            files = sorted(path.glob('*.mcap')) if path.is_dir() else [path]
+            found = indexed_messages(files[0], {c.topic for c in wanted}) \
+                if len(files) == 1 and files[0].suffix == '.mcap' else None
+            if found is None:
+                found = ((conn.topic, ns, raw) for conn, ns, raw in reader.messages(connections=wanted))
             pending_q: dict[int, tuple] = {}
             pending_p: dict[int, tuple] = {}
             total, count = 0.0, 0
-            for conn, _ns, raw in reader.messages(connections=wanted):
-                if conn.topic == topics.JOINT_STATES:
+            for topic, _ns, raw in found:
+                if topic == topics.JOINT_STATES:
                     ns, q, _qd = wire.read_joint_state_raw(bytes(raw))
                     mine, other = pending_q, pending_p
                     value = q
