@@ -37,7 +37,8 @@ import time
 from collections.abc import Callable
 
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import QoSSubscriptionEventType, SubscriptionEventCallbacks
+from rclpy.event_handler import QoSSubscriptionEventType
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from robot_2r import topics
@@ -73,23 +74,22 @@ def with_message_info(callback: Callable[[object, bytes], object]) -> Callable:
 
 
 def _matched_status(subscription):
-    """The matched-status handle of an rclpy ``subscription`` made with a ``matched`` event
-    callback (:func:`_matched_events`): ``take_event()`` returns how many publishers are
-    matched now (``current_count``) and have ever been (``total_count``), read at once, not
-    through an executor. rclpy destroys it with the subscription (a handle of one's own
-    would keep the subscription, its node and the Context's participant alive)."""
-    for handler in subscription.event_handlers:
-        if handler.event_type == QoSSubscriptionEventType.RCL_SUBSCRIPTION_MATCHED:
-            return handler._EventHandler__event  # rclpy has no public reader for it
-    raise LookupError(f'{subscription.topic_name}: made without a matched event callback')
+    """The matched-status handle of an rclpy ``subscription`` (rcl's subscription-matched
+    event): ``take_event()`` returns how many publishers are matched now
+    (``current_count``) and have ever been (``total_count``), read at once. It is in no
+    executor's wait set (Jazzy's events executor keeps the events of an event handler it
+    waits on after the node is removed, and crashed on them when a run's nodes were
+    destroyed one after the other), and it is destroyed just before the subscription: it
+    holds the subscription, and with it the node and the Context's participant, alive."""
+    with subscription.handle:
+        handle = _rclpy.EventHandle(subscription.handle, QoSSubscriptionEventType.RCL_SUBSCRIPTION_MATCHED)
+    destroy = subscription.destroy
 
-
-def _matched_events() -> dict:
-    """create_subscription's keywords for a matched event handler (nothing on Kilted, whose
-    messages name their publisher)."""
-    if message_info_names_publisher():
-        return {}
-    return {'event_callbacks': SubscriptionEventCallbacks(matched=lambda status: None)}
+    def destroy_with_status() -> None:
+        handle.destroy_when_not_in_use()
+        destroy()
+    subscription.destroy = destroy_with_status  # what Node.destroy_subscription calls
+    return handle
 
 
 def message_info_names_publisher() -> bool:
@@ -179,7 +179,7 @@ class Binding:
         # For robot_2r.nodes.local: a message of the publisher the topic is bound to may go
         # straight to ``callback`` (what on_message does with it), one frame less a delivery.
         on_message.bound_to = (bound, topic, callback)
-        sub = self._node.create_subscription(msg_type, topic, on_message, qos, raw=True, **_matched_events())
+        sub = self._node.create_subscription(msg_type, topic, on_message, qos, raw=True)
         self._subscriptions[topic] = sub
         matches = None if message_info_names_publisher() else _matched_status(sub)
         return sub
