@@ -20,9 +20,10 @@ import struct
 from collections.abc import Iterator
 from pathlib import Path
 
+from robot_2r.mcap_writer import MAGIC
+
 __all__ = ['indexed_messages']
 
-MAGIC = b'\x89MCAP0\r\n'
 _HEAD = struct.Struct('<BQ')          # opcode, record length
 _U16, _U32, _U64 = struct.Struct('<H'), struct.Struct('<I'), struct.Struct('<Q')
 _CHUNK_INDEX = struct.Struct('<QQQQ')  # message start, end time, chunk start offset, length

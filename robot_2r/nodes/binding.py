@@ -25,10 +25,11 @@ GID. While no other publisher has matched since, the messages are that one's, ev
 last ones taken after it left. While more than one publisher is matched on an input, or
 when another has matched since and the graph shows more than one, whose a message is cannot
 be told: every message there is dropped and counted, each publisher logged once as a
-stranger, and ``on_ambiguous`` is called with the reason: the plant, in lockstep, then fails the run at once, and the recorder fails the
-recording (on another node's input a lockstep run stalls, and the plant fails it after
-``stall_timeout``). None of a stranger's messages is
-ever applied; a stranger on an input stops a run there instead of being left out of it.
+stranger, and ``on_ambiguous`` is called with the reason: the plant, in lockstep, then
+fails the run at once, and the recorder fails the recording (on another node's input a
+lockstep run stalls, and the plant fails it after ``stall_timeout``). None of a stranger's
+messages is ever applied; a stranger on an input stops a run there instead of being left
+out of it.
 """
 from __future__ import annotations
 

@@ -19,6 +19,7 @@ from robot_2r.model.arm import ArmParameters, gravity_vector  # noqa: E402
 from robot_2r.nodes.binding import Binding, publisher_role, with_message_info  # noqa: E402
 from robot_2r.nodes.plant import Plant  # noqa: E402
 from test.markers import NAMES_PUBLISHER, only_jazzy, per_message  # noqa: E402
+from test.nodes.test_bag_recorder import clock  # noqa: E402
 from test.nodes.test_plant import ARM, PLANT, Peer, assert_states_match, command, ns_of, reference  # noqa: E402
 
 IMPOSTOR_TAU = [5.0, -5.0]
@@ -124,14 +125,7 @@ def test_a_publisher_joining_an_input_mid_run_is_counted_once(make_node, probe, 
     assert plant.failure is None
 
 
-def _clock(ns: int):
-    from rosgraph_msgs.msg import Clock
-    msg = Clock()
-    msg.clock.sec, msg.clock.nanosec = divmod(ns, 1_000_000_000)
-    return msg
-
-
-def _listening(probe, spin):
+def _listening(probe):
     """A node with a Binding on /clock (its callback takes every message as the run's):
     the binding, what the callback got, the subscription, what ``on_ambiguous`` was told."""
     from rosgraph_msgs.msg import Clock
@@ -153,11 +147,11 @@ def test_a_publisher_that_takes_the_bound_ones_place_is_never_taken_for_it(probe
     between) and sends. Kilted drops it by its GID. On Jazzy the one publisher matched is
     again one, but it is another: not one of its messages is taken as the bound one's."""
     from rosgraph_msgs.msg import Clock
-    binding, got, sub, ambiguous = _listening(probe, spin)
+    binding, got, sub, ambiguous = _listening(probe)
     plant, stranger = probe('plant'), probe('stranger')
     first = plant.pub(topics.CLOCK, Clock)
     spin(lambda: sub.get_publisher_count() == 1, what='the plant matched')
-    first.publish(_clock(0))
+    first.publish(clock(0))
     spin(lambda: got, what='the first step')
     if when == 'while it was there':
         other = stranger.pub(topics.CLOCK, Clock)
@@ -169,7 +163,7 @@ def test_a_publisher_that_takes_the_bound_ones_place_is_never_taken_for_it(probe
         other = stranger.pub(topics.CLOCK, Clock)
     spin(lambda: sub.get_publisher_count() == 1 and other.get_subscription_count() == 1, what='one matched')
     for k in range(1, 6):
-        other.publish(_clock(k * 1_000_000))
+        other.publish(clock(k * 1_000_000))
     spin(lambda: binding._rejections.counts.get(topics.CLOCK, 0) >= 5, what='the stranger dropped')
     assert len(got) == 1 and binding.bound[topics.CLOCK] is not None
     if NAMES_PUBLISHER:
@@ -180,14 +174,14 @@ def test_the_bound_publishers_last_messages_are_taken_after_it_left(probe, spin,
     """Messages of the bound publisher still queued when it leaves (a process's last
     steps) are its own: taken, on Jazzy too, where no publisher is matched any more."""
     from rosgraph_msgs.msg import Clock
-    binding, got, sub, ambiguous = _listening(probe, spin)
+    binding, got, sub, ambiguous = _listening(probe)
     plant = probe('plant')
     pub = plant.pub(topics.CLOCK, Clock)
     spin(lambda: sub.get_publisher_count() == 1, what='the plant matched')
-    pub.publish(_clock(0))
+    pub.publish(clock(0))
     spin(lambda: got, what='the first step')
     for k in range(1, 4):
-        pub.publish(_clock(k * 1_000_000))
+        pub.publish(clock(k * 1_000_000))
     plant.destroy_publisher(pub)
     spin(lambda: len(got) == 4 or binding._rejections.counts, what='the last steps')
     spin_idle()
