@@ -1,17 +1,24 @@
 """A reader outside a run that stops acknowledging: a paused ``ros2 topic echo TOPIC
---qos-reliability reliable`` of any of the run's topics. test/test_stalled_reader.py runs it
+--qos-reliability reliable`` of any of the run's topics. test/test_outsiders.py runs it
 beside a run.
 
     python stalled_reader.py TOPIC [TOPIC ...]
 
 On the ROS domain of its environment (``ROS_DOMAIN_ID``), with rmw's default Fast DDS
-settings (not the suite's profile: an outsider's) but for a lease of LEASE s (Fast DDS's
-default, 20 s, would have the writers drop it 20 s after it stopped: a long run would
-outlast the stall), it reads each TOPIC (type from
-robot_2r.topics.TYPES;
-``/robot_2r/recorded`` is a rosgraph_msgs/Clock) reliable, keep-all and volatile, prints ``subscribed`` once every
-reader exists, then, once each reader has matched a writer and the first of the TOPICs has
-delivered a sample, it reads on for ACKING s, prints ``stopping`` and stops its own process (SIGSTOP): from then on
+settings (not the suite's profile: an outsider's) but for two of its discovery times:
+
+* a lease of LEASE s (Fast DDS's default, 20 s, would have the writers drop it 20 s after
+  it stopped: a long run would outlast the stall);
+* announcing itself every ANNOUNCE s for its first ANNOUNCING s. With Fast DDS's default (5
+  announcements in its first 0.5 s, then one every 3 s) a run started just after it
+  learns of it only at its next announcement: its first sample came 2-3.6 s after it
+  started (measured), while a 15 s lockstep run in one process steps for about 2 s.
+
+It reads each TOPIC (type from robot_2r.topics.TYPES; ``/robot_2r/recorded`` is a
+rosgraph_msgs/Clock) reliable, keep-all and volatile, and prints ``subscribed`` once every
+reader exists. Once each reader has matched a writer and the first TOPIC has delivered a
+sample, it reads on for ACKING s, prints ``stopping at T`` (T: the stamp, in s, of the
+last sample of the first TOPIC it read) and stops its own process (SIGSTOP): from then on
 nothing of it runs, its middleware's threads included, so it acknowledges nothing more,
 until the test kills it.
 """
@@ -26,16 +33,29 @@ from robot_2r.fastdds import fastdds_major
 from robot_2r.msgtypes import message_class
 
 LEASE = 600  # s
+ANNOUNCE, ANNOUNCING = 0.05, 15.0  # s
 ACKING = 0.5  # s it reads (and acknowledges) after its first sample, before it stops
 PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
 <dds xmlns="http://www.eprosima.com"><profiles>
   <participant profile_name="stalled_reader" is_default_profile="true"><rtps><builtin><discovery_config>
     <leaseDuration><sec>{LEASE}</sec></leaseDuration>
+    <initialAnnouncements>
+      <count>{round(ANNOUNCING / ANNOUNCE)}</count>
+      <period><sec>0</sec><nanosec>{round(ANNOUNCE * 1e9)}</nanosec></period>
+    </initialAnnouncements>
   </discovery_config></builtin></rtps></participant>
 </profiles></dds>
 """
 
 TYPES = {**topics.TYPES, topics.RECORDED_TOPIC: 'rosgraph_msgs/msg/Clock'}
+
+
+def stamp(data: bytes, cls) -> float:
+    """The stamp of a serialised message of ``cls`` (its header's, or a Clock's), in s."""
+    from rclpy.serialization import deserialize_message
+    msg = deserialize_message(data, cls)
+    time_ = msg.header.stamp if hasattr(msg, 'header') else msg.clock
+    return time_.sec + time_.nanosec * 1e-9
 
 
 def main(names: list[str]) -> None:
@@ -51,8 +71,9 @@ def main(names: list[str]) -> None:
     qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
     heard = []
-    subs = [node.create_subscription(message_class(TYPES[name]), name, heard.append, qos, raw=True)
-            for name in names]
+    subs = [node.create_subscription(message_class(TYPES[name]), name,
+                                     heard.append if i == 0 else (lambda _: None), qos, raw=True)
+            for i, name in enumerate(names)]
     print('subscribed', flush=True)
     while not (heard and all(sub.get_publisher_count() > 0 for sub in subs)):
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -61,7 +82,7 @@ def main(names: list[str]) -> None:
     deadline = time.monotonic() + ACKING
     while time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)
-    print('stopping', flush=True)
+    print(f'stopping at {stamp(heard[-1], message_class(TYPES[names[0]]))}', flush=True)
     os.unlink(f.name)
     os.kill(os.getpid(), signal.SIGSTOP)
 

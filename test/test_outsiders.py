@@ -23,8 +23,10 @@ STALLED_READER = Path(__file__).resolve().with_name('stalled_reader.py')
 # The stalled-reader runs: 15,000 steps, more than a keep-all writer holds for a reader that
 # never acknowledges (Fast DDS: 5000 samples) after the several thousand before it stops
 # (it reads for 0.5 s of wall time after its first sample; in one process the run steps at
-# 4-7 kHz).
+# 2-3 kHz while DDS is written for it, 7 kHz without). The test checks that at least
+# KEEP_ALL_DEPTH + 1000 steps were left when it stopped: otherwise it proved nothing.
 STALL_DURATION = 15
+KEEP_ALL_DEPTH = 5000
 
 
 def Stranger(domain_id: int):  # noqa: N802 - the flood of robot_2r.testing.stranger, for these 1 s runs
@@ -264,6 +266,7 @@ def test_a_stalled_reader_outside_the_run_changes_nothing(tmp_path, clean_long_w
             run = SimRun(tmp_path, 'run', '--scenario', 'contact_wall', '--duration', str(STALL_DURATION),
                          *pace, env=env)
             wait_until(lambda: 'stopping' in out.read_text(), 60, 'the reader to stop', run)
+            stopped_at = float(out.read_text().split('stopping at ', 1)[1].split()[0])
             wait_until(lambda: open(f'/proc/{reader.pid}/stat').read().rsplit(')', 1)[1].split()[0] == 'T',
                        10, 'the reader stopped')
             code = run.finish()
@@ -272,6 +275,8 @@ def test_a_stalled_reader_outside_the_run_changes_nothing(tmp_path, clean_long_w
             reader.wait()
     finally:
         lock.release()
+    left = round((STALL_DURATION - stopped_at) * 1000)
+    assert left > KEEP_ALL_DEPTH + 1000, f'the reader stopped at {stopped_at} s: {left} steps left'
     assert code == 0, run.stderr[-10:]
     assert not any('Traceback' in line for line in run.stderr)
     assert run.summary['steps'] == STALL_DURATION * 1000 and run.summary['failure'] is None
