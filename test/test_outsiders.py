@@ -16,7 +16,7 @@ from robot_2r.domain import DomainLock, ros_environment
 from robot_2r.model.simtime import NS_PER_S
 from robot_2r.testing.stranger import Stranger as _Stranger
 from test.markers import only_jazzy, per_message
-from test.test_reliability import DT_NS, Peer, SimRun, check_bag, payloads, wait_until
+from test.test_reliability import DT_NS, PUBLISHER, STEP_TOPICS, Peer, SimRun, check_bag, payloads, wait_until
 
 DURATION_NS = NS_PER_S   # the runs here last 1 s
 STALLED_READER = Path(__file__).resolve().with_name('stalled_reader.py')
@@ -280,8 +280,13 @@ def test_a_stalled_reader_outside_the_run_changes_nothing(tmp_path, clean_long_w
     assert code == 0, run.stderr[-10:]
     assert not any('Traceback' in line for line in run.stderr)
     assert run.summary['steps'] == STALL_DURATION * 1000 and run.summary['failure'] is None
-    counts = check_bag(run.bag)  # every per-step topic's stamps 0, dt, 2 dt, ... without a gap
+    # Free-running, a plant that fell a step or more behind stepped back to back, and an
+    # answering node may then answer only the later step (docs/design.md section 4): its
+    # topics need only be on the grid, each step at most once. The plant's own are whole.
+    lagged = bool(pace) and run.summary['worst_lag_s'] > DT_NS / NS_PER_S
+    answers = [t for t in STEP_TOPICS if PUBLISHER.get(t) != 'plant'] if lagged else []
+    counts = check_bag(run.bag, may_skip=answers)  # the others' stamps 0, dt, 2 dt, ... without a gap
     assert all(counts[t] == STALL_DURATION * 1000 for t in clean_long_wall
-               if t not in topics.LATCHED_TOPICS + topics.EVENT_TOPICS), counts
+               if t in STEP_TOPICS and t not in answers), counts
     if not pace:
         assert payloads(run.bag) == clean_long_wall

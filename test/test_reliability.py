@@ -17,6 +17,7 @@ import subprocess
 import sys
 import time
 from collections import defaultdict
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -119,10 +120,11 @@ def gone(pid: int) -> bool:
         return f.read().rsplit(')', 1)[1].split()[0] == 'Z'
 
 
-def check_bag(bag: Path) -> dict[str, int]:
+def check_bag(bag: Path, may_skip: Sequence[str] = ()) -> dict[str, int]:
     """The bag is readable and closed consistently: metadata.yaml's count per topic equals
     the messages the mcap file holds (read by the mcap library, not by rosbags), rosbags
-    reads the same, and every per-step topic's stamps run 0, dt, 2 dt, ... without a gap.
+    reads the same, and every per-step topic's stamps run 0, dt, 2 dt, ... without a gap
+    (those of ``may_skip``: on that grid, rising, a step at most once).
     Returns the message count per topic."""
     from mcap.reader import make_reader
     from rosbags.highlevel import AnyReader
@@ -142,7 +144,10 @@ def check_bag(bag: Path) -> dict[str, int]:
             times[conn.topic].append(ns)
     assert {t: len(v) for t, v in times.items()} == dict(in_mcap)
     for topic, stamps in times.items():
-        if topic in STEP_TOPICS:
+        if topic in may_skip:
+            assert all(ns % DT_NS == 0 for ns in stamps) and all(a < b for a, b in zip(stamps, stamps[1:])), \
+                f'{topic}: stamps off the grid or not rising'
+        elif topic in STEP_TOPICS:
             assert stamps == list(range(0, len(stamps) * DT_NS, DT_NS)), f'{topic}: stamps not contiguous from 0'
     return {t: len(times.get(t, [])) for t in meta}
 
