@@ -130,11 +130,12 @@ def test_free_running_with_a_stranger_never_stalls(tmp_path):
 
 @pytest.mark.parametrize('first_mode', ['processes', 'in-process'])
 def test_a_second_run_on_a_domain_with_a_run_is_refused(tmp_path, first_mode):
-    """A 3 s run on ROS_DOMAIN_ID=N, then a second on N in the other mode: exit 2, one line
+    """A run of about 3 s on ROS_DOMAIN_ID=N, then a second on N in the other mode: exit 2, one line
     naming the domain and the first run, before any node starts; the first goes on
     untouched (exit 0, its bag equal to a clean run's)."""
     second_mode = 'in-process' if first_mode == 'processes' else 'processes'
-    duration = '3' if first_mode == 'processes' else '8'  # in-process runs ~3x faster: ~3 s of wall time either way
+    # ~3 s of wall time either way: in-process runs step at about 7x real time, processes at 1x
+    duration = '3' if first_mode == 'processes' else '20'
     clean = SimRun(tmp_path, 'clean', '--scenario', 'free', '--duration', duration)
     assert clean.finish() == 0
     lock = DomainLock(use_env=False)

@@ -168,7 +168,9 @@ def _killer(client, scratch: Path, plan: list[tuple[str, int]], killed: list[str
 def test_a_killed_worker_is_replaced_and_its_point_retried_once(tmp_path):
     from distributed import Client, LocalCluster
     scratch = tmp_path / 'scratch'
-    spec = {'scenario': 'contact_wall', 'duration': 1.0, 'zip': {'contact_emulator.friction': [0.1, 0.2]}}
+    # 4 s: a run steps for about 0.6 s after its bag opens (in one process, 7x real time), so
+    # the kill, 0.2-0.3 s after the bag opened, comes while it runs
+    spec = {'scenario': 'contact_wall', 'duration': 4.0, 'zip': {'contact_emulator.friction': [0.1, 0.2]}}
     killed: list[str] = []
     with LocalCluster(n_workers=1, threads_per_worker=1, local_directory=str(scratch),
                       dashboard_address=None) as cluster, Client(cluster) as client:
@@ -178,7 +180,7 @@ def test_a_killed_worker_is_replaced_and_its_point_retried_once(tmp_path):
         killer.join(timeout=60)
     assert len(killed) == 3, killed
     first, second = rows_of(tmp_path / 'out')
-    assert first['status'] == 'ok' and first['steps'] == 1000 and first['worker'] not in killed[:1]
+    assert first['status'] == 'ok' and first['steps'] == 4000 and first['worker'] not in killed[:1]
     assert second['status'] == 'failed' and 'KilledWorker' in second['failure'], second['failure']
     assert second['failure'] == 'its worker died during the run 2 times (KilledWorker)'
     assert result.failed == ['p0001']
