@@ -37,8 +37,8 @@ from robot_2r.model.simtime import step_ns
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import Rejections, StepClock, declare_parameters
-from robot_2r.nodes.graph import can_match, writers_to_match
 from robot_2r.nodes.live import LiveParameters
+from robot_2r.nodes.readiness import Readiness
 from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, READY_QOS, READY_TOPIC
 
 NODE_NAME = 'plant'
@@ -50,8 +50,6 @@ RECORDER_WINDOW = 8    # steps the plant may run ahead of the recorder's reporte
 # Started on its own, told of no node to expect, the plant gives discovery longer to show
 # every reader (two announcement periods of the Fast DDS profile, robot_2r/fastdds.py).
 READY_HOLD_ALONE = 1.0
-# Contract inputs of the answering nodes: a reader of one of these with no writer would wait.
-_ANSWER_INPUTS = (topics.TARGET_POSE, topics.TARGET_TWIST)
 
 
 def plant_settings(p: dict) -> PlantSettings:
@@ -83,7 +81,6 @@ class Plant(SuiteNode):
         self.use_contact = p['use_contact']
         self.rtf = p['real_time_factor']
         self.steps_total = round(p['duration'] * 1e9) // self.settings.dt_ns if p['duration'] > 0 else None
-        self.expect_nodes = list(p['expect_nodes'])
         # Standalone (ros2 run) the plant exits once done and acknowledged; under
         # robot-2r-sim (summary_path set) it lingers until stopped, writers alive.
         self.LINGER = bool(p['summary_path'])
@@ -105,7 +102,6 @@ class Plant(SuiteNode):
         self.held_steps = 0      # free-running, before the first command: held, not the watchdog
         self.worst_lag = 0.0     # free-running: s of wall time the latest step was late, at worst
         self.started = False
-        self.reports: dict[str, dict] = {}
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self._last_progress = time.monotonic()
         self._last_command_wall = None
@@ -130,7 +126,10 @@ class Plant(SuiteNode):
         if self.use_contact:
             self._inputs.append(self.binding.subscribe(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench,
                                                        DATA_QOS))
-        self.create_subscription(String, READY_TOPIC, self.on_ready, READY_QOS)
+        self.ready = Readiness(self, inputs=self._inputs, publishers=[self.pub_clock, self.pub_state] + (
+            [self.pub_ext] if self.pub_ext else []), state=self.pub_state, expect_nodes=p['expect_nodes'],
+            lockstep=self.rtf == 0.0, rejections=self.rejections)
+        self.create_subscription(String, READY_TOPIC, self.ready.on_report, READY_QOS)
         # The recorder's progress: from its first report on, a lockstep step waits while the
         # recorder is more than RECORDER_WINDOW steps behind (none without a recorder).
         self._recorded_ns = -1
@@ -160,113 +159,14 @@ class Plant(SuiteNode):
         return np.array(self._ext)
 
     # --- start-up handshake and watchdogs ------------------------------------------------
-    def on_ready(self, msg: String) -> None:
-        try:
-            report = json.loads(msg.data)
-            self.reports[report['node']] = report
-        except (ValueError, KeyError, TypeError):
-            self.rejections.reject(READY_TOPIC, 'not a readiness report')
-
-    def _own_publishers(self) -> list:
-        return [self.pub_clock, self.pub_state] + ([self.pub_ext] if self.pub_ext else [])
+    @property
+    def reports(self) -> dict[str, dict]:
+        """The latest readiness report of each node, by name (until the first step)."""
+        return self.ready.reports
 
     def readiness(self) -> str | None:
-        """What the first step still waits for (None: ready), read from the ROS graph.
-
-        Ready when each input (``/effort_command``, and ``/contact/wrench`` with contact)
-        has a writer matched to the plant, each of the plant's writers has matched every
-        reader the graph shows on its topic (at least one on ``/joint_states``), every
-        target topic someone reads has a writer, and each node of ``expect_nodes`` has
-        reported on ``/robot_2r/ready`` that its own endpoints match what the graph shows;
-        started by hand, with no node expected, so must every suite node that has reported
-        (a reader the plant's graph does not show yet still holds the start).
-        The graph's endpoints counted are those that can match the suite's
-        (:func:`can_match`: a writer of another type or an incompatible QoS would be
-        waited for in vain) and, of the writers, the suite node's own when the graph
-        shows it (:func:`writers_to_match`).
-        Nothing but the first is asked of a node outside the suite; a sample it still
-        misses is covered by announcing t_0 again (RESEND_FIRST)."""
-        lockstep = self.rtf == 0.0  # free-running, the watchdog covers for missing inputs
-        for sub in self._inputs if lockstep else ():
-            if sub.get_publisher_count() < 1:
-                return f'a publisher on {sub.topic_name}'
-        reported = self._reported_readers()
-        for pub in self._own_publishers():
-            topic = pub.topic_name
-            matched = pub.get_subscription_count()
-            readers = max(self._readers(topic, matched), reported.get(topic, 0), int(pub is self.pub_state))
-            if matched < readers:
-                return f'{topic} to reach its {readers} readers'
-        for topic in _ANSWER_INPUTS if lockstep else ():
-            if self.count_subscribers(topic) > 0 and self.count_publishers(topic) == 0:
-                return f'a publisher on {topic}'
-        missing = [n for n in self.expect_nodes if n not in self.reports]
-        if missing:
-            return f'a readiness report from {", ".join(missing)}'
-        writers = self._reported_writers()
-        for name in self._reporters():
-            waits = self._report_waits(self.reports[name], reported, writers)
-            if waits:
-                return f'{name}: {waits}'
-        return None
-
-    def _reporters(self) -> list[str]:
-        """The nodes whose readiness reports hold the start: ``expect_nodes`` (each must
-        report); started by hand, told of none, every node of the suite that has reported."""
-        if self.expect_nodes:
-            return list(self.expect_nodes)
-        return [n for n in self.reports if n in cfg.NODES]
-
-    def _reported_writers(self) -> dict[str, set[str]]:
-        """The writers (GIDs) per topic that our nodes' reports say are theirs."""
-        writers: dict[str, set[str]] = {}
-        for name in self._reporters():
-            for topic, gids in self.reports.get(name, {}).get('writers', {}).items():
-                writers.setdefault(topic, set()).update(gids)
-        return writers
-
-    def _reported_readers(self) -> dict[str, int]:
-        """Readers per topic as our own nodes' reports tell (each lists what it reads) and
-        the plant's inputs: a reader this process has not discovered yet still counts."""
-        readers = {sub.topic_name: 1 for sub in self._inputs}
-        for name in self._reporters():
-            for topic in self.reports.get(name, {}).get('subscribes', ()):
-                readers[topic] = readers.get(topic, 0) + 1
-        return readers
-
-    def _report_waits(self, report: dict, reported: dict[str, int], writers: dict[str, set[str]]) -> str | None:
-        """What one of our nodes' reports shows unmatched against the graph (and against
-        the readers the reports list, ``reported``, and the writers they name as theirs,
-        ``writers``), or None. A reader must have matched as many writers as our nodes
-        report on its topic (none but theirs is waited for: not another run's, a dead
-        participant's or a stranger's of the same name), or, on a topic none of them
-        writes, the graph's writers that it should match (:func:`writers_to_match`)."""
-        for topic, matched in report.get('matched', {}).items():
-            if matched < max(self._readers(topic, matched), reported.get(topic, 0)):
-                return f'{topic} to reach its readers'
-        for topic, heard in report.get('heard', {}).items():
-            ours = writers.get(topic)
-            if heard < (len(ours) if ours else self._writers(topic, heard)):
-                return f'a match with the writers of {topic}'
-        return None
-
-    # The graph's endpoint lists cost ~20 times its counts (TopicEndpointInfo and QoS
-    # objects a call): they are read only when the count alone would be waited for.
-    def _readers(self, topic: str, matched: int) -> int:
-        """Readers the graph shows on ``topic`` that a writer of the suite can match
-        (:func:`can_match`); its plain count when ``matched`` reaches that."""
-        count = self.count_subscribers(topic)
-        if count <= matched:
-            return count
-        return sum(can_match(info, topic) for info in self.get_subscriptions_info_by_topic(topic))
-
-    def _writers(self, topic: str, heard: int) -> int:
-        """Writers the graph shows on ``topic`` that a reader of the suite must match
-        (:func:`writers_to_match`); its plain count when ``heard`` reaches that."""
-        count = self.count_publishers(topic)
-        if count <= heard:
-            return count
-        return len(writers_to_match(self.get_publishers_info_by_topic(topic), topic, self.get_namespace()))
+        """What the first step still waits for (None: ready): :meth:`Readiness.waiting_for`."""
+        return self.ready.waiting_for()
 
     def poll(self) -> None:
         now = time.monotonic()
@@ -295,7 +195,7 @@ class Plant(SuiteNode):
             self._ready_since = now if waiting is None else None
             if waiting is not None:
                 self.get_logger().info(f'waiting for {waiting}')
-        hold = READY_HOLD if self.expect_nodes else READY_HOLD_ALONE
+        hold = READY_HOLD if self.ready.expect_nodes else READY_HOLD_ALONE
         if waiting is None and now - self._ready_since >= hold:
             self.start()
         elif now > self._start_deadline:
