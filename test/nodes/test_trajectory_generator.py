@@ -19,14 +19,9 @@ from robot_2r.model.simtime import (
 from robot_2r.model.trajectory import Ellipse, target  # noqa: E402
 from robot_2r.nodes.trajectory_generator import TrajectoryGenerator  # noqa: E402
 from robot_2r.topics import READY_QOS, READY_TOPIC  # noqa: E402
+from test.nodes.test_bag_recorder import clock as clock_msg  # noqa: E402
 
 ELLIPSE = dict(ax=0.25, ay=0.08, f=2.5, bx=0.05, by=0.45)
-
-
-def clock_msg(ns: int) -> Clock:
-    msg = Clock()
-    msg.clock.sec, msg.clock.nanosec = divmod(ns, NS_PER_S)
-    return msg
 
 
 def ns_of(stamp) -> int:
