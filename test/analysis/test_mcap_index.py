@@ -42,8 +42,7 @@ def test_a_rosbags_bag_reads_as_rosbags_reads_it(sim_bags, name):
     folder = sim_bags[name]
     got = list(indexed_messages(_mcap(folder), WANTED))
     assert got == _rosbags(folder, WANTED)  # every message, its stamp, its bytes, in order
-    assert {t for t, _, _ in got} == ({topics.JOINT_STATES, topics.TARGET_POSE, topics.CONTACT_WRENCH}
-                                     if name != 'free' else {topics.JOINT_STATES, topics.TARGET_POSE})
+    assert {t for t, _, _ in got} == (WANTED if name != 'free' else WANTED - {topics.CONTACT_WRENCH})
 
 
 def test_the_recorders_bag_reads_as_rosbags_reads_it(recorded):
