@@ -30,7 +30,9 @@ import time
 
 from robot_2r import topics
 from robot_2r.fastdds import fastdds_major
+from robot_2r.model.simtime import NS_PER_S
 from robot_2r.msgtypes import message_class
+from robot_2r.wire import stamp_from_cdr
 
 LEASE = 600  # s
 ANNOUNCE, ANNOUNCING = 0.05, 15.0  # s
@@ -48,14 +50,6 @@ PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
 """
 
 TYPES = {**topics.TYPES, topics.RECORDED_TOPIC: 'rosgraph_msgs/msg/Clock'}
-
-
-def stamp(data: bytes, cls) -> float:
-    """The stamp of a serialised message of ``cls`` (its header's, or a Clock's), in s."""
-    from rclpy.serialization import deserialize_message
-    msg = deserialize_message(data, cls)
-    time_ = msg.header.stamp if hasattr(msg, 'header') else msg.clock
-    return time_.sec + time_.nanosec * 1e-9
 
 
 def main(names: list[str]) -> None:
@@ -82,7 +76,7 @@ def main(names: list[str]) -> None:
     deadline = time.monotonic() + ACKING
     while time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)
-    print(f'stopping at {stamp(heard[-1], message_class(TYPES[names[0]]))}', flush=True)
+    print(f'stopping at {stamp_from_cdr(heard[-1]) / NS_PER_S}', flush=True)
     os.unlink(f.name)
     os.kill(os.getpid(), signal.SIGSTOP)
 
