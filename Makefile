@@ -1,12 +1,12 @@
 # Two commands on a fresh machine: `make demo` runs the main job, `make test` runs the tests.
 # Each creates .venv on first use and installs everything the project needs.
-# ROS_DISTRO picks the distribution: kilted (the default, .venv) or jazzy (.venv-jazzy).
-DISTRO := $(or $(ROS_DISTRO),kilted)
+# ROS_DISTRO picks the distribution: jazzy (the default, LTS: .venv) or kilted (.venv-kilted).
+DISTRO := $(or $(ROS_DISTRO),jazzy)
 ifeq ($(filter $(DISTRO),kilted jazzy),)
 $(error ROS_DISTRO=$(DISTRO) is not supported: robot_2r runs on ROS 2 jazzy (LTS, to May 2029) and kilted (to December 2026))
 endif
-VENV := $(if $(filter jazzy,$(DISTRO)),.venv-jazzy,.venv)
-ROS_REQUIREMENTS := $(if $(filter jazzy,$(DISTRO)),requirements-ros-jazzy.txt,requirements-ros.txt)
+VENV := $(if $(filter kilted,$(DISTRO)),.venv-kilted,.venv)
+ROS_REQUIREMENTS := $(if $(filter kilted,$(DISTRO)),requirements-ros-kilted.txt,requirements-ros.txt)
 PY := $(VENV)/bin/python
 OUT ?= out
 
@@ -33,4 +33,4 @@ soak: $(VENV)/.installed
 	$(PY) scripts/soak.py $(SOAK_ARGS)
 
 clean:
-	rm -rf .venv .venv-jazzy $(OUT) build install log
+	rm -rf .venv .venv-kilted $(OUT) build install log

@@ -32,7 +32,7 @@ EXECUTABLES = ['plant', 'trajectory_generator', 'impedance_controller', 'contact
 COLCON = Path(sys.executable).parent / 'colcon'
 BUILD_TIMEOUT = 180  # seconds; the build takes about 2 s here
 RUN_TIMEOUT = 60
-EXCLUDED = {'.venv', '.venv-jazzy', 'build', 'install', 'log', '.git', '__pycache__', '.pytest_cache', 'out'}
+EXCLUDED = {'.venv', '.venv-kilted', 'build', 'install', 'log', '.git', '__pycache__', '.pytest_cache', 'out'}
 
 
 def _source_files() -> list[Path]:

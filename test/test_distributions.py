@@ -1,8 +1,8 @@
 """Jazzy and Kilted, one code base: the same run records the same bag on either, and nodes of
 the two distributions work in one lockstep run.
 
-Each test needs the other distribution's environment beside this one (``.venv`` holds Kilted,
-``.venv-jazzy`` Jazzy: ``ROS_DISTRO=jazzy make venv`` makes it). Without it they are skipped,
+Each test needs the other distribution's environment beside this one (``.venv`` holds Jazzy,
+``.venv-kilted`` Kilted: ``ROS_DISTRO=kilted make venv`` makes it). Without it they are skipped,
 unless ``ROBOT_2R_BOTH_DISTROS=1`` (CI sets it), which makes a missing environment a failure.
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ from robot_2r.testing.standalone import REPO, run_by_hand
 
 THIS = ros_distro()
 OTHER = {'kilted': 'jazzy', 'jazzy': 'kilted'}.get(THIS or '')
-VENVS = {'kilted': REPO / '.venv', 'jazzy': REPO / '.venv-jazzy'}
+VENVS = {'jazzy': REPO / '.venv', 'kilted': REPO / '.venv-kilted'}
 DURATION = 1.0
 
 

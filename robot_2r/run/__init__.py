@@ -17,7 +17,7 @@ from robot_2r import config as cfg
 from robot_2r import topics
 from robot_2r.arguments import writable_file
 from robot_2r.domain import DomainLock, RunLock, check_no_run
-from robot_2r.environment import check_ros, ros_distro
+from robot_2r.environment import SUPPORTED, check_ros, ros_distro
 from robot_2r.errors import Robot2RError
 from robot_2r.fastdds import use_suite_profile
 from robot_2r.run.plan import awaited_topics, plan, prepare_bag, resolve
@@ -113,8 +113,10 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
         if not quiet:
             left_out = f', without {", ".join(without)}' if without else ''
             length = f'{config["plant"]["duration"]:g} s' if config['plant']['duration'] > 0 else 'until stopped'
+            distro = ros_distro()
+            support = f' ({SUPPORTED[distro]})' if distro in SUPPORTED else ''
             print(f'robot-2r-sim: {Path(scenario).stem}, {length}, '
-                  f'{mode}{left_out}, ROS 2 {ros_distro() or "(distribution unknown)"}, ROS_DOMAIN_ID={domain}',
+                  f'{mode}{left_out}, ROS 2 {distro or "(distribution unknown)"}{support}, ROS_DOMAIN_ID={domain}',
                   file=sys.stderr, flush=True)
             awaited = [t for t in awaited_topics(without)
                        if t != topics.CONTACT_WRENCH or config['plant']['use_contact']]
