@@ -106,6 +106,19 @@ def _parser() -> _Parser:
     parser.add_argument('--display', action='store_true',
                         help='also run the arm display: /robot_2r/arm_markers for RViz and Foxglove, '
                         'recorded (about 10 %% slower)')
+    parser.add_argument('--view', action='store_true',
+                        help='serve the run\'s page in the browser (address printed at the start): the arm, '
+                        'plots, live parameters, pause, step and pace; lockstep paced at 1x real time; '
+                        'the page stays up after the last step until Ctrl-C (in-process only)')
+    parser.add_argument('--view-paused', action='store_true',
+                        help='with --view: start paused, the first step waits for Resume or Step on the page')
+    parser.add_argument('--view-port', type=int, default=8080, metavar='PORT', help='the page\'s port (default 8080)')
+    parser.add_argument('--view-host', default='127.0.0.1', metavar='ADDR',
+                        help='the address to serve the page on (default 127.0.0.1, this machine only); '
+                        'elsewhere the page is view-only unless --view-control')
+    parser.add_argument('--view-control', action='store_true',
+                        help='allow steering from the page when served beyond 127.0.0.1 (anyone who reaches '
+                        'the port can then change parameters and pause the run)')
     parser.add_argument('--mode', choices=MODES, default='in-process',
                         help='in-process: every node in one executor (the default, fastest); '
                         'processes: one OS process per node')
@@ -149,10 +162,17 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None, stop_event: StopRequest) -> int:
     try:
         args = parse_args(argv)
+        view = False
+        if args.view:
+            from robot_2r.view import ViewSettings
+            view = ViewSettings(host=args.view_host, port=args.view_port, paused=args.view_paused,
+                                control=True if args.view_control else None)
+        elif args.view_paused or args.view_control or args.view_host != '127.0.0.1' or args.view_port != 8080:
+            raise Robot2RError('--view-port, --view-host, --view-control, --view-paused: need --view')
         result = simulate(args.scenario, mode=args.mode, duration=args.duration, bag=args.bag,
                           record=not args.no_bag, quiet=args.quiet, real_time=args.real_time,
                           diagnostics=not args.no_diagnostics, params_files=args.params_file,
-                          display=args.display,
+                          display=args.display, view=view,
                           without=args.without, stop_event=stop_event, run_file=args.run_file)
     except Robot2RError as err:
         _line(f'error: {err}')

@@ -113,6 +113,7 @@ class Plant(SuiteNode):
         self._ready_since: float | None = None
         self.waiting_for: str | None = 'the ROS graph'
         self.resends = 0
+        self.pacer = None   # robot_2r.nodes.pacing.Pacer: pause, step and pace (robot-2r-sim --view)
 
         self.rejections = Rejections(self)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, DATA_WRITER_QOS)
@@ -178,7 +179,10 @@ class Plant(SuiteNode):
                 self.try_start(now)
             return
         wait = RESEND_AFTER if self._answered else RESEND_FIRST
-        if self.rtf == 0.0 and not self.finished and not self._held and now - self._last_progress > wait \
+        held = self._held or (self.pacer is not None and self.pacer.holding)
+        if held and self.pacer is not None and self.pacer.holding:
+            self._last_progress = now   # paused: no answer is awaited
+        if self.rtf == 0.0 and not self.finished and not held and now - self._last_progress > wait \
                 and now - self._last_resend > wait:
             self.resend_state(wait)
         if self.rtf == 0.0 and self.params['stall_timeout'] > 0 and not self.finished \
@@ -347,6 +351,8 @@ class Plant(SuiteNode):
         if self._recorded_ns >= 0 and self.stamp_ns - self._recorded_ns > RECORDER_WINDOW * self.settings.dt_ns:
             self._held = True  # the recorder's next report steps it
             return
+        if self.pacer is not None and self.pacer.hold(self):
+            return  # paused: the pacer steps it on resume
         self.advance(self.command, self.force)
         self.command = None
         self.force = None
@@ -393,7 +399,7 @@ class Plant(SuiteNode):
 
     # --- free-running --------------------------------------------------------------------
     def free_step(self) -> None:
-        if self.finished:
+        if self.finished or (self.pacer is not None and self.pacer.hold(self)):
             return
         if self.live.armed:
             self._take_live()

@@ -36,7 +36,8 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
              display: bool = False, node_classes: Mapping[str, Callable] | None = None,
              executables: Mapping[str, Sequence[str]] | None = None,
              stop_event: StopRequest | None = None, run_file: str | None = None,
-             parameter_schedule: Mapping[float, Mapping[str, Mapping]] | None = None) -> RunResult:
+             parameter_schedule: Mapping[float, Mapping[str, Mapping]] | None = None,
+             view=False) -> RunResult:
     """Run the node suite once and return what happened.
 
     Args:
@@ -64,6 +65,10 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
         parameter_schedule: in-process, scripted live changes ``{t_s: {node: {name: value}}}``,
             each applied from the step whose t_k == t_s (a time off the step grid or outside
             the run, a read-only parameter or a bad value is refused before the run).
+        view: True (or a :class:`robot_2r.view.ViewSettings`), in-process: serve the run's
+            page in the browser (robot_2r.view.live; address on stderr unless quiet), a
+            lockstep run paced at 1x real time by default; with ``linger`` (the default) the
+            page stays up after the last step until ``stop_event`` is set or Ctrl-C.
 
     Returns:
         The run's :class:`RunResult`; ``result.failure`` says why, when it failed.
@@ -95,6 +100,7 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
         schedule = check_schedule(config, nodes, parameter_schedule)
     if run_file:
         writable_file('--run-file', run_file)
+    settings = _view_settings(view, mode)
     if record:
         prepare_bag(config['bag_recorder']['bag_path'])
     lock = DomainLock() if domain_id is None else None
@@ -124,17 +130,50 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
                 print(f'robot-2r-sim: waiting for a publisher on {", ".join(awaited)}: start your '
                       f'{" and ".join(without)} on ROS_DOMAIN_ID={domain}', file=sys.stderr, flush=True)
         extra = {'schedule': schedule} if schedule else {}
+        if settings is not None:
+            from robot_2r.view.live import LiveView
+            extra['view'] = live = LiveView(settings, config, nodes, domain_id=domain, quiet=quiet,
+                                            title=f'robot_2r: {Path(scenario).stem}')
         if mode == 'processes':  # the nodes inherit the locks: the domain is taken until they have gone
             extra['locks'] = [held for held in (lock, run_lock) if held is not None]
         result = _run(config, nodes, mode, domain=domain, quiet=quiet, stop_event=stop_event,
                       run_file=run_file, node_classes=node_classes, executables=executables,
                       extra_nodes=extra_nodes, **extra)
+        if settings is not None and settings.linger:
+            _linger(stop_event)
     finally:
+        if settings is not None and 'view' in extra:
+            live.close()
         if run_lock is not None:
             run_lock.release()
         if lock is not None:
             lock.release()
     return _summarise(result, config)
+
+
+def _view_settings(view, mode: str):
+    """The view's settings (None: no view), checked, its port tried, before any node."""
+    if view is False or view is None:
+        return None
+    from robot_2r.view.live import ViewSettings
+    settings = ViewSettings() if view is True else view
+    if not isinstance(settings, ViewSettings):
+        raise Robot2RError(f'view: True, False or a robot_2r.view.ViewSettings, got {view!r}')
+    if mode != 'in-process':
+        raise Robot2RError("--view: needs --mode in-process (the plant's pacing runs in the view's process)")
+    settings.check()
+    return settings
+
+
+def _linger(stop_event) -> None:
+    """Keep the page up until ``stop_event`` is set (Ctrl-C, for robot-2r-sim)."""
+    import threading
+    event = stop_event if stop_event is not None else threading.Event()
+    try:
+        while not event.wait(0.2):
+            pass
+    except KeyboardInterrupt:
+        pass
 
 
 def _checked_domain(domain_id) -> int:

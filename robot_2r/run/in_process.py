@@ -95,11 +95,12 @@ def _destroy(instances: dict, executor, context) -> None:
 def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quiet: bool = False,
                    stop_event=None, run_file: str | None = None,
                    node_classes: Mapping[str, Callable] | None = None, extra_nodes=(),
-                   schedule: Mapping[str, Mapping[int, dict]] | None = None) -> RunResult:
+                   schedule: Mapping[str, Mapping[int, dict]] | None = None, view=None) -> RunResult:
     """Run the planned ``nodes`` (and the user's ``extra_nodes``) in one executor on ROS
     domain ``domain_id`` until the plant is done and the recorder holds every step, or
     ``stop_event`` is set. ``schedule``: {node: {t_k ns: {name: value}}}, sets each node
-    makes when it reaches that step (robot_2r.run.schedule)."""
+    makes when it reaches that step (robot_2r.run.schedule). ``view``: a
+    robot_2r.view.live.LiveView fed by the plant's pacer."""
     import rclpy
 
     from robot_2r.nodes.base import make_executor
@@ -116,14 +117,19 @@ def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quie
         quiet_logs(instances.values(), quiet)
         for name, at_ns in (schedule or {}).items():
             instances[name].live.schedule(at_ns)
+        if view is not None:
+            view.attach(instances)
         executor = make_executor(context)
         for node in instances.values():
             executor.add_node(node)
         recorder = instances.get('bag_recorder')
         write_run_file(run_file, mode='in-process', domain_id=domain_id,
                        bag=recorder.path if recorder else None, nodes={n: os.getpid() for n in instances})
-        return _spin_run(executor, context, instances['plant'], recorder, config,
-                         domain_id=domain_id, quiet=quiet, stop_event=stop_event)
+        result = _spin_run(executor, context, instances['plant'], recorder, config,
+                           domain_id=domain_id, quiet=quiet, stop_event=stop_event)
+        if view is not None:
+            view.finish(instances['plant'])
+        return result
     finally:
         _destroy(instances, executor, context)
 

@@ -1,0 +1,134 @@
+"""The plant's pacing hook: pause, single step and a pace for a lockstep run, and a sampler
+that hands the state to a watcher (the browser view, robot_2r.view) at most ``rate`` times
+a second of wall time. The plant calls :meth:`Pacer.hold` once before each step; with no
+pacer (``plant.pacer is None``, every run without ``--view``) it pays one attribute test.
+
+Lockstep stays lockstep: the plant still waits for every answer, and a pacer only delays
+when the next step is taken, so the messages, and the bag, are the unpaced run's.
+
+* Pace ``x`` (> 0): step k + 1 is taken no earlier than ``k dt / x`` s of wall time after
+  the pace was set (a short sleep in the executor, at most one step's worth); a run that
+  falls behind (a slow machine, a pause) starts counting again from where it is. 0: as
+  fast as it goes.
+* Pause: :meth:`hold` answers True and the plant returns without stepping, its executor
+  free (its parameter services still answer); :meth:`resume` or :meth:`step_once`, from
+  any thread, only set flags: a steady timer of the plant's, running only while a step is
+  held, looks at them every WAKE s and has the plant take the step it held (the events
+  executor has no guard conditions, and timers are reset only from its own thread).
+  Free-running (``real_time_factor`` > 0) a paused plant skips its timer's steps.
+* Sampling: ``on_sample(plant)`` is called in the executor's thread at most ``rate`` times
+  a second, and always at the step a pause holds; it must be quick (copy, never block).
+"""
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+__all__ = ['BEHIND', 'WAKE', 'Pacer']
+
+BEHIND = 0.25   # s of wall time behind the pace after which the pace counts from now
+WAKE = 0.01     # s of wall time between two looks at the flags while a step is held
+
+
+class Pacer:
+    """Pause, single step and pace for one plant (module doc).
+
+    Attributes:
+        pace: x real time; 0 for as fast as it goes.
+        paused: True while the plant is to hold (a single step still goes).
+        holding: True while the plant holds a step for the pause.
+    """
+
+    def __init__(self, *, pace: float = 1.0, rate: float = 30.0,
+                 on_sample: Callable[[object], None] | None = None):
+        self.pace = float(pace)
+        self.paused = False
+        self.holding = False
+        self.period = 1.0 / rate
+        self.on_sample = on_sample
+        self._credit = 0          # single steps asked for while paused
+        self._anchor: tuple[float, int] | None = None   # (wall s, step) the pace counts from
+        self._next_sample = 0.0
+        self._plant = None
+        self._wake = None
+        self._lock = threading.Lock()
+
+    def attach(self, plant) -> None:
+        """Become ``plant``'s pacer (its timer wakes a held step)."""
+        from rclpy.clock import Clock, ClockType
+        self._plant = plant
+        if plant.rtf > 0.0:   # free-running: the plant's timer paces it
+            self.pace = 0.0
+        self._wake = plant.create_timer(WAKE, self._on_wake, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._wake.cancel()
+        plant.pacer = self
+
+    # --- from any thread -------------------------------------------------------------------
+    def set_pace(self, pace: float) -> None:
+        """x real time from the next step (0: as fast as it goes)."""
+        self.pace = max(0.0, float(pace))
+        self._anchor = None
+
+    def pause(self) -> None:
+        self.paused = True
+
+    def resume(self) -> None:
+        self.paused = False
+        self._anchor = None
+
+    def step_once(self) -> None:
+        """Paused: take one step, then hold again; running: pause."""
+        with self._lock:
+            if self.paused:
+                self._credit += 1
+            self.paused = True
+
+    # --- in the executor -------------------------------------------------------------------
+    def _on_wake(self) -> None:
+        plant = self._plant
+        if not self.holding or plant is None or plant.finished:
+            self._wake.cancel()
+            self.holding = False
+            return
+        if self.paused and self._credit <= 0:
+            return
+        self._wake.cancel()
+        self.holding = False
+        if plant.rtf == 0.0:
+            plant.try_step()
+
+    def hold(self, plant) -> bool:
+        """Called by the plant before the step from t_k: True to hold it (paused), after
+        sampling and, at a pace, sleeping until the step is due."""
+        now = time.monotonic()
+        if now >= self._next_sample:
+            self._next_sample = now + self.period
+            self._sample(plant)
+        if self.paused:
+            with self._lock:
+                if self._credit <= 0:
+                    if not self.holding:
+                        self.holding = True
+                        self._sample(plant)   # the state the pause holds, whatever the rate
+                        if self._wake is not None:
+                            self._wake.reset()
+                    return True
+                self._credit -= 1
+            self._anchor = None
+            return False
+        pace = self.pace
+        if pace > 0.0:
+            anchor = self._anchor
+            if anchor is None:
+                self._anchor = anchor = (now, plant.k)
+            due = anchor[0] + (plant.k - anchor[1]) * plant.settings.dt / pace
+            if now - due > BEHIND:
+                self._anchor = (now, plant.k)
+            elif due > now:
+                time.sleep(min(due - now, 0.1))
+        return False
+
+    def _sample(self, plant) -> None:
+        if self.on_sample is not None:
+            self.on_sample(plant)

@@ -1,0 +1,204 @@
+"""The page's controls: each parameter of the run's nodes as a GUI control fitting its type
+and range (docs/design.md section 9: live ones editable, read-only ones shown disabled),
+and the run's pause, single step and pace.
+
+A change goes through the node's ``set_parameters`` service, as ``robot-2r-ros param set``
+does (:class:`ParameterClient`: a hidden node on the run's domain with its own executor
+and thread): the node checks it against the schema and answers; a refusal is shown on the
+page with the node's reason, an accepted change is applied by the node from its next step
+and recorded on ``/robot_2r/parameter_changes``. GUI callbacks only queue a request.
+"""
+from __future__ import annotations
+
+import json
+import os
+import queue
+import threading
+from collections.abc import Callable
+from typing import Any
+
+from robot_2r import config as cfg
+
+__all__ = ['PACES', 'ParameterClient', 'add_parameter_controls', 'add_run_controls', 'parse_value']
+
+PACES = ('0.1x', '0.25x', '0.5x', '1x', '2x', '5x', '10x', 'max')
+
+
+def parse_value(spec: cfg.ParamSpec, text: Any) -> Any:
+    """What a control holds, as the parameter's Python value (a text field's JSON list
+    for an array); ValueError with a short reason when it is not one."""
+    if spec.type == 'double_array':
+        try:
+            value = json.loads(text) if isinstance(text, str) else list(text)
+        except ValueError:
+            raise ValueError(f'{spec.name}: not a list of numbers: {text!r}') from None
+        if not isinstance(value, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                  for v in value):
+            raise ValueError(f'{spec.name}: not a list of numbers: {text!r}')
+        return [float(v) for v in value]
+    if spec.type == 'double':
+        return float(text)
+    if spec.type == 'integer':
+        return int(text)
+    return text
+
+
+class ParameterClient:
+    """Parameter sets to the run's nodes, over their ``set_parameters`` services, from a
+    thread of its own (a hidden node on ``domain_id``, as robot-2r-ros's session).
+
+    :meth:`set` queues a request and returns; ``done(ok, reason)`` is called from the
+    client's thread once the node answered (or did not within ``timeout`` s)."""
+
+    def __init__(self, domain_id: int, *, timeout: float = 5.0):
+        self.domain_id = domain_id
+        self.timeout = timeout
+        self._requests: queue.Queue = queue.Queue()
+        self._stop = threading.Event()
+        self._ready = threading.Event()
+        self._error: str | None = None
+        self._thread = threading.Thread(target=self._main, name='view-parameters', daemon=True)
+        self._thread.start()
+
+    def set(self, node: str, name: str, value: Any, done: Callable[[bool, str], None]) -> None:
+        self._requests.put((node, name, value, done))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+
+    def _main(self) -> None:
+        import rclpy
+        from rclpy.parameter import Parameter
+        from rclpy.parameter_client import AsyncParameterClient
+
+        from robot_2r.nodes.base import make_executor
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=self.domain_id,
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        node = rclpy.create_node(f'_robot_2r_view_{os.getpid()}', context=context, enable_rosout=False,
+                                 start_parameter_services=False)
+        executor = make_executor(context)
+        executor.add_node(node)
+        clients: dict[str, AsyncParameterClient] = {}
+        pending: list = []
+        import time
+        try:
+            while not self._stop.is_set():
+                executor.spin_once(timeout_sec=0.02)
+                try:
+                    while True:
+                        name_node, name, value, done = self._requests.get_nowait()
+                        client = clients.get(name_node) or clients.setdefault(
+                            name_node, AsyncParameterClient(node, '/' + name_node))
+                        future = client.set_parameters([Parameter(name, value=value)])
+                        pending.append((future, done, time.monotonic() + self.timeout, name_node))
+                except queue.Empty:
+                    pass
+                for item in list(pending):
+                    future, done, deadline, name_node = item
+                    if future.done():
+                        pending.remove(item)
+                        exc = future.exception()
+                        if exc is not None:
+                            done(False, f'/{name_node}/set_parameters: {exc}')
+                        else:
+                            [result] = future.result().results
+                            done(bool(result.successful), result.reason)
+                    elif time.monotonic() > deadline:
+                        pending.remove(item)
+                        done(False, f'/{name_node}/set_parameters: no answer within {self.timeout:g} s')
+        finally:
+            executor.shutdown(timeout_sec=1.0)
+            node.destroy_node()
+            rclpy.try_shutdown(context=context)
+            context.destroy()
+
+
+def _control(gui, spec: cfg.ParamSpec, value: Any, editable: bool):
+    """One GUI control for ``spec`` holding ``value``."""
+    hint = f'{spec.description}' + ('' if spec.live else ' (read-only during a run)')
+    disabled = not (editable and spec.live)
+    if spec.type == 'double' and spec.live:
+        low = None if spec.low is None or spec.low == -cfg.INF else spec.low
+        high = None if spec.high is None or spec.high == cfg.INF else spec.high
+        return gui.add_number(spec.name, float(value), min=low, max=high, step=1e-6, disabled=disabled, hint=hint)
+    if spec.type == 'double_array' and spec.length == 2:
+        return gui.add_vector2(spec.name, tuple(float(v) for v in value), step=1e-6, disabled=disabled, hint=hint)
+    if spec.type == 'bool':
+        return gui.add_checkbox(spec.name, bool(value), disabled=True, hint=hint)
+    text = json.dumps(value) if not isinstance(value, str) else value
+    return gui.add_text(spec.name, text, disabled=disabled, hint=hint)
+
+
+def add_parameter_controls(gui, config: cfg.Config, nodes, client: ParameterClient | None,
+                           notice: Callable[[str], None], *, editable: bool) -> dict:
+    """A folder a node (of ``nodes`` that has parameters of its own), a control a parameter
+    with the run's value; a change of an editable one is sent with ``client``, and what the
+    node answered is passed to ``notice`` (one line). Returns {(node, name): control}."""
+    controls = {}
+    for node in nodes:
+        specs = [s for s in cfg.SCHEMA.get(node, ()) if s.name not in ('use_sim_time',)]
+        if not specs:
+            continue
+        with gui.add_folder(node, expand_by_default=node in ('impedance_controller', 'contact_emulator')):
+            for spec in sorted(specs, key=lambda s: not s.live):
+                value = config[node].get(spec.name, spec.default)
+                control = _control(gui, spec, value, editable)
+                controls[(node, spec.name)] = control
+                if editable and spec.live and client is not None:
+                    control.on_update(_sender(client, node, spec, control, notice))
+    return controls
+
+
+def _sender(client: ParameterClient, node: str, spec: cfg.ParamSpec, control, notice):
+    state = {'last': control.value}
+
+    def on_update(_event) -> None:
+        value = control.value
+        if value == state['last']:
+            return
+        try:
+            parsed = parse_value(spec, value)
+        except ValueError as err:
+            notice(f'❌ {node}.{spec.name} refused: {err}')
+            return
+
+        def done(ok: bool, reason: str) -> None:
+            if ok:
+                state['last'] = value
+                notice(f'✅ {node}.{spec.name} = {json.dumps(parsed)} accepted: applied from the next step')
+            else:
+                notice(f'❌ {node}.{spec.name} = {json.dumps(parsed)} refused: {reason}')
+        notice(f'… {node}.{spec.name}: asking /{node}')
+        client.set(node, spec.name, parsed, done)
+    return on_update
+
+
+def add_run_controls(gui, pacer, *, editable: bool, lockstep: bool) -> dict:
+    """Pause / resume, single step and the pace (lockstep only), driving ``pacer``."""
+    with gui.add_folder('Run', order=-1):
+        pause = gui.add_button('Resume' if pacer.paused else 'Pause', disabled=not editable)
+        step = gui.add_button('Step', disabled=not editable)
+        initial = '1x' if pacer.pace == 1.0 else 'max' if pacer.pace == 0 else f'{pacer.pace:g}x'
+        pace = gui.add_dropdown('Pace', PACES if initial in PACES else PACES + (initial,), initial_value=initial,
+                                disabled=not (editable and lockstep))
+
+    @pause.on_click
+    def _(_event) -> None:
+        if pacer.paused:
+            pacer.resume()
+            pause.label = 'Pause'
+        else:
+            pacer.pause()
+            pause.label = 'Resume'
+
+    @step.on_click
+    def _(_event) -> None:
+        pacer.step_once()
+        pause.label = 'Resume'
+
+    @pace.on_update
+    def _(_event) -> None:
+        pacer.set_pace(0.0 if pace.value == 'max' else float(pace.value.rstrip('x')))
+    return {'pause': pause, 'step': step, 'pace': pace}

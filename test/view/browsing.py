@@ -1,0 +1,89 @@
+"""Helpers of the view's browser tests (conftest.py puts this folder on sys.path)."""
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+BIN = Path(sys.executable).parent
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+class SimProcess:
+    """robot-2r-sim as a process of its own (stderr to a file), stopped with SIGINT."""
+
+    def __init__(self, tmp_path: Path, *args: str):
+        self.err = tmp_path / f'sim-{time.monotonic_ns()}.err'
+        self.proc = subprocess.Popen([str(BIN / 'robot-2r-sim'), *args], stdout=subprocess.PIPE,
+                                     stderr=self.err.open('w'), text=True)
+
+    def stderr(self) -> str:
+        return self.err.read_text()
+
+    def wait_for(self, text: str, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while text not in self.stderr():
+            assert self.proc.poll() is None, f'robot-2r-sim ended: {self.stderr()}'
+            assert time.monotonic() < deadline, f'no {text!r} within {timeout} s: {self.stderr()}'
+            time.sleep(0.05)
+
+    def stop(self, timeout: float = 30.0) -> tuple[int, str]:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        out, _ = self.proc.communicate(timeout=timeout)
+        return self.proc.returncode, out
+
+
+class SceneReader:
+    """What a page received over its WebSocket, decoded message by message: the latest
+    props of each scene node by name (``position``, ``points``...)."""
+
+    def __init__(self, page):
+        self.nodes: dict[str, dict] = {}
+        self.messages = 0
+        page.on('websocket', lambda ws: ws.on('framereceived', self._frame))
+
+    def _frame(self, payload) -> None:
+        import msgspec
+        import numpy as np
+        import zstandard
+        if isinstance(payload, str):
+            return
+        data = bytes(payload)
+        inner_len = int.from_bytes(data[:8], 'little')
+        comp_len = int.from_bytes(data[8:16], 'little')
+        inner = msgspec.msgpack.decode(zstandard.ZstdDecompressor().decompress(data[16:16 + comp_len],
+                                                                              max_output_size=inner_len))
+        offset, buffers = 16 + comp_len, []
+        for n in inner.get('binaryBufferLengths', ()):
+            offset += (8 - offset % 8) % 8
+            buffers.append(data[offset:offset + n])
+            offset += n
+
+        def resolve(value):
+            if isinstance(value, dict) and '__binary_index' in value:
+                return np.frombuffer(buffers[value['__binary_index']], dtype=np.dtype(value['dtype']))
+            if isinstance(value, dict):
+                return {k: resolve(v) for k, v in value.items()}
+            return value
+        for message in inner['messages']:
+            self.messages += 1
+            name = message.get('name')
+            if not isinstance(name, str):
+                continue
+            node = self.nodes.setdefault(name, {})
+            if isinstance(message.get('props'), dict):
+                node.update(resolve(message['props']))
+            if isinstance(message.get('updates'), dict):
+                node.update(resolve(message['updates']))
+            for key in ('position', 'wxyz'):
+                if key in message:
+                    node[key] = message[key]
