@@ -66,7 +66,7 @@ class Pacer:
 
     # --- from any thread -------------------------------------------------------------------
     def set_pace(self, pace: float) -> None:
-        """x real time from the next step (0: as fast as it goes)."""
+        """X real time from the next step (0: as fast as it goes)."""
         self.pace = max(0.0, float(pace))
         self._anchor = None
 

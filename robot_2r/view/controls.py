@@ -141,7 +141,7 @@ def add_parameter_controls(gui, config: cfg.Config, nodes, client: ParameterClie
         specs = [s for s in cfg.SCHEMA.get(node, ()) if s.name not in ('use_sim_time',)]
         if not specs:
             continue
-        with gui.add_folder(node, expand_by_default=node in ('impedance_controller', 'contact_emulator')):
+        with gui.add_folder(node, expand_by_default=node == 'impedance_controller'):
             for spec in sorted(specs, key=lambda s: not s.live):
                 value = config[node].get(spec.name, spec.default)
                 control = _control(gui, spec, value, editable)

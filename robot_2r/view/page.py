@@ -90,7 +90,7 @@ class Page:
         gui.add_markdown(f'**{title}**')
         self.status = gui.add_markdown('waiting for the first step')
         self.notice = gui.add_markdown('')
-        self.folder_plots = gui.add_folder('Plots', order=1000)
+        self.folder_plots = gui.add_folder('Plots')
         with self.folder_plots:
             self.plot_error = self._plot('tracking error |p~ - p| (mm)', ('error',), ('#d62728',))
             self.plot_force = self._plot('contact force (N)', ('Fx', 'Fy'), ('#9467bd', '#8c564b'))

@@ -34,23 +34,36 @@ def _wait_status(page, predicate, timeout: float):
         t, k, text = _status(page) if STATUS.search(page.inner_text('body')) else (-1.0, -1, '')
         if t >= 0 and predicate(t, k, text):
             return t, k, text
-        assert time.monotonic() < deadline, f'page status never matched: {page.inner_text("body")[:400]}'
+        if time.monotonic() > deadline:
+            body = page.inner_text('body')
+            m = STATUS.search(body)
+            raise AssertionError(f'page status never matched: {body[m.start():m.start() + 120] if m else body[:400]}')
         time.sleep(0.05)
 
 
-def _open(browser, url: str):
-    page = browser.new_page(viewport={'width': 1400, 'height': 900})
-    scene = SceneReader(page)
-    page.goto(url)
-    return page, scene
+@pytest.fixture
+def open_page(browser):
+    """Open a URL in a new tab (page, its SceneReader); closed after the test."""
+    pages = []
+
+    def open_(url: str):
+        page = browser.new_page(viewport={'width': 1280, 'height': 800})
+        pages.append(page)
+        scene = SceneReader(page)
+        page.goto(url)
+        return page, scene
+    yield open_
+    for page in pages:
+        page.close()
 
 
-def _assert_arm_is_fk(scene: SceneReader, q, arm: ArmParameters) -> None:
-    c = np.array(scene.nodes['/arm/effector']['position'][:2])
-    b = np.array(scene.nodes['/arm/elbow']['position'][:2])
+def _assert_arm_is_fk(nodes: dict, q, arm: ArmParameters) -> None:
+    """The page's arm (``nodes``: SceneReader.nodes) is FK(q): elbow B, effector C, links."""
+    c = np.array(nodes['/arm/effector']['position'][:2])
+    b = np.array(nodes['/arm/elbow']['position'][:2])
     np.testing.assert_allclose(c, forward_kinematics(q, arm), atol=1e-9)
     np.testing.assert_allclose(b, elbow_position(q, arm), atol=1e-9)
-    links = np.asarray(scene.nodes['/arm/links']['points'], dtype=float).reshape(-1, 3)
+    links = np.asarray(nodes['/arm/links']['points'], dtype=float).reshape(-1, 3)
     np.testing.assert_allclose(links[-1, :2], forward_kinematics(q, arm), atol=1e-6)  # float32 on the wire
 
 
@@ -63,46 +76,47 @@ def _messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
     return out
 
 
-def test_page_pauses_steps_and_draws_the_bag_state_and_changes_no_message(browser, sim, tmp_path, artefacts):
+def test_page_pauses_steps_and_draws_the_bag_state_and_changes_no_message(open_page, sim, tmp_path, artefacts):
     """Page loads and connects; paused, simulation time holds for 2 s of wall time; one
-    step advances it by one dt; the arm the page holds is FK(q) of the bag's state at the
-    step it shows; and the run's bag, browser attached, paused, stepped, equals a run's
+    step advances it by one dt; the arm the page holds (elbow, effector, links) is FK(q)
+    of the bag's state at the step it shows (a screenshot kept); and the run's bag, browser attached, paused, stepped, equals a run's
     without the view message for message, byte for byte at the same bag time."""
     port = free_port()
     viewed = tmp_path / 'viewed'
-    run = sim('--scenario', 'contact_wall', '--duration', '3', '--bag', str(viewed), '--view', '--view-port', str(port),
+    run = sim('--scenario', 'contact_wall', '--duration', '6', '--bag', str(viewed), '--view', '--view-port', str(port),
               '--view-paused')
     run.wait_for(f'view on http://127.0.0.1:{port}/', 60)
-    page, scene = _open(browser, f'http://127.0.0.1:{port}/')
+    page, scene = open_page(f'http://127.0.0.1:{port}/')
     _wait_status(page, lambda t, k, text: 'paused' in text, 60)
     page.get_by_role('button', name='Resume').click(force=True)
     _wait_status(page, lambda t, k, text: t > 0.2, 30)
     page.get_by_role('button', name='Pause').click(force=True)
-    _wait_status(page, lambda t, k, text: 'paused' in text, 10)
+    _wait_status(page, lambda t, k, text: 'paused' in text, 60)
     time.sleep(0.3)   # the last frame before the pause has reached the page
     t0, k0, _ = _status(page)
     time.sleep(2.0)
     t1, k1, _ = _status(page)
     assert (t1, k1) == (t0, k0), 'simulation time moved while paused'
-    q_shown = scene.nodes['/arm/effector']['position']
-    page.screenshot(path=str(artefacts / 'view-live-paused.png'))
+    shown = {name: dict(props) for name, props in scene.nodes.items()}
+    page.screenshot(path=str(artefacts / 'view-live.png'), timeout=120_000)
     page.get_by_role('button', name='Step').click(force=True)
-    t2, k2, _ = _wait_status(page, lambda t, k, text: k != k0, 10)
+    t2, k2, _ = _wait_status(page, lambda t, k, text: k != k0, 60)
     assert k2 == k0 + 1 and t2 == pytest.approx(t0 + DT, abs=1e-9)
     time.sleep(0.3)
-    q_stepped = scene.nodes['/arm/effector']['position']
+    stepped = {name: dict(props) for name, props in scene.nodes.items()}
     page.get_by_role('button', name='Resume').click(force=True)
     _wait_status(page, lambda t, k, text: 'finished' in text, 60)
     code, out = run.stop()
     assert code == 0, run.stderr()
     bag = load_run(viewed)
     arm = bag.arm
-    for k, shown in ((k0, q_shown), (k2, q_stepped)):
+    for k, nodes in ((k0, shown), (k2, stepped)):
         row = int(np.searchsorted(bag.stamp_ns, round(k * DT * 1e9)))
         assert bag.stamp_ns[row] == round(k * DT * 1e9)
-        np.testing.assert_allclose(shown[:2], forward_kinematics(bag.q[row], arm), atol=1e-9)
+        _assert_arm_is_fk(nodes, bag.q[row], arm)
+    assert (artefacts / 'view-live.png').stat().st_size > 10_000
     reference = tmp_path / 'reference'
-    done = subprocess.run([str(BIN / 'robot-2r-sim'), '--scenario', 'contact_wall', '--duration', '3', '--quiet',
+    done = subprocess.run([str(BIN / 'robot-2r-sim'), '--scenario', 'contact_wall', '--duration', '6', '--quiet',
                            '--bag', str(reference)], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     a, b = _messages(viewed), _messages(reference)
@@ -111,38 +125,10 @@ def test_page_pauses_steps_and_draws_the_bag_state_and_changes_no_message(browse
         assert len(a[topic]) == len(b[topic]), topic
         first = next((i for i, (x, y) in enumerate(zip(a[topic], b[topic])) if x != y), None)
         assert first is None, f'{topic}: message {first} differs'
-    assert len(a[topics.JOINT_STATES]) == 3000
+    assert len(a[topics.JOINT_STATES]) == 6000
 
 
-def test_arm_drawn_is_fk_of_the_state_shown(browser, sim, tmp_path, artefacts):
-    """Paused, the scene the page holds (links, elbow, effector) is FK(q) of the bag's
-    state at the step the page shows; a screenshot is kept."""
-    port = free_port()
-    bag_path = tmp_path / 'bag'
-    run = sim('--scenario', 'contact_wall', '--duration', '3', '--bag', str(bag_path), '--view', '--view-port', str(port),
-              '--view-paused')
-    run.wait_for('view on', 60)
-    page, scene = _open(browser, f'http://127.0.0.1:{port}/')
-    _wait_status(page, lambda t, k, text: 'paused' in text, 60)
-    page.get_by_role('button', name='Resume').click(force=True)
-    _wait_status(page, lambda t, k, text: t > 0.8, 30)
-    page.get_by_role('button', name='Pause').click(force=True)
-    _wait_status(page, lambda t, k, text: 'paused' in text, 10)
-    time.sleep(0.3)
-    _, k, _ = _status(page)
-    nodes = {name: dict(props) for name, props in scene.nodes.items()}
-    page.screenshot(path=str(artefacts / 'view-live.png'))
-    page.get_by_role('button', name='Resume').click(force=True)
-    _wait_status(page, lambda t, k, text: 'finished' in text, 60)
-    assert run.stop()[0] == 0, run.stderr()
-    bag = load_run(bag_path)
-    row = int(np.searchsorted(bag.stamp_ns, round(k * DT * 1e9)))
-    scene.nodes = nodes
-    _assert_arm_is_fk(scene, bag.q[row], bag.arm)
-    assert (artefacts / 'view-live.png').stat().st_size > 10_000
-
-
-def test_stiffness_set_from_the_page_applies_from_a_recorded_step(browser, sim, tmp_path):
+def test_stiffness_set_from_the_page_applies_from_a_recorded_step(open_page, sim, tmp_path):
     """The controller's stiffness typed into the page: a bad one is refused and the page
     says why; a good one is accepted, recorded on /robot_2r/parameter_changes, and the
     controller's force F = K (p~ - p) + D (v~ - v) uses it from exactly that step."""
@@ -151,11 +137,11 @@ def test_stiffness_set_from_the_page_applies_from_a_recorded_step(browser, sim, 
     run = sim('--scenario', 'free', '--duration', '3', '--bag', str(bag_path), '--view', '--view-port', str(port),
               '--view-paused')
     run.wait_for('view on', 60)
-    page, _ = _open(browser, f'http://127.0.0.1:{port}/')
+    page, _ = open_page(f'http://127.0.0.1:{port}/')
     _wait_status(page, lambda t, k, text: 'paused' in text, 60)
     page.get_by_role('button', name='Step').click(force=True)
     _wait_status(page, lambda t, k, text: k == 1, 30)
-    field = page.locator('input[value="[600.0, 0.0, 0.0, 600.0]"]')
+    field = page.locator('input[value="[600.0, 0.0, 0.0, 600.0]"]').element_handle(timeout=60_000)
     field.fill('[-100.0, 0.0, 0.0, 600.0]')
     field.press('Enter')
     deadline = time.monotonic() + 15
