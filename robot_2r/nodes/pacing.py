@@ -38,6 +38,7 @@ class Pacer:
         pace: x real time; 0 for as fast as it goes.
         paused: True while the plant is to hold (a single step still goes).
         holding: True while the plant holds a step for the pause.
+        held_s: s of wall time the plant has held steps for pauses, in all.
     """
 
     def __init__(self, *, pace: float = 1.0, rate: float = 30.0,
@@ -45,6 +46,8 @@ class Pacer:
         self.pace = float(pace)
         self.paused = False
         self.holding = False
+        self.held_s = 0.0
+        self._held_since = 0.0
         self.period = 1.0 / rate
         self.on_sample = on_sample
         self._credit = 0          # single steps asked for while paused
@@ -95,6 +98,7 @@ class Pacer:
             return
         self._wake.cancel()
         self.holding = False
+        self.held_s += time.monotonic() - self._held_since
         if plant.rtf == 0.0:
             plant.try_step()
 
@@ -110,6 +114,7 @@ class Pacer:
                 if self._credit <= 0:
                     if not self.holding:
                         self.holding = True
+                        self._held_since = now
                         self._sample(plant)   # the state the pause holds, whatever the rate
                         if self._wake is not None:
                             self._wake.reset()

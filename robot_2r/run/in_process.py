@@ -129,6 +129,7 @@ def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quie
                            domain_id=domain_id, quiet=quiet, stop_event=stop_event)
         if view is not None:
             view.finish(instances['plant'])
+            result.plant['paused_wall_time'] = view.pacer.held_s   # s of the wall time held by pauses
         return result
     finally:
         _destroy(instances, executor, context)

@@ -196,7 +196,17 @@ class Page:
             ok = np.isfinite(t) & np.all([np.isfinite(y) for y in ys], axis=0)   # uPlot draws no NaN
             plot.data = (t[ok],) + tuple(y[ok] for y in ys)
 
+    def plot_window(self, t: np.ndarray, err_mm: np.ndarray, force: np.ndarray | None, tau: np.ndarray) -> None:
+        """The plots drawn from arrays (the player: the bag's last PLOT_WINDOW s up to the
+        shown step) instead of the frames' history."""
+        f = force if force is not None else np.full((len(t), 2), np.nan)
+        for plot, ys in ((self.plot_error, (err_mm,)), (self.plot_force, (f[:, 0], f[:, 1])),
+                         (self.plot_tau, (tau[:, 0], tau[:, 1]))):
+            ok = np.isfinite(t) & np.all([np.isfinite(y) for y in ys], axis=0)
+            plot.data = (t[ok],) + tuple(y[ok] for y in ys)
+
     def stop(self) -> None:
+        """Close the server (every browser's connection with it)."""
         with contextlib.redirect_stdout(io.StringIO()):
             self.server.stop()
 

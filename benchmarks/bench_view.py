@@ -1,0 +1,116 @@
+"""The browser view's cost to a run (robot_2r.view): in-process lockstep contact_wall runs,
+interleaved in one process, without the view, with ``view=`` and no browser, and with one
+headless Chromium connected (Playwright, when Chromium is installed), all as fast as they
+go (pace 0). Printed: each kind's median wall time of the stepping (the plant's, from the
+first step, less the time a pause held it) and its ratio to the run without the view. Goal:
+no browser <= 1.03, one browser <= 1.10. The machine is shared: compare the ratios of one
+run, not figures across runs.
+
+    .venv/bin/python benchmarks/bench_view.py [--duration 5] [--rounds 3]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import statistics
+import sys
+import threading
+import time
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent / 'results' / 'bench_view.json'
+CHROMIUM = '/usr/bin/chromium'
+ARGS = ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
+        '--disable-background-networking', '--disable-component-update', '--disable-sync', '--no-first-run']
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def _browse(port: int, ready: threading.Event, stop: threading.Event) -> None:
+    """A Chromium tab on the page until ``stop``; resumes the run (started paused) once the
+    page shows it, so that the browser is connected from the first step."""
+    from playwright.sync_api import sync_playwright
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        page = browser.new_page(viewport={'width': 1280, 'height': 800})
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                page.goto(f'http://127.0.0.1:{port}/')
+                break
+            except Exception:  # noqa: BLE001 - not served yet
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.1)
+        while 'paused' not in page.inner_text('body'):
+            time.sleep(0.05)
+        page.get_by_role('button', name='Resume').click(force=True)
+        ready.set()
+        while not stop.wait(0.1):
+            pass
+        browser.close()
+
+
+def _one(kind: str, duration: float) -> float:
+    import robot_2r
+    from robot_2r.view import ViewSettings
+    view = False
+    stop, ready = threading.Event(), threading.Event()
+    browser = None
+    if kind != 'without':
+        port = _port()
+        view = ViewSettings(port=port, pace=0.0, linger=False, paused=kind == 'browser')
+        if kind == 'browser':
+            browser = threading.Thread(target=_browse, args=(port, ready, stop), daemon=True)
+            browser.start()
+    try:
+        result = robot_2r.simulate('contact_wall', duration=duration, record=True, view=view)
+    finally:
+        stop.set()
+        if browser is not None:
+            browser.join(timeout=30)
+    assert result.ok, result.failure
+    return result.wall_time - result.plant.get('paused_wall_time', 0.0)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--duration', type=float, default=5.0)
+    parser.add_argument('--rounds', type=int, default=3)
+    args = parser.parse_args(argv)
+    kinds = ['without', 'view']
+    try:
+        import playwright.sync_api  # noqa: F401
+        if Path(CHROMIUM).exists():
+            kinds.append('browser')
+    except ImportError:
+        pass
+    _one('without', 1.0)   # warm-up: imports, the first participant
+    times: dict[str, list[float]] = {k: [] for k in kinds}
+    for _ in range(args.rounds):
+        for kind in kinds:
+            times[kind].append(_one(kind, args.duration))
+    base = statistics.median(times['without'])
+    out = {'duration_s': args.duration, 'rounds': args.rounds,
+           'median_wall_s': {k: statistics.median(v) for k, v in times.items()},
+           'ratio': {k: statistics.median(v) / base for k, v in times.items()}, 'runs_s': times}
+    print(f'bench_view: contact_wall {args.duration:g} s lockstep in-process, as fast as it goes, '
+          f'{args.rounds} interleaved rounds')
+    for kind in kinds:
+        label = {'without': 'without the view', 'view': 'view, no browser', 'browser': 'view, one browser'}[kind]
+        print(f'  {label:20s} median {out["median_wall_s"][kind]:6.3f} s   ratio {out["ratio"][kind]:5.3f}'
+              f'   runs {", ".join(f"{t:.3f}" for t in times[kind])}')
+    if 'browser' not in kinds:
+        print('  (no Chromium or Playwright here: the browser case was left out)')
+    RESULTS.parent.mkdir(exist_ok=True)
+    RESULTS.write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
