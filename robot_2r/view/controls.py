@@ -61,9 +61,11 @@ class ParameterClient:
         self._thread.start()
 
     def set(self, node: str, name: str, value: Any, done: Callable[[bool, str], None]) -> None:
+        """Queue a set of ``node``.``name`` to ``value``; ``done(ok, reason)`` follows."""
         self._requests.put((node, name, value, done))
 
     def close(self) -> None:
+        """Stop the client's thread and leave the domain."""
         self._stop.set()
         self._thread.join(timeout=5.0)
 

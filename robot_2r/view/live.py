@@ -50,6 +50,7 @@ class ViewSettings:
 
     @property
     def editable(self) -> bool:
+        """Whether the page may steer the run."""
         return self.host in LOCAL_HOSTS if self.control is None else bool(self.control)
 
     def check(self) -> None:
@@ -95,6 +96,7 @@ class LiveView:
 
     @property
     def url(self) -> str:
+        """The page's address."""
         return self.page.url
 
     def _notice(self, line: str) -> None:
@@ -152,6 +154,7 @@ class LiveView:
             self._drawn = frame
 
     def close(self) -> None:
+        """Stop drawing, leave the domain, close the server."""
         self._done.set()
         self._thread.join(timeout=2.0)
         if self.client is not None:

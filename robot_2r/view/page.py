@@ -98,6 +98,7 @@ class Page:
 
     @property
     def url(self) -> str:
+        """The page's address."""
         host = f'[{self.host}]' if ':' in self.host else self.host
         return f'http://{host}:{self.port}/'
 
@@ -185,6 +186,7 @@ class Page:
         self.force.visible = self.force_head.visible = True
 
     def draw_plots(self) -> None:
+        """The plots from the frames' history (the last PLOT_WINDOW s)."""
         if not self._history:
             return
         t = np.array([h[0] for h in self._history])

@@ -103,6 +103,7 @@ class Player:
 
     @property
     def url(self) -> str:
+        """The page's address."""
         return self.page.url
 
     def seek(self, t: float) -> None:
@@ -110,6 +111,7 @@ class Player:
         self.seek_index(int(np.clip(np.searchsorted(self.run.t, t - 0.5 * (self.run.dt or 0.0)), 0, self.run.n - 1)))
 
     def seek_index(self, k: int) -> None:
+        """Show step ``k`` (the plots and trace start again from there)."""
         self.index = k
         self.page.reset_history()
         self._shown = -1
@@ -148,6 +150,7 @@ class Player:
                 self._shown = -1   # a browser that connects gets the frame drawn
 
     def close(self) -> None:
+        """Stop playing and close the server."""
         self._done.set()
         self._thread.join(timeout=2.0)
         self.page.stop()
