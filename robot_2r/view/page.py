@@ -105,8 +105,10 @@ class Page:
     def _plot(self, title: str, labels, strokes):
         series = ({'label': 't (s)'},) + tuple({'label': la, 'stroke': s, 'width': 1.5}
                                                for la, s in zip(labels, strokes))
-        data = tuple(np.zeros(0) for _ in range(len(labels) + 1))
-        return self.server.gui.add_uplot(data, series, title=title, aspect=2.0)
+        # uPlot is made with two points: made with none, it never draws the data set later
+        data = (np.array([0.0, 0.001]),) + tuple(np.zeros(2) for _ in labels)
+        return self.server.gui.add_uplot(data, series, title=title, aspect=2.0,
+                                         scales={'x': {'time': False, 'auto': True}, 'y': {'auto': True}})
 
     def _make_scene(self) -> None:
         s = self.server.scene

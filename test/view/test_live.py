@@ -47,7 +47,7 @@ def open_page(browser):
     pages = []
 
     def open_(url: str):
-        page = browser.new_page(viewport={'width': 1280, 'height': 800})
+        page = browser.new_page(viewport={'width': 1280, 'height': 1000})
         pages.append(page)
         scene = SceneReader(page)
         page.goto(url)
