@@ -1,7 +1,8 @@
 """The browser view's cost to a run (robot_2r.view): in-process lockstep contact_wall runs,
 interleaved in one process, without the view, with ``view=`` and no browser, and with one
 headless Chromium connected (Playwright, when Chromium is installed), all as fast as they
-go (pace 0). Printed: each kind's median wall time of the stepping (the plant's, from the
+go (pace 0), and with a WebSocket client that takes the page's frames and renders nothing
+(the view's own cost of serving a browser, apart from the browser's rendering). Printed: each kind's median wall time of the stepping (the plant's, from the
 first step, less the time a pause held it) and its ratio to the run without the view. Goal:
 no browser <= 1.03, one browser <= 1.10. The machine is shared: compare the ratios of one
 run, not figures across runs.
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import socket
 import statistics
 import sys
@@ -56,6 +58,35 @@ def _browse(port: int, ready: threading.Event, stop: threading.Event) -> None:
         browser.close()
 
 
+def _listen(port: int, ready: threading.Event, stop: threading.Event) -> None:
+    """A WebSocket client of the page that takes every frame and renders nothing: what the
+    view itself costs to serve one browser, without the browser's rendering."""
+    import asyncio
+
+    import websockets
+
+    async def main() -> None:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                ws = await websockets.connect(f'ws://127.0.0.1:{port}', max_size=None)
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                await asyncio.sleep(0.1)
+        async with ws:
+            ready.set()
+            while not stop.is_set():
+                try:
+                    await asyncio.wait_for(ws.recv(), timeout=0.2)
+                except TimeoutError:
+                    continue
+                except websockets.ConnectionClosed:
+                    return
+    asyncio.run(main())
+
+
 def _one(kind: str, duration: float) -> float:
     import robot_2r
     from robot_2r.view import ViewSettings
@@ -65,8 +96,9 @@ def _one(kind: str, duration: float) -> float:
     if kind != 'without':
         port = _port()
         view = ViewSettings(port=port, pace=0.0, linger=False, paused=kind == 'browser')
-        if kind == 'browser':
-            browser = threading.Thread(target=_browse, args=(port, ready, stop), daemon=True)
+        if kind in ('browser', 'socket'):
+            browser = threading.Thread(target=_browse if kind == 'browser' else _listen, args=(port, ready, stop),
+                                       daemon=True)
             browser.start()
     try:
         result = robot_2r.simulate('contact_wall', duration=duration, record=True, view=view)
@@ -83,7 +115,7 @@ def main(argv=None) -> int:
     parser.add_argument('--duration', type=float, default=5.0)
     parser.add_argument('--rounds', type=int, default=3)
     args = parser.parse_args(argv)
-    kinds = ['without', 'view']
+    kinds = ['without', 'view', 'socket']
     try:
         import playwright.sync_api  # noqa: F401
         if Path(CHROMIUM).exists():
@@ -102,7 +134,8 @@ def main(argv=None) -> int:
     print(f'bench_view: contact_wall {args.duration:g} s lockstep in-process, as fast as it goes, '
           f'{args.rounds} interleaved rounds')
     for kind in kinds:
-        label = {'without': 'without the view', 'view': 'view, no browser', 'browser': 'view, one browser'}[kind]
+        label = {'without': 'without the view', 'view': 'view, no browser', 'socket': 'view, one socket',
+                 'browser': 'view, one browser'}[kind]
         print(f'  {label:20s} median {out["median_wall_s"][kind]:6.3f} s   ratio {out["ratio"][kind]:5.3f}'
               f'   runs {", ".join(f"{t:.3f}" for t in times[kind])}')
     if 'browser' not in kinds:
@@ -113,4 +146,9 @@ def main(argv=None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    code = main()
+    sys.stdout.flush()
+    # Seen once on this VM: a segmentation fault in interpreter teardown after the runs
+    # (no Python frame; Playwright's and rclpy's threads were gone). The figures are
+    # printed and written by then; end without the teardown rather than fail `make bench`.
+    os._exit(code)
