@@ -31,9 +31,10 @@ from typing import Any
 
 from robot_2r.errors import Robot2RError
 from robot_2r.sweep import table as tbl
-from robot_2r.sweep.spec import SweepSpec, load_spec, params_yaml, parse_spec
+from robot_2r.sweep.spec import SweepSpec, load_spec, parse_spec
+from robot_2r.sweep.task import make_task
 
-__all__ = ['ALLOWED_FAILURES', 'STOP_GRACE', 'SweepResult', 'sweep']
+__all__ = ['ALLOWED_FAILURES', 'STOP_GRACE', 'Engine', 'PointRunner', 'SweepResult', 'check_engine_args', 'sweep']
 
 ALLOWED_FAILURES = 1    # a point is retried once after its worker died, then recorded failed
 STOP_GRACE = 5.0        # s of wall time the running points get to stop after a stop request
@@ -91,7 +92,7 @@ def _set_allowed_failures(dask_scheduler=None, n: int = ALLOWED_FAILURES) -> int
     return n
 
 
-def _address(workers: int | None, scheduler: str | None, client) -> str | None:
+def check_engine_args(workers: int | None, scheduler: str | None, client) -> str | None:
     """The scheduler to reach (None: the client given, or a LocalCluster); Robot2RError
     for workers or a scheduler that cannot be."""
     import dask
@@ -105,15 +106,18 @@ def _address(workers: int | None, scheduler: str | None, client) -> str | None:
     return address
 
 
-class _Engine:
-    """The Dask client of a sweep, and the cluster it made (closed by :meth:`close`)."""
+class Engine:
+    """The Dask client of a sweep or a study, and the cluster it made (closed by :meth:`close`).
+
+    ``workers``: processes of an embedded LocalCluster (default one per core); ``scheduler``:
+    an existing cluster's address; ``client``: the caller's (not closed here)."""
 
     def __init__(self, *, workers: int | None, scheduler: str | None, client):
         from distributed import Client
         self._asked, self._threads = 0.0, 1
         self.cluster = None
         self.own_client = client is None
-        address = _address(workers, scheduler, client)
+        address = check_engine_args(workers, scheduler, client)
         if client is not None:
             self.client = client
         elif address:
@@ -136,6 +140,7 @@ class _Engine:
 
     @property
     def dashboard(self) -> str | None:
+        """The Dask dashboard's address, or None."""
         try:
             return self.client.dashboard_link
         except Exception:  # noqa: BLE001 - no dashboard (bokeh missing, or a remote one off)
@@ -218,11 +223,11 @@ class _Progress:
             print(file=sys.stderr, flush=True)
 
 
-def _tasks(spec: SweepSpec, points, out: Path, bags: bool, stop: str) -> list[dict[str, Any]]:
-    """Plain values for each worker: what run_point takes."""
-    return [{'point': p.id, 'scenario': spec.scenario, 'duration': spec.duration, 'mode': spec.mode,
-             'diagnostics': spec.diagnostics, 'params': params_yaml(spec, p),
-             'bag': str((out / 'bags' / p.id).resolve()) if bags else None, 'stop': stop}
+def _tasks(spec: SweepSpec, points, out: Path, bags: bool) -> list[dict[str, Any]]:
+    """What run_point takes for each point."""
+    return [make_task(p.id, scenario=spec.scenario, duration=spec.duration, mode=spec.mode,
+                      diagnostics=spec.diagnostics, overrides={**spec.fixed, **p.values},
+                      bag=(out / 'bags' / p.id).resolve() if bags else None)
             for p in points]
 
 
@@ -259,12 +264,12 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
         Robot2RError: a bad spec, argument or scheduler, before any run starts.
     """
     spec = _spec(spec)
-    _address(workers, scheduler, client)   # a bad argument stops the sweep before anything is written
+    check_engine_args(workers, scheduler, client)   # a bad argument stops the sweep before anything is written
     out = Path(out) if out is not None else _default_out(spec)
     results = tbl.ResultsTable(out, spec, resume=resume)
     todo = [p for p in spec.points if p.id not in results.done]
     values = {p.id: p.values for p in spec.points}
-    engine = _Engine(workers=workers, scheduler=scheduler, client=client) if todo else None
+    engine = Engine(workers=workers, scheduler=scheduler, client=client) if todo else None
     try:
         results.begin()
     except BaseException:
@@ -295,76 +300,121 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
                        dashboard=dashboard)
 
 
-def _run(engine: _Engine, spec, todo, values, results, out, bags, progress, stop_event) -> str | None:
-    """Submit the points, write each row as it arrives; the stop's reason if stopped.
+class PointRunner:
+    """Runs on an engine's workers, as many in flight as the cluster has worker threads: the
+    one way a sweep's points and a study's trials reach :func:`robot_2r.sweep.task.run_point`.
 
-    As many points are in flight as the cluster has worker threads, each submitted as a
-    thread frees: a point is on a worker only while it runs, so a worker's death counts
-    against the point it was running alone (Dask also counts the tasks queued on a dead
-    worker), and the running count is exact."""
+    The caller submits a task (:func:`robot_2r.sweep.task.make_task`) while :meth:`slots` is
+    above zero and collects the outcomes as they end (:meth:`collect`). A point is on a worker
+    only while it runs, so a worker's death counts against the point it was running alone
+    (Dask also counts the tasks queued on a dead worker), and :attr:`running` is exact.
+    :meth:`stop` sets the Dask event the running points watch: they stop between steps and
+    return ``status: stopped``. A task that raised (its worker died twice: KilledWorker)
+    comes back as a failed outcome, never as an exception.
+    """
+
+    def __init__(self, engine: Engine, *, kind: str = 'sweep'):
+        from distributed import Event, as_completed
+        self.engine = engine
+        run_id = uuid.uuid4().hex[:8]
+        self._prefix = f'robot_2r-{kind}-{run_id}-'
+        self.stop_name = f'robot_2r-{kind}-stop-{run_id}'
+        self._stop = Event(self.stop_name, client=engine.client)
+        self._in_flight: dict[str, Any] = {}
+        self._queue = as_completed()
+
+    @property
+    def running(self) -> int:
+        """Runs submitted and not yet collected."""
+        return len(self._in_flight)
+
+    def slots(self) -> int:
+        """How many more runs may be submitted now."""
+        return max(0, self.engine.threads() - len(self._in_flight))
+
+    def submit(self, task: dict[str, Any]) -> None:
+        """Start one run (its ``point`` must be unique among those in flight)."""
+        from robot_2r.sweep.task import run_point
+        key = self._prefix + task['point']
+        future = self.engine.client.submit(run_point, {**task, 'stop': self.stop_name}, key=key, pure=False)
+        self._in_flight[key] = future
+        self._queue.add(future)
+
+    def collect(self, timeout: float = POLL) -> list[tuple[str, dict[str, Any]]]:
+        """The runs that have ended, as (point id, outcome), waiting up to ``timeout`` s for
+        the first; [] if none ended by then. Cancelled runs are left out."""
+        from distributed import wait
+        if not self._queue.has_ready() and self._in_flight:
+            try:   # back as soon as a run is done
+                wait(list(self._in_flight.values()), timeout=timeout, return_when='FIRST_COMPLETED')
+            except TimeoutError:
+                pass
+        if not self._queue.has_ready():
+            return []
+        ended = []
+        for future in self._queue.next_batch(block=False):
+            self._in_flight.pop(future.key, None)
+            point = future.key[len(self._prefix):]
+            if not future.cancelled():
+                try:
+                    outcome = future.result()
+                except Exception as err:  # noqa: BLE001 - a lost task is a failed run, never the caller's end
+                    outcome = _lost(point, err)
+                ended.append((point, outcome))
+            future.release()
+        return ended
+
+    def stop(self) -> None:
+        """The running points stop between steps (their outcomes say ``stopped``)."""
+        self._stop.set()
+
+    def cancel(self) -> None:
+        """Cancel every run still in flight (after :meth:`stop` and its grace)."""
+        self.engine.client.cancel(list(self._in_flight.values()))
+        self._in_flight.clear()
+
+
+def _run(engine: Engine, spec, todo, values, results, out, bags, progress, stop_event) -> str | None:
+    """Submit the points, write each row as it arrives; the stop's reason if stopped."""
     from collections import deque
-
-    from distributed import Event, as_completed, wait
-
-    from robot_2r.sweep.task import run_point
-    sweep_id = uuid.uuid4().hex[:8]
-    stop_name = f'robot_2r-sweep-stop-{sweep_id}'
-    stop = Event(stop_name, client=engine.client)
-    waiting = deque((f'robot_2r-{sweep_id}-{t["point"]}', t) for t in _tasks(spec, todo, out, bags, stop_name))
-    in_flight: dict[str, Any] = {}
-    queue = as_completed()
+    runner = PointRunner(engine)
+    waiting = deque(_tasks(spec, todo, out, bags))
     stopped = None
     deadline = math.inf
 
     def top_up() -> None:
-        slots = engine.threads() - len(in_flight)
-        while waiting and slots > 0:
-            key, task = waiting.popleft()
-            in_flight[key] = future = engine.client.submit(run_point, task, key=key, pure=False)
-            queue.add(future)
-            slots -= 1
-        progress.running = len(in_flight)
+        while waiting and runner.slots():
+            runner.submit(waiting.popleft())
+        progress.running = runner.running
     try:
-        while waiting or in_flight:
+        while waiting or runner.running:
             if stopped is None and stop_event is not None and stop_event.is_set():
                 stopped = getattr(stop_event, 'name', None) or 'a stop request'
-                stop.set()       # the running points stop between steps
+                runner.stop()    # the running points stop between steps
                 waiting.clear()  # and no new one starts
                 deadline = time.monotonic() + STOP_GRACE
             if time.monotonic() > deadline:
                 break
             top_up()
-            if not queue.has_ready():
+            ended = runner.collect(POLL)
+            if not ended:
                 progress.show()
-                try:   # back as soon as a point is done, or to look at the stop request
-                    wait(list(in_flight.values()), timeout=POLL, return_when='FIRST_COMPLETED')
-                except TimeoutError:
-                    pass
                 continue
-            done = queue.next_batch(block=False)
-            for future in done:
-                del in_flight[future.key]
             top_up()   # the freed workers start their next points before the rows are written
-            for future in done:
-                _record(future, future.key.rsplit('-', 1)[1], values, results, progress)
-                future.release()
+            for point, outcome in ended:
+                _record(point, outcome, values, results, progress)
+            progress.running = runner.running
             progress.show(force=not progress.tty)
     except KeyboardInterrupt:
         stopped = 'SIGINT'
-        stop.set()
+        runner.stop()
     finally:
-        engine.client.cancel(list(in_flight.values()))
+        runner.cancel()
     return stopped
 
 
-def _record(future, point: str, values, results: tbl.ResultsTable, progress: _Progress) -> None:
-    """The row of a finished future, written; a stopped run's result is dropped."""
-    if future.cancelled():
-        return
-    try:
-        outcome = future.result()
-    except Exception as err:  # noqa: BLE001 - a lost task is a failed row, never the sweep's end
-        outcome = _lost(point, err)
+def _record(point: str, outcome: dict[str, Any], values, results: tbl.ResultsTable, progress: _Progress) -> None:
+    """The row of a finished run, written; a stopped run's result is dropped."""
     if outcome.get('status') == 'stopped':
         return
     results.add(tbl.row(point, values[point], outcome))

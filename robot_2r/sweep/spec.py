@@ -46,7 +46,8 @@ import yaml
 from robot_2r import config as cfg
 from robot_2r.errors import Robot2RError
 
-__all__ = ['MODES', 'Point', 'SweepSpec', 'load_spec', 'params_yaml', 'parse_key', 'parse_spec']
+__all__ = ['MODES', 'Point', 'SweepSpec', 'check_overrides', 'load_spec', 'nest', 'params_yaml', 'parse_key',
+           'parse_spec']
 
 MODES = ('in-process', 'processes')
 TOP_KEYS = ('scenario', 'duration', 'mode', 'diagnostics', 'fixed', 'grid', 'zip', 'samples')
@@ -89,11 +90,20 @@ class SweepSpec:
 
     def overrides(self, point: Point) -> cfg.Config:
         """The point's parameter overrides as {node: {param: value}} (fixed ones included)."""
-        out: cfg.Config = {}
-        for key, value in {**self.fixed, **point.values}.items():
-            node, name = parse_key(key)
-            out.setdefault(node, {})[name] = value
-        return out
+        return nest({**self.fixed, **point.values})
+
+
+def nest(values: dict[str, Any]) -> cfg.Config:
+    """Overrides keyed as a spec names them ({``node.param``: value}) as {node: {param: value}}.
+
+    >>> nest({'impedance_controller.stiffness': [1.0, 0.0, 0.0, 1.0], '/**.m1': 2.0})
+    {'impedance_controller': {'stiffness': [1.0, 0.0, 0.0, 1.0]}, '/**': {'m1': 2.0}}
+    """
+    out: cfg.Config = {}
+    for key, value in values.items():
+        node, name = parse_key(key)
+        out.setdefault(node, {})[name] = value
+    return out
 
 
 def parse_key(key: Any) -> tuple[str, str]:
@@ -276,12 +286,19 @@ def _check_points(spec: SweepSpec) -> None:
         if frozen in seen:
             continue
         seen.add(frozen)
-        layer = cfg.merge(overrides, {'plant': {'duration': spec.duration}})
-        try:
-            cfg.load(scenario=spec.scenario, overrides=layer)
-        except Robot2RError as err:
-            values = ', '.join(f'{k}={v!r}' for k, v in point.values.items())
-            raise Robot2RError(f'{err} (point {point.id}: {values})') from None
+        values = ', '.join(f'{k}={v!r}' for k, v in point.values.items())
+        check_overrides(spec.scenario, spec.duration, overrides, where=f'point {point.id}: {values}')
+
+
+def check_overrides(scenario: str, duration: float, overrides: cfg.Config, *, where: str) -> cfg.Config:
+    """The whole configuration of a run of ``scenario`` for ``duration`` s with ``overrides``
+    ({node: {param: value}}), validated as robot-2r-sim validates it (config.load); a bad
+    one raises Robot2RError with its reason and ``(where)``."""
+    layer = cfg.merge(overrides, {'plant': {'duration': duration}})
+    try:
+        return cfg.load(scenario=scenario, overrides=layer)
+    except Robot2RError as err:
+        raise Robot2RError(f'{err} ({where})') from None
 
 
 def params_yaml(spec: SweepSpec, point: Point) -> str:

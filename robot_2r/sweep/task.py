@@ -1,4 +1,6 @@
-"""One point of a sweep, run on a Dask worker: the plain, picklable task function.
+"""One point of a sweep or one trial of a study, run on a Dask worker: the plain, picklable
+task function that both :func:`robot_2r.sweep.sweep` and :func:`robot_2r.tune` call (through
+:class:`robot_2r.sweep.engine.PointRunner`), and :func:`make_task`, which builds its input.
 
 :func:`run_point` takes plain values (the point's parameter file as text, the scenario,
 duration and mode) and runs exactly what ``robot-2r-sim --scenario S --duration T
@@ -19,12 +21,43 @@ import shutil
 import tempfile
 import threading
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ['STOP_POLL', 'isolate', 'metrics_entry', 'quiet_nodes', 'run_point']
+__all__ = ['STOP_POLL', 'isolate', 'make_task', 'metrics_entry', 'quiet_nodes', 'run_point']
 
 STOP_POLL = 0.2  # s of wall time between looks at the sweep's stop event
+
+
+def make_task(point: str, *, scenario: str, duration: float, overrides: Mapping[str, Any],
+              mode: str = 'in-process', diagnostics: bool = True, bag: str | os.PathLike | None = None,
+              stop: str | None = None) -> dict[str, Any]:
+    """The plain values :func:`run_point` takes for one run.
+
+    Args:
+        point: the point's (or trial's) id, ``p0007`` or ``t0042``: letters and digits.
+        scenario: a scenario name or file, as ``robot-2r-sim --scenario`` takes it.
+        duration: s of simulated time.
+        overrides: the run's parameter overrides keyed as a spec names them
+            ({``node.param``: value}, fixed and varied ones alike); they become the
+            ``--params-file`` text (:func:`robot_2r.config.to_params_yaml`).
+        mode: ``in-process`` or ``processes``, as ``robot-2r-sim --mode``.
+        diagnostics: False runs with ``--no-diagnostics``.
+        bag: the folder to keep the run's bag in (absolute), or None for none.
+        stop: the Dask event that stops the run between steps (set by the runner).
+
+    >>> task = make_task('p0000', scenario='free', duration=0.5, overrides={'trajectory_generator.ax': 0.2})
+    >>> task['params'].splitlines()
+    ['trajectory_generator:', '  ros__parameters: {ax: 0.2}']
+    """
+    from robot_2r import config as cfg
+    from robot_2r.sweep.spec import nest
+    if not point.isalnum():
+        raise ValueError(f'point id {point!r}: letters and digits only')
+    return {'point': point, 'scenario': scenario, 'duration': float(duration), 'mode': mode,
+            'diagnostics': diagnostics, 'params': cfg.to_params_yaml(nest(dict(overrides))),
+            'bag': None if bag is None else str(bag), 'stop': stop}
 
 
 def isolate(env: dict | None = None) -> None:
