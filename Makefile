@@ -3,7 +3,7 @@
 # ROS_DISTRO picks the distribution: jazzy (the default, LTS: .venv) or kilted (.venv-kilted).
 DISTRO := $(or $(ROS_DISTRO),jazzy)
 ifeq ($(filter $(DISTRO),kilted jazzy),)
-$(error ROS_DISTRO=$(DISTRO) is not supported: robot_2r runs on ROS 2 jazzy (LTS, to May 2029) and kilted (to December 2026))
+$(error ROS_DISTRO=$(DISTRO) is not supported: robot_2r runs on ROS 2 jazzy (LTS, to May 2029, the default) and kilted (to December 2026))
 endif
 VENV := $(if $(filter kilted,$(DISTRO)),.venv-kilted,.venv)
 ROS_REQUIREMENTS := $(if $(filter kilted,$(DISTRO)),requirements-ros-kilted.txt,requirements-ros.txt)
