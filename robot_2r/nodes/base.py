@@ -21,6 +21,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from robot_2r.arguments import readable_params_files
+from robot_2r.domain import user_domain_id
 from robot_2r.environment import check_ros
 from robot_2r.errors import Robot2RError
 from robot_2r.fastdds import use_suite_profile
@@ -133,16 +134,16 @@ def run(node_factory: Callable[..., SuiteNode], argv: list[str] | None = None) -
     and end the process once the node is closed (a node that could not start returns).
 
     Exit codes: 0 done, 1 failed at run time, 2 the node could not start (bad
-    configuration, a bag folder it may not write...), in one line on stderr.
+    configuration, a ``ROS_DOMAIN_ID`` that is not a whole number 0..232, a bag folder it
+    may not write...), in one line on stderr.
     """
     name = getattr(node_factory, 'NODE_NAME', None) or 'node'
-    try:
-        check_ros()
-    except Robot2RError as err:
-        print(f'{name}: error: {err}', file=sys.stderr)
-        return 2
     argv = sys.argv if argv is None else argv
     try:
+        check_ros()
+        # Checked here, as robot-2r-sim checks it: a domain id beyond the RTPS port range
+        # would reach Fast DDS, which prints its own port error and the node exits 1.
+        user_domain_id()
         readable_params_files(argv)
     except Robot2RError as err:
         print(f'{name}: error: {err}', file=sys.stderr)

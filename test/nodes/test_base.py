@@ -30,6 +30,31 @@ def test_a_bad_parameter_is_one_line_and_exit_2(capfd):
     assert 'bag_recorder: error: ' in err and 'storage' in err and 'Traceback' not in err
 
 
+NODE_COMMANDS = ('plant', 'bag_recorder', 'trajectory_generator', 'impedance_controller', 'contact_emulator',
+                 'arm_display')
+
+
+@pytest.mark.parametrize('domain', ['300', '233'])
+@pytest.mark.parametrize('command', NODE_COMMANDS)
+def test_every_node_command_refuses_a_bad_ros_domain_id_in_one_line(tmp_path, command, domain):
+    """As robot-2r-sim does: one line on stderr naming the variable, nothing on stdout,
+    exit 2, before any participant (Fast DDS's own port error was exit 1, in colour, on both)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    env = {**os.environ, 'ROS_DOMAIN_ID': domain}
+    done = subprocess.run([str(Path(sys.executable).parent / command), '--ros-args', '-p',
+                           f'bag_path:={tmp_path / "bag"}'] if command == 'bag_recorder' else
+                          [str(Path(sys.executable).parent / command)],
+                          capture_output=True, text=True, env=env, timeout=60, stdin=subprocess.DEVNULL, cwd=tmp_path)
+    assert done.returncode == 2, (done.stdout, done.stderr)
+    assert done.stdout == ''
+    assert done.stderr.splitlines() == [
+        f"{command}: error: ROS_DOMAIN_ID: must be a whole number 0..232, got '{domain}'"], done.stderr
+    assert not (tmp_path / 'bag').exists()
+
+
 _STUCK_NODE = '''
 import sys, time
 from robot_2r.nodes.base import SuiteNode, run
