@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -135,7 +136,8 @@ SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
         ParamSpec('storage', 'string', 'mcap', 'rosbag2 storage plugin', choices=('mcap', 'sqlite3')),
         ParamSpec('expected_steps', 'integer', 0,
                   'stop once every per-step topic holds this many messages; 0 records until stopped', 0, 10**9),
-        ParamSpec('topics', 'string_array', [], 'topics to record; empty: the suite topics of this run'),
+        ParamSpec('topics', 'string_array', [], 'topics to record, each once: a topic of the suite by name, any other '
+                  'as NAME:TYPE (pkg/msg/Type); empty: the suite topics of this run'),
         ParamSpec('run_config', 'string', '', 'JSON of the run configuration, stored in the bag metadata'),
     ),
 }
@@ -393,14 +395,35 @@ def _check_cross_fields(cfg: Config) -> None:
                            f'(/**.dt = {cfg[SHARED]["dt"]!r} s)')
     # expect_nodes is not checked against the suite's names: a user's own node (a different
     # controller, a test peer) may take part in the handshake.
-    from robot_2r import topics
-    for topic in cfg['bag_recorder']['topics']:
-        if topic not in topics.TYPES:
-            raise Robot2RError(f'bag_recorder.topics: unknown topic {topic!r} '
-                               f'(known: {", ".join(topics.TYPES)})')
+    _check_recorded_topics(cfg['bag_recorder']['topics'])
     contact = cfg['contact_emulator']
     if plant['use_contact']:
         contact_shape(contact)
+
+
+_TOPIC_NAME = re.compile(r'/[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*')
+_TYPE_NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*/msg/[A-Z][A-Za-z0-9]*')
+
+
+def _check_recorded_topics(entries: list[str]) -> None:
+    """bag_recorder.topics: each a topic of the suite by name, or any topic as NAME:TYPE
+    (robot_2r.topics.recorded_topic), each once."""
+    from robot_2r import topics
+    seen = set()
+    for entry in entries:
+        name, kind = topics.recorded_topic(entry)
+        if not _TOPIC_NAME.fullmatch(name):
+            raise Robot2RError(f'bag_recorder.topics: {entry!r} is not an absolute topic name')
+        if kind is None:
+            raise Robot2RError(f'bag_recorder.topics: {name!r} is no topic of the suite: give its message type '
+                               f'too, as {name}:pkg/msg/Type (the suite\'s: {", ".join(topics.TYPES)})')
+        if not _TYPE_NAME.fullmatch(kind):
+            raise Robot2RError(f'bag_recorder.topics: {entry!r}: {kind!r} is not a message type pkg/msg/Type')
+        if name in topics.TYPES and kind != topics.TYPES[name]:
+            raise Robot2RError(f'bag_recorder.topics: {name} carries {topics.TYPES[name]}, not {kind}')
+        if name in seen:
+            raise Robot2RError(f'bag_recorder.topics: {name} is listed twice')
+        seen.add(name)
 
 
 def load(*, scenario: str | None = None, params_files: tuple[str, ...] | list[str] = (),

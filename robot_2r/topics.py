@@ -70,6 +70,8 @@ LATCHED_TOPICS = (CONTACT_MARKERS, TARGET_MARKERS)
 # Topics carrying a message now and then, not one a step (stamped in simulation time: the
 # arm markers by their first marker's stamp, a parameter change by its JSON stamp_ns).
 EVENT_TOPICS = (ARM_MARKERS, PARAMETER_CHANGES)
+# Every topic of the suite with one message a step (a lockstep bag holds each step's).
+STEP_TOPICS = tuple(t for t in TYPES if t not in LATCHED_TOPICS and t not in EVENT_TOPICS)
 
 # Key of the bag's metadata custom_data entry holding the run's resolved parameters (JSON:
 # {node_name: {parameter: value}}), so a bag carries the configuration that produced it.
@@ -97,6 +99,15 @@ RECORDED_TOPIC = '/robot_2r/recorded'
 # 1 s at the default step (1 ms) free-running in real time, 100 heartbeat periods (0.1 s,
 # robot_2r/fastdds.py) of retransmissions, far beyond lockstep's window of 8 steps.
 WRITER_DEPTH = 1000
+
+def recorded_topic(entry: str) -> tuple[str, str | None]:
+    """(topic, message type) of an entry of ``bag_recorder.topics``: a topic of ``TYPES``
+    by its name alone ('/impedance_controller/force'), any other with its type after a
+    colon ('/my_controller/error:geometry_msgs/msg/Vector3Stamped'; a ROS name holds no
+    colon). The type is None for an entry that names neither."""
+    name, _, kind = entry.partition(':')
+    return name, kind or TYPES.get(name)
+
 
 _QOS = ('DATA_QOS', 'DATA_WRITER_QOS', 'LATCHED_QOS', 'READY_QOS')
 

@@ -81,7 +81,15 @@ BAD_VALUES = [
     (layer('contact_emulator', shape='sphere'),
      "contact_emulator.shape: must be one of half_plane, box, disk, got 'sphere'"),
     (layer('bag_recorder', storage='rosbag'), "bag_recorder.storage: must be one of mcap, sqlite3, got 'rosbag'"),
-    (layer('bag_recorder', topics=['/clock', '/nope']), "bag_recorder.topics: unknown topic '/nope'"),
+    (layer('bag_recorder', topics=['/clock', '/nope']),
+     "bag_recorder.topics: '/nope' is no topic of the suite: give its message type too, as /nope:pkg/msg/Type"),
+    (layer('bag_recorder', topics=['clock']), "bag_recorder.topics: 'clock' is not an absolute topic name"),
+    (layer('bag_recorder', topics=['/x:std_msgs/String']),
+     "bag_recorder.topics: '/x:std_msgs/String': 'std_msgs/String' is not a message type pkg/msg/Type"),
+    (layer('bag_recorder', topics=['/clock:std_msgs/msg/String']),
+     'bag_recorder.topics: /clock carries rosgraph_msgs/msg/Clock, not std_msgs/msg/String'),
+    (layer('bag_recorder', topics=['/clock', '/clock:rosgraph_msgs/msg/Clock']),
+     'bag_recorder.topics: /clock is listed twice'),
     (layer('planet', duration=5.0), 'planet: unknown node'),
 ]
 

@@ -17,6 +17,7 @@ import pytest
 from robot_2r.domain import DomainLock
 from robot_2r.environment import ros_distro
 from robot_2r.testing.standalone import REPO, run_by_hand
+from robot_2r.topics import ARM_MARKERS, TARGET_MARKERS
 
 THIS = ros_distro()
 OTHER = {'kilted': 'jazzy', 'jazzy': 'kilted'}.get(THIS or '')
@@ -50,25 +51,22 @@ def _sim(bin_dir: Path, bag: Path, *args: str) -> None:
     assert done.returncode == 0, done.stderr[-3000:]
 
 
-def _raw(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
+def _raw(bag: Path, leave_out=()) -> dict[str, list[tuple[int, bytes]]]:
     """Every message of a bag as recorded, {topic: [(bag timestamp ns, CDR bytes), ...]},
-    the bytes padded with zeros to a multiple of 4: Fast DDS 2 (Jazzy) writes a message so,
-    Fast DDS 3 (Kilted) leaves the padding out (a MarkerArray of 245 bytes is 248 on Jazzy).
-    The display's and the ellipse's markers are left out: a by-hand run has no display and
-    its recorder keeps the latched ellipse (robot_2r.testing.standalone.bag_differences)."""
+    but the topics of ``leave_out``. The bytes as they are: the suite's nodes write every
+    message padded with zeros to a multiple of 4, as Fast DDS 2 (Jazzy) pads a sample
+    between processes and Fast DDS 3 (Kilted) does not (robot_2r.wire_markers)."""
     from rosbags.highlevel import AnyReader
-
-    from robot_2r.topics import ARM_MARKERS, TARGET_MARKERS
     out: dict[str, list] = {}
     with AnyReader([bag]) as reader:
         for conn, ns, raw in reader.messages():
-            if conn.topic not in (ARM_MARKERS, TARGET_MARKERS):
-                out.setdefault(conn.topic, []).append((ns, bytes(raw) + bytes(-len(raw) % 4)))
+            if conn.topic not in leave_out:
+                out.setdefault(conn.topic, []).append((ns, bytes(raw)))
     return out
 
 
-def _assert_same_payloads(a: Path, b: Path) -> None:
-    ra, rb = _raw(a), _raw(b)
+def _assert_same_payloads(a: Path, b: Path, leave_out=()) -> None:
+    ra, rb = _raw(a, leave_out), _raw(b, leave_out)
     assert sorted(ra) == sorted(rb)
     assert len(ra['/joint_states']) == round(DURATION / 0.001)
     for topic in ra:
@@ -79,12 +77,15 @@ def _assert_same_payloads(a: Path, b: Path) -> None:
 
 @pytest.mark.parametrize('other_mode', ['in-process', 'processes'])
 def test_a_run_records_the_same_bag_on_jazzy_and_kilted(tmp_path, other_bin, other_mode):
-    """contact_wall (every node, a contact phase) in this distribution in-process, and in
-    the other in either mode: every message equal, byte for byte, at the same bag time."""
+    """contact_wall with --display (every node, a contact phase, the markers) in this
+    distribution in-process, and in the other in either mode: every message equal, byte for
+    byte, at the same bag time."""
     here, there = tmp_path / THIS, tmp_path / OTHER
-    _sim(Path(sys.executable).parent, here, '--scenario', 'contact_wall', '--duration', str(DURATION))
-    _sim(other_bin, there, '--scenario', 'contact_wall', '--duration', str(DURATION), '--mode', other_mode)
+    args = ('--scenario', 'contact_wall', '--duration', str(DURATION), '--display')
+    _sim(Path(sys.executable).parent, here, *args)
+    _sim(other_bin, there, *args, '--mode', other_mode)
     _assert_same_payloads(here, there)
+    assert len(_raw(here)['/robot_2r/arm_markers']) >= 25  # 30 Hz of simulation time
 
 
 def test_nodes_of_both_distributions_run_in_one_lockstep_run(tmp_path, other_bin):
@@ -101,4 +102,6 @@ def test_nodes_of_both_distributions_run_in_one_lockstep_run(tmp_path, other_bin
     assert run.returncodes == {n: 0 for n in run.returncodes}, run.log_tail()
     reference = tmp_path / 'reference'
     _sim(Path(sys.executable).parent, reference, '--scenario', 'contact_wall', '--duration', str(DURATION))
-    _assert_same_payloads(mixed, reference)
+    # a by-hand run has no display, and its recorder keeps the latched ellipse
+    # (robot_2r.testing.standalone.bag_differences)
+    _assert_same_payloads(mixed, reference, leave_out=(ARM_MARKERS, TARGET_MARKERS))

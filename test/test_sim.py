@@ -156,6 +156,39 @@ def test_processes_and_in_process_give_identical_messages(tmp_path, scenario):
     assert any(m.vector.z == 1.0 for m in contact)  # the comparison covers a contact phase
 
 
+def raw_bag(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
+    """{topic: [(bag timestamp ns, CDR bytes as recorded), ...]}."""
+    out: dict[str, list] = {}
+    with AnyReader([bag]) as reader:
+        for conn, ns, data in reader.messages():
+            out.setdefault(conn.topic, []).append((ns, bytes(data)))
+    return out
+
+
+def test_display_runs_record_the_same_bytes_in_every_mode(tmp_path):
+    """With --display, two runs in one process and one in processes: every message the
+    same bytes at the same bag time, the markers too (their CDR padding carried stray
+    memory, and Fast DDS 2 padded a sample between processes to 4 bytes: 245 or 248)."""
+    from robot_2r.msgtypes import typestore
+    args = ('--scenario', 'contact_wall', '--duration', '0.5', '--display')
+    a = raw_bag(run_sim(tmp_path, 'a', *args))
+    b = raw_bag(run_sim(tmp_path, 'b', *args))
+    c = raw_bag(run_sim(tmp_path, 'c', *args, '--mode', 'processes'))
+    assert len(a[topics.ARM_MARKERS]) >= 10 and len(a[topics.CONTACT_MARKERS]) == 1
+    assert len(a[topics.TARGET_MARKERS]) == 1
+    for other in (b, c):
+        assert sorted(other) == sorted(a)
+        for topic, messages in a.items():
+            assert len(other[topic]) == len(messages), topic
+            first = next((i for i, (x, y) in enumerate(zip(messages, other[topic])) if x != y), None)
+            assert first is None, f'{topic}: message {first} differs'
+    store = typestore()
+    for topic in (topics.ARM_MARKERS, topics.CONTACT_MARKERS, topics.TARGET_MARKERS):
+        for _, data in a[topic]:  # zero padding: the bytes the typestore writes, padded to 4
+            zeroed = bytes(store.serialize_cdr(store.deserialize_cdr(data, topics.TYPES[topic]), topics.TYPES[topic]))
+            assert data == zeroed + bytes(-len(zeroed) % 4), topic
+
+
 def test_bad_configuration_stops_before_any_node_starts(tmp_path, capfd):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('/**:\n  ros__parameters:\n    m1: -1.0\n')

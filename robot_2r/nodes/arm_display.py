@@ -28,6 +28,7 @@ from robot_2r.nodes.common import EndWithUpstream, ReadyReporter, Rejections, St
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.markers import arm_markers
 from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS
+from robot_2r.wire_markers import encode_marker_array
 
 NODE_NAME = 'arm_display'
 
@@ -121,7 +122,7 @@ class ArmDisplay(SuiteNode):
         self.frame = None
         ns = f['ns']
         markers = arm_markers(ns, f['q'], self.arm, f['target'], f['force'] if self.show_force else None)
-        self.pub.publish(MarkerArray(markers=markers))
+        self.pub.publish(encode_marker_array(markers))  # zero padding, the same bytes everywhere
         self.published += 1
 
 

@@ -1,4 +1,5 @@
-"""bag_recorder: records every topic of the suite, raw, to a rosbag2 bag (storage mcap,
+"""bag_recorder: records the topics of ``topics`` (every topic of the suite, unless told;
+robot-2r-sim tells it the run's), raw, to a rosbag2 bag (storage mcap,
 metadata version 9) with :class:`robot_2r.mcap_writer.BagWriter` (rosbags' Writer, a lean
 MCAP storage); each message is timestamped with its simulation time, read from the header
 stamp inside the CDR bytes it received (so nothing is re-serialised). Messages are written
@@ -75,6 +76,25 @@ def _same_values(a, b) -> bool:
     return bool(a == b)
 
 
+def _message_class(topic: str, kind: str, store):
+    """The rclpy class of ``kind``, which the bag's typestore must know too (its
+    definition goes into the bag); Robot2RError naming the topic if not."""
+    try:
+        cls = message_class(kind)
+    except (ImportError, AttributeError, ValueError) as err:
+        raise Robot2RError(f'bag_recorder.topics: {topic}: no message type {kind} here ({err})') from err
+    if kind not in store.fielddefs:
+        raise Robot2RError(f'bag_recorder.topics: {topic}: {kind} is not a message type the bag writer knows '
+                           '(the standard ROS 2 interfaces are)')
+    return cls
+
+
+def _has_header(kind: str, store) -> bool:
+    """Whether messages of ``kind`` start with a std_msgs/msg/Header (their stamp first)."""
+    fields = store.fielddefs[kind][1]
+    return bool(fields) and fields[0][1][1] == 'std_msgs/msg/Header'
+
+
 class BagRecorder(SuiteNode):
     NODE_NAME = NODE_NAME
     STOP_LIMIT = None  # it drains and closes its bag first: no limit before close()
@@ -82,21 +102,23 @@ class BagRecorder(SuiteNode):
     def __init__(self, *, context=None, parameter_overrides=None):
         super().__init__(context=context, parameter_overrides=parameter_overrides)
         p = declare_parameters(self, NODE_NAME)
-        self.topics = list(p['topics']) or list(topics.TYPES)
-        unknown = [t for t in self.topics if t not in topics.TYPES]
-        if unknown:
-            raise Robot2RError(f'bag_recorder.topics: unknown topic {unknown[0]!r}')
+        store = typestore()
+        # topic -> message type: the suite's topics by name, any other as NAME:TYPE
+        self.types = dict(topics.recorded_topic(t) for t in p['topics']) or dict(topics.TYPES)
+        self.topics = list(self.types)
+        # Others' topics (a controller of the user's diagnostics): written as they come
+        # (from any publisher), at their header's stamp or else at the latest /clock.
+        self.extra_topics = [t for t in self.topics if t not in topics.TYPES]
+        self._classes = {t: _message_class(t, self.types[t], store) for t in self.topics}
         # Its clock follows the /clock it records (set in on_message); recording without
         # /clock, rclpy's time source keeps its own subscription.
         self.step_clock = StepClock(self) if topics.CLOCK in self.topics else None
         self.expected = p['expected_steps']
-        self.step_topics = [t for t in self.topics
-                            if t not in topics.LATCHED_TOPICS and t not in topics.EVENT_TOPICS]
+        self.step_topics = [t for t in self.topics if t in topics.STEP_TOPICS]
         path = writable_folder('bag_recorder.bag_path',
                                p['bag_path'] or f'bags/run-{time.strftime("%Y%m%d-%H%M%S")}', new=True)
         path.parent.mkdir(parents=True, exist_ok=True)   # tried just now
         self.path = path
-        store = typestore()
         plugin = StoragePlugin.MCAP if p['storage'] == 'mcap' else StoragePlugin.SQLITE3
         self._writer = BagWriter(path, version=9, storage_plugin=plugin)
         self._writer.open()
@@ -125,17 +147,22 @@ class BagRecorder(SuiteNode):
         self.create_timer(0.05, self.report_progress, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         # A parameter-change connection only once there is a change: no empty topic in a bag.
         connections = {t: None if t == topics.PARAMETER_CHANGES else
-                       self._writer.add_connection(t, topics.TYPES[t], typestore=store) for t in self.topics}
+                       self._writer.add_connection(t, self.types[t], typestore=store) for t in self.topics}
         for topic in self.topics:
             qos = LATCHED_QOS if topic in topics.LATCHED_TOPICS else DATA_QOS
-            callback = self._callback(topic, connections[topic])
-            if topic in self.step_topics:
-                sub = self.binding.subscribe(message_class(topics.TYPES[topic]), topic, callback, qos)
+            if topic in self.extra_topics:
+                callback = self._extra_callback(topic, connections[topic], _has_header(self.types[topic], store))
             else:
-                sub = self.create_subscription(message_class(topics.TYPES[topic]), topic, callback, qos, raw=True)
+                callback = self._callback(topic, connections[topic])
+            if topic in self.step_topics:
+                sub = self.binding.subscribe(self._classes[topic], topic, callback, qos)
+            else:
+                sub = self.create_subscription(self._classes[topic], topic, callback, qos, raw=True)
             if topic == topics.CLOCK:
                 self._clock_sub = sub
-        self.ready = ReadyReporter(self, [], self.step_topics)
+        # The plant's first step also waits for this reader to match the writers the graph
+        # shows on each extra topic (a writer matched late loses its first messages).
+        self.ready = ReadyReporter(self, [], self.step_topics + self.extra_topics)
         if self.expected == 0 and self._clock_sub is not None:
             # Not told how long the run is: it ends when the plant's /clock writer has gone.
             self.create_timer(0.1, self._check_run_over, clock=RosClock(clock_type=ClockType.STEADY_TIME))
@@ -191,7 +218,7 @@ class BagRecorder(SuiteNode):
             else:
                 ns = stamp_of(data)
                 if conn[0] is None:
-                    conn[0] = self._writer.add_connection(topic, topics.TYPES[topic], typestore=self._store)
+                    conn[0] = self._writer.add_connection(topic, self.types[topic], typestore=self._store)
             if not self._write(conn[0], ns, data):
                 return None   # not in the bag: not counted
             recent.append(data)
@@ -208,6 +235,23 @@ class BagRecorder(SuiteNode):
             return True  # one of the run's steps, written: the topic's publisher is bound
         return on_message
 
+    def _extra_callback(self, topic: str, connection, stamped: bool):
+        """The subscription callback of a topic outside the suite's: every message is
+        written, at its header's stamp (``stamped``) or else at the latest /clock (0
+        before the first), and counted; one too short for its stamp is refused."""
+        counts, reject = self.counts, self.rejections.reject
+
+        def on_message(data: bytes) -> None:
+            self._last_message = time.monotonic()
+            try:
+                ns = wire.stamp_from_cdr(data) if stamped else max(self.last_clock_ns, 0)
+            except (Robot2RError, struct.error, IndexError) as err:
+                reject(topic, str(err) or 'malformed')
+                return
+            if self._write(connection, ns, data):
+                counts[topic] += 1
+        return on_message
+
     def _not_next(self, topic: str, connection, ns: int, data: bytes, last: list, recent) -> bool | None:
         """A well-formed message on ``topic`` at ``ns`` that is not its next step: refused
         off the step grid; a repeat (the bytes of one of the last steps, which the plant
@@ -219,7 +263,7 @@ class BagRecorder(SuiteNode):
         if ns % self._dt_ns:
             self.rejections.reject(topic, f'stamp {ns} ns is off the step grid')
             return None
-        if data in recent or (ns == last[0] and self._same_message(topics.TYPES[topic], last[1], data)):
+        if data in recent or (ns == last[0] and self._same_message(self.types[topic], last[1], data)):
             self.repeats += 1
             return None
         if topic not in self.binding.bound and not self.binding.from_suite_node(topic) \
@@ -245,9 +289,9 @@ class BagRecorder(SuiteNode):
 
     def _settle(self) -> None:
         """Every per-step topic is complete: finish now, or, with occasional topics (the arm
-        display's frames, parameter changes) recorded, once nothing came for SETTLE s (the
-        last display frame may still be on its way)."""
-        if not any(t in topics.EVENT_TOPICS for t in self.topics):
+        display's frames, parameter changes) or others' topics recorded, once nothing came
+        for SETTLE s (the last display frame may still be on its way)."""
+        if not self.extra_topics and not any(t in topics.EVENT_TOPICS for t in self.topics):
             self.mark_finished()
         elif self._settle_since is None:
             self._settle_since = time.monotonic()

@@ -31,6 +31,7 @@ from robot_2r.nodes.common import (
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.markers import object_marker
 from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, LATCHED_QOS
+from robot_2r.wire_markers import encode_marker_array
 
 NODE_NAME = 'contact_emulator'
 
@@ -56,7 +57,7 @@ class ContactEmulator(SuiteNode):
         self.pub_state = (self.create_publisher(Vector3Stamped, topics.CONTACT_STATE, DATA_WRITER_QOS)
                           if p['publish_diagnostics'] else None)
         self.pub_markers = self.create_publisher(MarkerArray, topics.CONTACT_MARKERS, LATCHED_QOS)
-        self.pub_markers.publish(MarkerArray(markers=[object_marker(self.shape)]))
+        self.pub_markers.publish(encode_marker_array([object_marker(self.shape)]))
         source = self.binding.subscribe(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS)
         EndWithUpstream(self, source, lambda: self.answer.ns >= 0)
         self.ready = ReadyReporter(self, [pub for pub in (self.pub_wrench, self.pub_state) if pub],
@@ -72,7 +73,7 @@ class ContactEmulator(SuiteNode):
         physics = self.live.take(ns)
         if physics is not None:
             self.shape, self.contact_params = physics
-            self.pub_markers.publish(MarkerArray(markers=[object_marker(self.shape, ns)]))
+            self.pub_markers.publish(encode_marker_array([object_marker(self.shape, ns)]))
 
     def on_state(self, data: bytes) -> bool:
         """Answer the state of the next step (True); anything else is refused or, for a

@@ -24,6 +24,7 @@ from robot_2r import topics
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns, step_ns
 from robot_2r.topics import DATA_WRITER_QOS
+from robot_2r.wire_markers import encode_string
 
 __all__ = ['LiveParameters', 'change_record', 'plain']
 
@@ -109,7 +110,7 @@ class LiveParameters:
         for name, new in self._pending.items():
             record = change_record(self._name, name, self.values.get(name), new, ns, self._dt_ns)
             self.applied.append(json.loads(record))
-            self._pub.publish(String(data=record))
+            self._pub.publish(encode_string(record))  # zero padding, the same bytes everywhere
         self.values.update(self._pending)
         self._pending = {}
         built, self._built = self._built, None

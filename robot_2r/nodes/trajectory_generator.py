@@ -27,6 +27,7 @@ from robot_2r.nodes.common import (
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.markers import ellipse_marker
 from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, LATCHED_QOS
+from robot_2r.wire_markers import encode_marker_array
 
 NODE_NAME = 'trajectory_generator'
 
@@ -47,7 +48,7 @@ class TrajectoryGenerator(SuiteNode):
         self.pub_pose = self.create_publisher(PoseStamped, topics.TARGET_POSE, DATA_WRITER_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, topics.TARGET_TWIST, DATA_WRITER_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, topics.TARGET_MARKERS, LATCHED_QOS)
-        self.pub_markers.publish(MarkerArray(markers=[ellipse_marker(self.ellipse)]))
+        self.pub_markers.publish(encode_marker_array([ellipse_marker(self.ellipse)]))
         source = self.binding.subscribe(Clock, topics.CLOCK, self.on_clock, DATA_QOS)
         EndWithUpstream(self, source, lambda: self.answer.ns >= 0)
         self.ready = ReadyReporter(self, [self.pub_pose, self.pub_twist], [topics.CLOCK])
@@ -82,7 +83,7 @@ class TrajectoryGenerator(SuiteNode):
         ellipse = self.live.take(ns)
         if ellipse is not None:
             self.ellipse = ellipse
-            self.pub_markers.publish(MarkerArray(markers=[ellipse_marker(ellipse, ns)]))
+            self.pub_markers.publish(encode_marker_array([ellipse_marker(ellipse, ns)]))
 
 
 def main(argv=None) -> int:

@@ -186,8 +186,9 @@ def _short_topic(bag: Path, config: cfg.Config, expected: int) -> str | None:
     (a recorder that matched a writer late), as a failure line; None if every one is whole.
     More is no failure: the recorder keeps what was on the wire, a stray's messages too."""
     counts = _bag_counts(bag)
-    for topic in config['bag_recorder']['topics']:
-        if topic not in topics.LATCHED_TOPICS + topics.EVENT_TOPICS and counts.get(topic, 0) < expected:
+    for entry in config['bag_recorder']['topics']:
+        topic = topics.recorded_topic(entry)[0]
+        if topic in topics.STEP_TOPICS and counts.get(topic, 0) < expected:
             return f'the bag holds {counts.get(topic, 0)} of {expected} messages on {topic}'
     return None
 

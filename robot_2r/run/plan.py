@@ -16,7 +16,7 @@ from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import step_ns
 
 __all__ = ['DIAGNOSTIC_NODES', 'NODE_ORDER', 'OPTIONAL_NODES', 'WATCHDOG_COVERS', 'awaited_topics', 'plan',
-           'prepare_bag', 'resolve', 'step_count']
+           'prepare_bag', 'recorded_topics', 'resolve', 'step_count']
 
 # Start order: the recorder first (it must hear everything), the plant last.
 NODE_ORDER = ('bag_recorder', 'trajectory_generator', 'impedance_controller', 'contact_emulator', 'arm_display',
@@ -95,8 +95,22 @@ def awaited_topics(without) -> list[str]:
 
 
 def _plan_recorder(config: cfg.Config, nodes: list[str], *, bag: str | None, scenario: str) -> None:
-    """The recorder's topics: the contract's, and the extras of the suite's nodes that run
-    (a node of the user's taking a role publishes the contract topics only)."""
+    """The recorder's topics: ``bag_recorder.topics`` when the configuration gives a list
+    (a node of the user's diagnostics, a topic left out), else :func:`recorded_topics`."""
+    rec = config['bag_recorder']
+    rec['topics'] = list(rec['topics']) or recorded_topics(config, nodes)
+    free_running = config['plant']['real_time_factor'] > 0
+    rec['expected_steps'] = 0 if free_running else step_count(config)
+    stem = Path(scenario).stem
+    rec['bag_path'] = str(bag or rec['bag_path'] or f'bags/{stem}-{time.strftime("%Y%m%d-%H%M%S")}')
+    run_config = {n: v for n, v in config.items() if n != 'bag_recorder'}
+    # The nodes that ran: robot-2r-analyze tells the suite's contact object from a user's.
+    rec['run_config'] = json.dumps({'scenario': stem, 'nodes': nodes, **run_config}, sort_keys=True)
+
+
+def recorded_topics(config: cfg.Config, nodes: list[str]) -> list[str]:
+    """The topics a run records unless told: the contract's, and the extras of the suite's
+    nodes that run (a node of the user's taking a role publishes the contract topics only)."""
     use_contact = config['plant']['use_contact']
     recorded = list(topics.STEP_TOPICS_CORE)
     if 'impedance_controller' in nodes and config['impedance_controller']['publish_diagnostics']:
@@ -114,15 +128,7 @@ def _plan_recorder(config: cfg.Config, nodes: list[str], *, bag: str | None, sce
         if 'trajectory_generator' in nodes:
             recorded.append(topics.TARGET_MARKERS)
     recorded.append(topics.PARAMETER_CHANGES)   # live changes, when there are any
-    rec = config['bag_recorder']
-    rec['topics'] = recorded
-    free_running = config['plant']['real_time_factor'] > 0
-    rec['expected_steps'] = 0 if free_running else step_count(config)
-    stem = Path(scenario).stem
-    rec['bag_path'] = str(bag or rec['bag_path'] or f'bags/{stem}-{time.strftime("%Y%m%d-%H%M%S")}')
-    run_config = {n: v for n, v in config.items() if n != 'bag_recorder'}
-    # The nodes that ran: robot-2r-analyze tells the suite's contact object from a user's.
-    rec['run_config'] = json.dumps({'scenario': stem, 'nodes': nodes, **run_config}, sort_keys=True)
+    return recorded
 
 
 def prepare_bag(path: str | Path) -> Path:

@@ -176,7 +176,7 @@ def test_bag_path_that_exists_is_refused(tmp_path, ros_context):
 
 def test_unknown_topic_is_refused(tmp_path, ros_context):
     from rclpy.parameter import Parameter
-    with pytest.raises(Robot2RError, match='unknown topic'):
+    with pytest.raises(Robot2RError, match="'/no_such_topic' is no topic of the suite: give its message type"):
         BagRecorder(context=ros_context, parameter_overrides=[
             Parameter('bag_path', value=str(tmp_path / 'bag')),
             Parameter('topics', value=['/clock', '/no_such_topic'])])
@@ -256,3 +256,86 @@ def test_a_strangers_step_ahead_does_not_hide_the_runs_own_step(tmp_path, make_n
         pub.publish(msg)
     spin(lambda: recorder.finished, what='the four steps')
     assert recorder.counts[topics.CLOCK] == 4 and recorder.others == 1 and recorder.repeats == 0
+
+
+def test_a_type_that_is_not_here_is_refused(tmp_path, ros_context):
+    from rclpy.parameter import Parameter
+    with pytest.raises(Robot2RError, match='/x: no message type nope_msgs/msg/Nope here'):
+        BagRecorder(context=ros_context, parameter_overrides=[
+            Parameter('bag_path', value=str(tmp_path / 'bag')),
+            Parameter('topics', value=['/clock', '/x:nope_msgs/msg/Nope'])])
+    assert not (tmp_path / 'bag').exists()
+
+
+ERROR_TOPIC = '/pd_controller/error'  # a replacement controller's own diagnostic
+
+
+def _diagnosed_pd(context):
+    """examples/pd_controller in the impedance controller's place, publishing also its
+    joint error q_ref - q (rad, x and y) as a Vector3Stamped stamped t_k on ERROR_TOPIC."""
+    from geometry_msgs.msg import Vector3Stamped
+
+    from test import test_examples as ex
+    module = ex.load_example('pd_controller')
+
+    class DiagnosedPd(module.PdController):
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.pub_error = self.create_publisher(Vector3Stamped, ERROR_TOPIC, module.QOS)
+
+        def on_state(self, state):
+            super().on_state(state)
+            error = Vector3Stamped()
+            error.header.stamp = state.header.stamp
+            error.vector.x, error.vector.y = (self.q_ref[i] - state.position[i] for i in (0, 1))
+            self.pub_error.publish(error)
+    return ex._build(type('M', (), {'DiagnosedPd': DiagnosedPd}), 'DiagnosedPd', ex.PD, context)
+
+
+def _bag_counts(bag) -> tuple[dict[str, int], dict[str, str]]:
+    with AnyReader([bag]) as reader:
+        return ({c.topic: c.msgcount for c in reader.connections},
+                {c.topic: c.msgtype for c in reader.connections})
+
+
+def test_a_params_files_topics_are_what_a_run_records(tmp_path):
+    """A real lockstep run, a controller of the user's in the suite's place: the list of a
+    params file is recorded as it is, its own diagnostic (an extra topic, with its type) in
+    full at each step's stamp, /target_twist (left out) not at all, and the run's whole-bag
+    check asks every per-step topic listed, and only those, for every step."""
+    import robot_2r
+    listed = [topics.CLOCK, topics.JOINT_STATES, topics.TARGET_POSE, topics.EFFORT_COMMAND,
+              f'{ERROR_TOPIC}:geometry_msgs/msg/Vector3Stamped']
+    params = tmp_path / 'record.yaml'
+    params.write_text(yaml.safe_dump({'bag_recorder': {'ros__parameters': {'topics': listed}}}))
+    result = robot_2r.simulate('free', duration=0.3, bag=tmp_path / 'bag', without=('impedance_controller',),
+                               params_files=(str(params),), extra_nodes=[_diagnosed_pd])
+    assert result.ok and result.steps == 300, result.failure
+    counts, types = _bag_counts(result.bag)
+    assert counts == {topics.CLOCK: 300, topics.JOINT_STATES: 300, topics.TARGET_POSE: 300,
+                      topics.EFFORT_COMMAND: 300, ERROR_TOPIC: 300}
+    assert types[ERROR_TOPIC] == 'geometry_msgs/msg/Vector3Stamped'
+    from robot_2r.testing import read_bag_messages
+    errors = read_bag_messages(result.bag, topics=[ERROR_TOPIC])[ERROR_TOPIC]
+    states = read_bag_messages(result.bag, topics=[topics.JOINT_STATES])[topics.JOINT_STATES]
+    assert [ns for ns, _ in errors] == [k * 1_000_000 for k in range(300)]  # at each step's stamp
+    assert [(m.vector.x, m.vector.y) for _, m in errors] == [
+        (0.3 - s.position[0], 1.2 - s.position[1]) for _, s in states]
+
+
+def test_a_topic_left_out_in_processes_is_not_recorded_and_not_awaited(tmp_path):
+    """In processes (the list reaches the recorder through its params file): /target_twist
+    and the diagnostics left out are not in the bag, the run is whole without them, and an
+    extra topic of the suite's handshake (/robot_2r/ready, outside the contract) is in it."""
+    import robot_2r
+    listed = [topics.CLOCK, topics.JOINT_STATES, topics.TARGET_POSE, topics.EFFORT_COMMAND,
+              f'{topics.READY_TOPIC}:std_msgs/msg/String']
+    params = tmp_path / 'record.yaml'
+    params.write_text(yaml.safe_dump({'bag_recorder': {'ros__parameters': {'topics': listed}}}))
+    result = robot_2r.simulate('free', duration=0.2, bag=tmp_path / 'bag', mode='processes',
+                               params_files=(str(params),))
+    assert result.ok and result.steps == 200, result.failure
+    counts, types = _bag_counts(result.bag)
+    assert sorted(counts) == sorted([*listed[:4], topics.READY_TOPIC])
+    assert all(counts[t] == 200 for t in listed[:4]) and counts[topics.READY_TOPIC] >= 1
+    assert types[topics.READY_TOPIC] == 'std_msgs/msg/String'
