@@ -70,5 +70,5 @@ bag_recorder:
     bag_path: ''                  # folder of the bag; '' picks bags/run-<time>
     storage: mcap
     expected_steps: 0             # stop once every step topic holds this many; 0: until stopped
-    topics: []                    # topics to record; []: the suite topics of the run
+    topics: []                    # topics to record (others' as NAME:TYPE); []: the suite topics of the run
     run_config: ''                # JSON of the run configuration for the bag metadata (robot-2r-sim sets it)
