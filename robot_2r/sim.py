@@ -41,8 +41,8 @@ the line says how many messages were recovered.
 
 Run file: ``--run-file PATH`` (or the environment variable ROBOT_2R_RUN_FILE) makes
 robot-2r-sim write, once every node is started, a JSON file: {"pid", "mode", "domain_id",
-"bag", "nodes": {node: pid}, "state": "running"}; it is rewritten with "state": "done" and
-"exit_code" at the end. In-process, every node's pid is robot-2r-sim's own. Tools and tests
+"bag", "nodes": {node: pid}, "state": "running"} (in --mode processes also "workdir" and
+"params_file"); it is rewritten with "state": "done" and "exit_code" at the end. In-process, every node's pid is robot-2r-sim's own. Tools and tests
 use it to find a run's processes.
 
 Without a node: ``--without impedance_controller`` (repeatable: trajectory_generator,

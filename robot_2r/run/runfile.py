@@ -1,7 +1,8 @@
 """The run file: a JSON file with a run's pids, mode and ROS domain, for the user's tools.
 
 Written atomically once every node is started:
-``{"pid", "mode", "domain_id", "bag", "nodes": {node: pid}, "state": "running"}``, and
+``{"pid", "mode", "domain_id", "bag", "nodes": {node: pid}, "state": "running"}`` (in
+``--mode processes`` also ``"workdir"`` and ``"params_file"``), and
 rewritten with ``"state": "done"`` and ``"exit_code"`` at the end. In-process, every node's
 pid is the runner's own.
 """

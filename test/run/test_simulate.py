@@ -104,3 +104,25 @@ def test_a_bag_that_cannot_be_written_ends_the_run_at_once(tmp_path):
     assert 'robot-2r-sim: run failed: writing the bag failed: [Errno 27] File too large' in done.stderr, done.stderr
     assert 'Traceback' not in done.stderr and 'stalled' not in done.stderr
     assert took < 15, f'{took:.1f} s: the run went on after the recorder failed'
+
+
+@pytest.mark.parametrize('mode', ['in-process', 'processes'])
+def test_the_run_file_holds_the_keys_the_readme_names(tmp_path, mode):
+    """README: `{"pid", "mode", "domain_id", "bag", "nodes": {node: pid}, "state":
+    "running"}`, in processes also "workdir" and "params_file", and at the end "state":
+    "done" and "exit_code": the run file robot-2r-sim wrote has those keys and no others."""
+    import re
+    from pathlib import Path
+    readme = (Path(__file__).resolve().parents[2] / 'README.md').read_text()
+    text = ' '.join(readme[readme.index('`--run-file PATH` writes'):].split('`--without NODE`')[0].split())
+    first, extra, last = re.search(r'`(\{.*?\})` \(in `--mode processes` also (.*?)\), rewritten at the end with '
+                                   r'(.*?);', text).groups()
+    running = set(re.findall(r'"(\w+)"', first)) - {'running', 'node'}
+    keys = running | {'exit_code'} | (set(re.findall(r'"(\w+)"', extra)) if mode == 'processes' else set())
+    assert {'done'} <= set(re.findall(r'"(\w+)"', last)) and 'exit_code' in last
+    run_file = tmp_path / 'run.json'
+    assert sim.main(['--scenario', 'free', '--duration', '0.02', '--bag', str(tmp_path / 'bag'), '--quiet',
+                     '--mode', mode, '--run-file', str(run_file)]) == 0
+    info = json.loads(run_file.read_text())
+    assert set(info) == keys
+    assert info['state'] == 'done' and info['exit_code'] == 0 and info['mode'] == mode
