@@ -1,7 +1,9 @@
 """The documents in docs/ hold to the code: the topic table of docs/design.md is
 robot_2r.topics, its parameter table is robot_2r.config.SCHEMA, its column table the
-export's (robot_2r.analysis.export.COLUMNS), and no tracked file points
-outside the repository. Pure Python, no ROS."""
+export's (robot_2r.analysis.export.COLUMNS), its DDS type table the message definitions
+and the suite's codecs, model.md's evaluation order of the control law
+robot_2r.model.control.impedance_floats bit for bit, and no tracked file points outside
+the repository. Pure Python, no ROS."""
 from __future__ import annotations
 
 import json
