@@ -2,6 +2,7 @@
 
     robot-2r-sweep stiffness.yaml --out sweeps/stiffness               # a LocalCluster, a worker a core
     robot-2r-sweep stiffness.yaml --out sweeps/stiffness --workers 2
+    robot-2r-sweep stiffness.yaml --out sweeps/stiffness --workers 8 --oversubscribe  # more than the cores
     robot-2r-sweep stiffness.yaml --out sweeps/stiffness --scheduler tcp://HOST:8786
     robot-2r-sweep stiffness.yaml --out sweeps/stiffness --resume      # only the points without a row
 
@@ -13,9 +14,11 @@ writes to metrics.json. Written to --out as each run ends: results.parquet, resu
 spec.yaml, sweep.json; at the end plots/; with --bags, bags/<point>/.
 
 Exit codes: 0 every point ran and none failed; 1 some point failed (its row says why); 2 a
-bad spec, argument or scheduler, one line naming it (``robot-2r-sweep: error: <key>:
-<reason>``) before any run; 128 + N when stopped by signal N (130 Ctrl-C, 143 SIGTERM):
-the running points stop within seconds, every finished row is kept, --resume runs the rest.
+bad spec, argument, --out or scheduler, or --workers above the machine's cores without
+--oversubscribe, one line naming it (``robot-2r-sweep: error: <key>: <reason>``) before a
+worker starts; 128 + N when stopped by signal N (130 Ctrl-C, 143 SIGTERM), at any moment,
+the cluster's start included: the running points stop within seconds, every finished row
+is kept, --resume runs the rest.
 """
 from __future__ import annotations
 
@@ -25,6 +28,7 @@ import signal
 import sys
 import threading
 from collections.abc import Sequence
+from pathlib import Path
 
 from robot_2r.errors import Robot2RError
 from robot_2r.run.result import StopRequest
@@ -48,7 +52,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('spec', metavar='SPEC.yaml', help='the sweep spec')
     parser.add_argument('--out', metavar='DIR', help='the sweep folder (default: sweeps/<scenario>-<time>)')
     parser.add_argument('--workers', type=int, metavar='N',
-                        help='worker processes of the embedded LocalCluster (default: one per core)')
+                        help='worker processes of the embedded LocalCluster (default: one per core; '
+                        'at most one per core without --oversubscribe)')
+    parser.add_argument('--oversubscribe', action='store_true',
+                        help='allow --workers above the machine\'s cores (they share the cores)')
     parser.add_argument('--scheduler', metavar='ADDRESS',
                         help='run on an existing Dask cluster (tcp://HOST:8786; default: Dask\'s '
                         'scheduler-address configuration, else a LocalCluster)')
@@ -77,14 +84,28 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(s, handler)
 
 
+def _files(out: Path) -> str:
+    """The sweep's result files that exist, as the summary names them."""
+    from robot_2r.sweep.table import ResultsTable
+    names = [n for n in (ResultsTable.PARQUET, ResultsTable.CSV) if (out / n).is_file()]
+    if (out / 'plots').is_dir() and any((out / 'plots').glob('*.png')):
+        names.append('plots/')
+    if not names:
+        return f'none yet in {out} (no point has a row)'
+    return f'{out / names[0]}' + (f' (and {", ".join(names[1:])})' if names[1:] else '')
+
+
 def _main(argv, stop: StopRequest) -> int:
     from robot_2r.sweep.engine import sweep
     try:
         args = parse_args(argv)
         result = sweep(args.spec, out=args.out, workers=args.workers, scheduler=args.scheduler,
                        resume=args.resume, bags=args.bags, quiet=args.quiet, stop_event=stop,
-                       plots=not args.no_plots)
+                       plots=not args.no_plots, oversubscribe=args.oversubscribe)
     except Robot2RError as err:
+        if stop.is_set():   # a failure the stop caused (the cluster's start cut short): the stop is the news
+            _line(f'stopped by a signal ({stop.name}) before any point ran')
+            return 128 + (stop.signum or signal.SIGINT)
         _line(f'error: {err}')
         return 2
     summary = result.summary()
@@ -92,7 +113,7 @@ def _main(argv, stop: StopRequest) -> int:
         print(json.dumps(summary), flush=True)
     else:
         print(f'points   {result.points} ({len(result.table)} with a row, {len(result.failed)} failed)')
-        print(f'results  {summary["results"]} (and results.csv, plots/)')
+        print(f'results  {_files(result.out)}')
     if result.stopped:
         _line(f'stopped by a signal ({result.stopped}): {len(result.table)} of {result.points} points have a row '
               f'in {result.out}; --resume runs the rest')

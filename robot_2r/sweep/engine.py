@@ -18,8 +18,10 @@ then runs only the points without a row.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import signal
 import sys
 import threading
 import time
@@ -29,11 +31,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from robot_2r.arguments import writable_folder
 from robot_2r.errors import Robot2RError
 from robot_2r.sweep import table as tbl
 from robot_2r.sweep.spec import SweepSpec, load_spec, params_yaml, parse_spec
 
-__all__ = ['ALLOWED_FAILURES', 'STOP_GRACE', 'SweepResult', 'sweep']
+__all__ = ['ALLOWED_FAILURES', 'STOP_GRACE', 'SweepResult', 'cores', 'sweep']
 
 ALLOWED_FAILURES = 1    # a point is retried once after its worker died, then recorded failed
 STOP_GRACE = 5.0        # s of wall time the running points get to stop after a stop request
@@ -67,10 +70,12 @@ class SweepResult:
         return self.points - len(self.table)
 
     def summary(self) -> dict[str, Any]:
-        """The figures as plain JSON-able values (``robot-2r-sweep --json``)."""
+        """The figures as plain JSON-able values (``robot-2r-sweep --json``); ``results``
+        is the results.parquet file, None while no point has a row."""
+        results = self.out / tbl.ResultsTable.PARQUET
         return {'out': str(self.out), 'points': self.points, 'rows': len(self.table),
                 'failed': self.failed, 'missing': self.missing, 'stopped': self.stopped,
-                'results': str(self.out / tbl.ResultsTable.PARQUET), 'dashboard': self.dashboard}
+                'results': str(results) if results.is_file() else None, 'dashboard': self.dashboard}
 
 
 def _spec(spec: SweepSpec | Mapping | str | os.PathLike) -> SweepSpec:
@@ -89,6 +94,27 @@ def _set_allowed_failures(dask_scheduler=None, n: int = ALLOWED_FAILURES) -> int
     """On the scheduler: retry a task once after its worker died (then KilledWorker)."""
     dask_scheduler.allowed_failures = n
     return n
+
+
+def cores() -> int:
+    """The cores this process may run on (its CPU affinity, else the machine's): the
+    embedded cluster's most workers without ``oversubscribe``."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:   # not Linux
+        return os.cpu_count() or 1
+
+
+def _check_workers(workers: int | None, oversubscribe: bool, address: str | None, client) -> None:
+    """Robot2RError for more embedded workers than cores, unless ``oversubscribe``: each
+    runs a simulation flat out, so more only share the cores, and hundreds take the
+    machine's memory (a worker process with its runs holds 150-250 MB)."""
+    if workers is None or address or client is not None or oversubscribe:
+        return
+    n = cores()
+    if workers > n:
+        raise Robot2RError(f'--workers: {workers} is more than the {n} cores of this machine; give at most '
+                           f'{n}, or add --oversubscribe to start {workers} worker processes anyway')
 
 
 def _address(workers: int | None, scheduler: str | None, client) -> str | None:
@@ -169,16 +195,45 @@ class _Engine:
             logger.setLevel(level)
 
 
+@contextlib.contextmanager
+def _interrupt_blocked():
+    """SIGINT blocked in this thread for the block, and so in every thread started in it
+    and every process those threads start (a signal mask is inherited by threads and kept
+    across fork and exec); a SIGINT that comes meanwhile waits, and is handled as the block
+    ends. The mask is this thread's only: the process's other threads still take signals."""
+    if not hasattr(signal, 'pthread_sigmask'):
+        yield
+        return
+    # multiprocessing starts its resource tracker with the first process, and unblocks
+    # SIGINT in the starting thread after it (resource_tracker.ensure_running): started
+    # here first, it leaves the mask alone.
+    from multiprocessing import resource_tracker
+    resource_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _local_cluster(n: int):
     """Worker processes (n) with one thread each (a run is single-threaded Python), the
-    dashboard on :8787 (or a free port), no statistical profiler."""
+    dashboard on :8787 (or a free port), no statistical profiler.
+
+    A Ctrl-C at the terminal reaches the worker processes too: one while they import would
+    end them with a traceback each and fail the start. So the cluster is made with SIGINT
+    blocked (:func:`_interrupt_blocked`): its event loop's thread, and so every worker
+    process it starts (a replacement after a death too), begins with SIGINT blocked, until
+    :class:`~robot_2r.sweep.plugin.IgnoreInterrupt` ignores it there and unblocks it. The
+    sweep's own Ctrl-C, if one came during the start, is handled once the cluster stands
+    (1-3 s for two workers), and the sweep then stops as at any other moment."""
     import logging
 
     import dask
     from distributed import LocalCluster
     # Dask's statistical profiler keeps an hour of each worker's call stacks: ~1 MB a run of
     # the suite's, for nothing a sweep reads (docs/performance.md, Sweeps).
-    with dask.config.set({'distributed.worker.profile.enabled': False}):
+    with dask.config.set({'distributed.worker.profile.enabled': False}), _interrupt_blocked():
         return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=':8787',
                             silence_logs=logging.ERROR)
 
@@ -238,14 +293,15 @@ def _lost(point: str, err: BaseException) -> dict[str, Any]:
 def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike | None = None,
           workers: int | None = None, scheduler: str | None = None, client=None, resume: bool = False,
           bags: bool = False, quiet: bool = True, stop_event: threading.Event | None = None,
-          plots: bool = True) -> SweepResult:
+          plots: bool = True, oversubscribe: bool = False) -> SweepResult:
     """Run every point of a sweep spec on Dask and return the table.
 
     Args:
         spec: a spec file, a mapping (as the file holds it) or a parsed :class:`SweepSpec`.
         out: the sweep's folder (default ``sweeps/<scenario>-<time>``); must hold no sweep
             unless ``resume``.
-        workers: worker processes of the embedded LocalCluster (default: one per core).
+        workers: worker processes of the embedded LocalCluster (default: one per core; more
+            than :func:`cores` only with ``oversubscribe``).
         scheduler: a Dask scheduler's address (``tcp://HOST:8786``) to run on instead.
         client: a ``distributed.Client`` of the caller's to run on (not closed here).
         resume: run only the points without a row in ``out`` (the spec must be the same).
@@ -254,14 +310,17 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
         quiet: False prints the dashboard's address and a progress line on stderr.
         stop_event: set it (from a signal handler, say) to stop the sweep.
         plots: write ``out/plots/`` at the end.
+        oversubscribe: allow more ``workers`` than the machine has cores.
 
     Raises:
-        Robot2RError: a bad spec, argument or scheduler, before any run starts.
+        Robot2RError: a bad spec, argument, ``out`` or scheduler, before a worker starts.
     """
     spec = _spec(spec)
-    _address(workers, scheduler, client)   # a bad argument stops the sweep before anything is written
+    # a bad argument stops the sweep before anything is written or started
+    _check_workers(workers, oversubscribe, _address(workers, scheduler, client), client)
     out = Path(out) if out is not None else _default_out(spec)
     results = tbl.ResultsTable(out, spec, resume=resume)
+    writable_folder('--out', out)
     todo = [p for p in spec.points if p.id not in results.done]
     values = {p.id: p.values for p in spec.points}
     engine = _Engine(workers=workers, scheduler=scheduler, client=client) if todo else None

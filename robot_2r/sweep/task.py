@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import tempfile
 import threading
 import time
@@ -98,6 +99,8 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
     from robot_2r.run import simulate
     from robot_2r.run.result import StopRequest
     start = time.monotonic()
+    if hasattr(signal, 'pthread_sigmask'):   # a thread of a worker started with SIGINT blocked (engine)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})   # nodes of a processes run stop on it
     isolate()
     quiet_nodes()
     worker = _worker()
