@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import array
 import json
+import os
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +37,7 @@ from robot_2r import config as _config
 from robot_2r import topics
 from robot_2r.analysis import cdr
 from robot_2r.errors import Robot2RError
+from robot_2r.mcap_writer import MAGIC
 from robot_2r.model.arm import forward_kinematics
 from robot_2r.model.contact import signed_distance
 from robot_2r.model.simtime import NS_PER_S
@@ -312,13 +314,30 @@ def _read_decoded(path: Path) -> tuple[dict[str, str], dict[str, cdr.Decoded], d
         raise unreadable(path, err, named=True) from err
 
 
+def recoverable(folder: Path) -> bool:
+    """Whether robot-2r-recover can rebuild the bag in ``folder``: it holds one .mcap file
+    and that file was cut short (it does not end with the MCAP magic, as a closed one does).
+    Not for a bag whose metadata.yaml alone is damaged, or whose .mcap is missing."""
+    files = list(folder.glob('*.mcap'))
+    if len(files) != 1:
+        return False
+    try:
+        with open(files[0], 'rb') as f:
+            size = f.seek(0, os.SEEK_END)
+            f.seek(max(0, size - len(MAGIC)))
+            return size < 2 * len(MAGIC) or f.read() != MAGIC
+    except OSError:
+        return False
+
+
 def unreadable(path: Path, err: BaseException, *, named: bool = False) -> Robot2RError:
-    """The one-line error for a bag no reader opens, naming the command that rebuilds a
-    bag whose mcap was cut short (robot_2r.recover)."""
+    """The one-line error for a bag no reader opens; it names the command that rebuilds the
+    bag (robot_2r.recover) where that can help: a cut-short mcap (:func:`recoverable`)."""
     what = f'{type(err).__name__}: ' if named else ''
     folder = path if path.is_dir() else path.parent
-    return Robot2RError(f'{path}: cannot read bag: {what}{first_error_line(err)} (if its mcap was cut '
-                        f'short, robot-2r-recover {folder} rebuilds it from its complete chunks)')
+    hint = (f' (its mcap was cut short: robot-2r-recover {folder} rebuilds it from its complete chunks)'
+            if recoverable(folder) else '')
+    return Robot2RError(f'{path}: cannot read bag: {what}{first_error_line(err)}{hint}')
 
 
 def read_parameter_changes(path: Path) -> list[dict[str, Any]]:

@@ -47,8 +47,20 @@ from robot_2r.errors import Robot2RError
 PROG = 'robot-2r-analyze'
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors as one line (a Robot2RError), worded for this command."""
+
+    def error(self, message: str):
+        if message.startswith('argument --export') and 'expected one argument' in message:
+            message = (f'--export: give a format ({", ".join(export.FORMATS)}) or a file name '
+                       f'ending {", ".join(export.FORMATS.values())}')
+        elif message.startswith('argument '):
+            message = message.removeprefix('argument ')
+        raise Robot2RError(f'{message} (robot-2r-analyze --help)')
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description=plain_help(__doc__.split('\n\n')[0]),
+    parser = _Parser(prog=PROG, description=plain_help(__doc__.split('\n\n')[0]),
                                      epilog='Definitions: see robot_2r/analysis/metrics.py.')
     parser.add_argument('bags', nargs='+', metavar='BAG', help='rosbag2 bag folder (or its .mcap)')
     parser.add_argument('--out', metavar='DIR', help='write metrics.json and the figures here')
@@ -314,10 +326,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Console script entry point; returns the exit code (see the module docstring)."""
     parser = _parser()
     try:
-        args = parser.parse_args(None if argv is None else list(argv))
-    except SystemExit as exc:   # argparse already printed its one-line usage error
-        return int(exc.code or 0)
-    try:
+        try:
+            args = parser.parse_args(None if argv is None else list(argv))
+        except SystemExit as exc:   # --help
+            return int(exc.code or 0)
         return run(args)
     except Robot2RError as err:
         message = ' '.join(str(err).split()) or type(err).__name__   # one line, always

@@ -231,15 +231,17 @@ def parse_spec(source: Any, *, label: str = 'spec') -> SweepSpec:
     Raises:
         Robot2RError: one line naming the key (and the point, for a point's value).
     """
-    if not isinstance(source, dict):
-        raise Robot2RError(f'{label}: expected a mapping (scenario, duration, grid, ...), got {type(source).__name__}')
+    _top(source, label)
     for key in source:
         if key not in TOP_KEYS:
             raise Robot2RError(f'{key}: unknown spec key (known: {", ".join(TOP_KEYS)})')
     scenario = source.get('scenario')
     if not isinstance(scenario, str) or not scenario:
         raise Robot2RError(f'scenario: expected a scenario name or file, got {scenario!r}')
-    cfg.scenario_path(scenario)
+    try:
+        cfg.scenario_path(scenario)
+    except Robot2RError as err:   # worded for robot-2r-sim's --scenario: here it is the spec's key
+        raise Robot2RError('scenario: ' + str(err).removeprefix('--scenario: ')) from None
     duration = source.get('duration')
     if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not math.isfinite(duration) \
             or duration <= 0:
@@ -264,6 +266,25 @@ def parse_spec(source: Any, *, label: str = 'spec') -> SweepSpec:
                      grid_keys=grid_keys)
     _check_points(spec)
     return spec
+
+
+def _top(source: Any, label: str) -> None:
+    """Robot2RError unless the document is a mapping (an empty one, or one of another kind)."""
+    if source is None:
+        raise Robot2RError(f'{label} is empty: a spec names a scenario, a duration and grid, zip or samples')
+    if not isinstance(source, dict):
+        raise Robot2RError(f'{label}: expected a mapping (scenario, duration, grid, ...), got {_kind(source)}')
+
+
+def _kind(value: Any) -> str:
+    """What a YAML document holds, in words: a list, the text 'abc', the number 3."""
+    if isinstance(value, list):
+        return 'a list'
+    if isinstance(value, str):
+        return f'the text {value!r}'
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return f'the number {value!r}'
+    return repr(value)
 
 
 def _check_points(spec: SweepSpec) -> None:
@@ -300,7 +321,8 @@ def load_spec(path: str | Path) -> SweepSpec:
         source = yaml.load(text, Loader=cfg._Loader)
     except yaml.YAMLError as err:
         raise Robot2RError(f'{path}: not valid YAML: {cfg._yaml_problem(err)}') from err
+    _top(source, str(path))
     try:
-        return parse_spec(source, label=str(path))
-    except Robot2RError as err:
+        return parse_spec(source)
+    except Robot2RError as err:   # the path once, then what is wrong
         raise Robot2RError(f'{path}: {err}') from None

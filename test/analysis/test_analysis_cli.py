@@ -97,10 +97,22 @@ def test_bad_input_is_one_line_and_exit_2(known_bags, tmp_path, capsys, args, me
     assert not (out_dir / 'metrics.json').exists()
 
 
-def test_usage_errors_exit_2(capsys):
-    assert main([]) == 2
-    assert main(['--no-such-option', 'x']) == 2
+@pytest.mark.parametrize('argv, line', [
+    ([], 'the following arguments are required: BAG (robot-2r-analyze --help)'),
+    (['--no-such-option', 'x'], 'unrecognized arguments: --no-such-option (robot-2r-analyze --help)'),
+    (['x', '--export'], '--export: give a format (csv, parquet, mat) or a file name ending .csv, .parquet, '
+                        '.mat (robot-2r-analyze --help)'),
+    (['x', '--settle', 'abc'], "--settle: invalid float value: 'abc' (robot-2r-analyze --help)"),
+])
+def test_usage_errors_are_one_line_and_exit_2(capsys, argv, line):
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.err.splitlines() == [f'robot-2r-analyze: error: {line}'] and captured.out == ''
+
+
+def test_help_exits_0(capsys):
     assert main(['--help']) == 0
+    assert 'usage: robot-2r-analyze' in capsys.readouterr().out
 
 
 def test_console_script_and_no_rclpy(known_bags, tmp_path):
@@ -140,3 +152,8 @@ def test_damaged_bags_are_one_line_errors(known_bags, tmp_path, capsys):
         err = capsys.readouterr().err
         assert err.startswith(f'robot-2r-analyze: error: {bag}: cannot read bag')
         assert err.count('\n') == 1, err
+        # robot-2r-recover is named only where it helps: a cut-short mcap, not a damaged
+        # metadata.yaml or a missing .mcap (where robot-2r-recover refuses)
+        hint = f'(its mcap was cut short: robot-2r-recover {bag} rebuilds it from its complete chunks)'
+        assert err.rstrip().endswith(hint) == (bag is truncated), err
+        assert ('robot-2r-recover' in err) == (bag is truncated), err

@@ -88,7 +88,9 @@ def test_params_file_holds_the_fixed_and_the_points_values(tmp_path):
     (spec(), 'spec: nothing to sweep'),
     ({**spec(grid={'/**.m1': [2.0]}), 'duration': 0}, 'duration: must be a positive number of seconds, got 0'),
     ({**spec(grid={'/**.m1': [2.0]}), 'mode': 'threads'}, 'mode: must be one of in-process, processes'),
-    ({**spec(grid={'/**.m1': [2.0]}), 'scenario': 'nowhere'}, "--scenario: unknown scenario 'nowhere'"),
+    ({**spec(grid={'/**.m1': [2.0]}), 'scenario': 'nowhere'}, "scenario: unknown scenario 'nowhere' (known: "),
+    (None, 'spec is empty: a spec names a scenario, a duration and grid, zip or samples'),
+    (['free', 1.0], 'spec: expected a mapping (scenario, duration, grid, ...), got a list'),
     ({**spec(grid={'/**.m1': [2.0]}), 'grids': {}}, 'grids: unknown spec key'),
     (spec(grid={'trajectory_generator.ax': [0.3, 0.9]}), 'trajectory_generator.ax/ay/bx/by: the target ellipse spans'),
 ])
@@ -96,7 +98,24 @@ def test_a_bad_spec_names_the_key(source, message):
     with pytest.raises(Robot2RError) as err:
         parse_spec(source)
     assert message in str(err.value)
-    assert '\n' not in str(err.value)
+    assert '\n' not in str(err.value) and '--scenario' not in str(err.value)
+
+
+@pytest.mark.parametrize('text, message', [
+    ('', '{path} is empty: a spec names a scenario, a duration and grid, zip or samples'),
+    ('# a comment only\n', '{path} is empty: a spec names a scenario, a duration and grid, zip or samples'),
+    ('- free\n- 1.0\n', '{path}: expected a mapping (scenario, duration, grid, ...), got a list'),
+    ('just words\n', "{path}: expected a mapping (scenario, duration, grid, ...), got the text 'just words'"),
+    ('scenario: nowhere\nduration: 1\ngrid: {/**.m1: [2.0]}\n',
+     "{path}: scenario: unknown scenario 'nowhere' (known: contact_box, contact_disk, contact_wall, free)"),
+], ids=['empty', 'a comment only', 'a list', 'text', 'unknown scenario'])
+def test_a_spec_file_refusal_names_the_path_once(tmp_path, text, message):
+    path = tmp_path / 'spec.yaml'
+    path.write_text(text)
+    with pytest.raises(Robot2RError) as err:
+        load_spec(path)
+    assert str(err.value) == message.format(path=path)
+    assert str(err.value).count(str(path)) == 1
 
 
 def test_a_file_error_names_the_file(tmp_path):
