@@ -130,6 +130,7 @@ def _rows(m: dict[str, Any]) -> list[tuple[str, str]]:
     if ct is not None:
         rows += [
             ('contact force peak', _num(ct['peak_force_N'], 'N')),
+            (f'contact force peak after {settle}', _num(ct['peak_force_after_settle_N'], 'N')),
             ('contact force mean (in contact)', _num(ct['mean_force_in_contact_N'], 'N')),
             ('max penetration' + (' (from q)' if 'contact_state' in m.get('recomputed', ()) else ''),
              _mm(ct['max_penetration_m'])),
@@ -137,10 +138,12 @@ def _rows(m: dict[str, Any]) -> list[tuple[str, str]]:
             ('first contact', _s(ct['first_contact_s'])),
         ]
     else:
-        rows += [(name, '-') for name in ('contact force peak', 'contact force mean (in contact)',
+        rows += [(name, '-') for name in ('contact force peak', f'contact force peak after {settle}',
+                                          'contact force mean (in contact)',
                                           'max penetration', 'time in contact', 'first contact')]
     rows += [
         ('peak |tau| command j1 / j2', _pair(tq['peak_command_Nm'], 'N m')),
+        (f'peak |tau| command after {settle}', _pair(tq['peak_command_after_settle_Nm'], 'N m')),
         ('peak |tau_g| j1 / j2', _pair(tq['peak_gravity_Nm'], 'N m')),
         ('peak |tau_f| j1 / j2', _pair(tq['peak_friction_Nm'], 'N m')),
         ('peak |tau_i| j1 / j2', _pair(tq['peak_impedance_Nm'], 'N m')),

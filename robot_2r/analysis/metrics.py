@@ -25,10 +25,19 @@ Definitions (all times in s of simulated time, distances in m):
   sample is outside. With Table 3.1 the impedance controller lags the moving target by up
   to about 10 mm in steady state (no inertia compensation), so a free run reports None
   at 5 mm: that is a property of the controller, not of the analysis.
-* Contact: ``|F_c|`` the magnitude of the contact force on C. Peak over the run; mean over
-  the samples in contact (flag of ``/contact/state``); time in contact = samples in
-  contact x dt (the wrench at t_k is held over [t_k, t_k + dt)); episodes = separate
-  intervals of contact; max penetration from ``/contact/state``.
+* Contact: ``|F_c|`` the magnitude of the contact force on C. Peak over the run, and
+  peak after the transient (``peak_force_after_settle_N``, ``t >= t_0 + settle``, with
+  its time); mean over the samples in contact (flag of ``/contact/state``); time in
+  contact = samples in contact x dt (the wrench at t_k is held over [t_k, t_k + dt));
+  episodes = separate intervals of contact; max penetration from ``/contact/state``.
+* Torques: each joint's peak ``|tau|`` over the run of the command and of its terms, and of
+  the command after the transient (``peak_command_after_settle_Nm``). With Table 3.1 the
+  arm starts 0.71 m from the target, so the first step's command (about 281 N m at joint
+  1) is the whole run's peak of every run; after the transient the peak is the one the
+  motion and the contact ask for. The same fixed window as the tracking error, rather than
+  one from the first contact's impact: a contact run and its free twin are judged over the
+  same samples, and an impact inside the window (a wall in the arm's starting path) is
+  part of the start, not of the steady contact. Runs no longer than ``settle``: None.
 * Power balance (eq. 3.10): ``P_tau = tau_i . qd`` (tau_i recorded by the controller) and
   ``P_F = F . v`` with ``v = J(q) qd`` recomputed; reported as the largest ``|P_tau - P_F|``
   (W) and that divided by the largest ``|P_F|`` (relative, peak-normalised: a
@@ -211,8 +220,18 @@ def consistency(run: Run, p: np.ndarray) -> dict[str, float | None]:
     return out
 
 
-def contact_metrics(run: Run) -> dict[str, Any] | None:
-    """Peak and mean contact force, penetration, time in contact (None for a free run)."""
+def _peak_at(t: np.ndarray, mag: np.ndarray) -> tuple[float | None, float | None]:
+    """(largest value, its time) of ``mag`` over ``t``, NaN samples skipped; (None, None)
+    when there is no sample."""
+    if not mag.size or np.isnan(mag).all():
+        return None, None
+    k = int(np.nanargmax(mag))
+    return float(mag[k]), _time(float(t[k]))
+
+
+def contact_metrics(run: Run, settle: float = SETTLE) -> dict[str, Any] | None:
+    """Peak (over the run and after ``settle``) and mean contact force, penetration, time in
+    contact (None for a free run)."""
     if not run.has_contact:
         return None
     n = run.n
@@ -226,9 +245,13 @@ def contact_metrics(run: Run) -> dict[str, Any] | None:
     if not np.isnan(mag).all():
         peak_at = float(run.t[int(np.nanargmax(mag))])
     inside = mag[flag & ~np.isnan(mag)]
+    after = run.t >= run.t[0] + settle
+    late_peak, late_at = _peak_at(run.t[after], mag[after])
     return {
         'peak_force_N': _max(mag),
         'peak_force_at_s': _time(peak_at),
+        'peak_force_after_settle_N': late_peak,
+        'peak_force_after_settle_at_s': late_at,
         'mean_force_in_contact_N': float(inside.mean()) if inside.size else None,
         'max_penetration_m': _max(pen),
         'time_in_contact_s': _time(flag.sum() * run.dt),
@@ -262,6 +285,7 @@ def compute(run: Run, *, settle: float = SETTLE, threshold: float = THRESHOLD,
     }
     torques = {
         'peak_command_Nm': _peak_abs(run.tau_command),
+        'peak_command_after_settle_Nm': _peak_abs(run.tau_command[after]) if after.any() else None,
         'peak_applied_Nm': _peak_abs(run.effort_applied),
         'peak_gravity_Nm': _peak_abs(run.tau_g),
         'peak_friction_Nm': _peak_abs(run.tau_f),
@@ -278,7 +302,7 @@ def compute(run: Run, *, settle: float = SETTLE, threshold: float = THRESHOLD,
         'recomputed': list(run.recomputed),
         'object': _object_description(run),
         'tracking': tracking,
-        'contact': contact_metrics(run),
+        'contact': contact_metrics(run, settle),
         'torques': torques,
         'power_balance': power_balance(run),
         'consistency': consistency(run, p),

@@ -121,6 +121,36 @@ def test_known_force_profile(tmp_path):
     assert m['consistency']['external_effort_vs_contact_Nm'] == pytest.approx(0.0, abs=1e-12)
 
 
+def test_peaks_after_the_transient(tmp_path):
+    """The start-up's pushes (the first 1 s) set the whole-run peaks; the peaks after
+    settle_s are those of the rest: the contact's 30 N at 1.5 s, the command's 12 N m."""
+    n = 2001
+    force = np.zeros((n, 2))
+    force[200:500, 0] = 80.0                # an impact inside the transient
+    force[1400:1600, 1] = -30.0             # the steady contact, 30 N in magnitude
+    force[1500, 1] = -31.0
+    rec = synthetic.tracking_recording(2.0, lambda t: np.zeros((len(t), 2)), contact=(force, force[:, 0] / 1e4))
+    rec.tau_command = np.zeros((n, 2))
+    rec.tau_command[0] = [281.0, -136.0]    # the first step, 0.7 m from the target
+    rec.tau_command[999] = [0.0, 90.0]      # the transient's last step (t = 0.999 s)
+    rec.tau_command[1000:, 0] = 6.0 * np.sin(np.arange(n - 1000) * 0.01)
+    rec.tau_command[1234, 0] = -12.0
+    rec.tau_command[1700, 1] = -7.5
+    m = metrics.compute(_run(tmp_path, rec))
+    c, tq = m['contact'], m['torques']
+    assert (c['peak_force_N'], c['peak_force_at_s']) == (80.0, 0.2)
+    assert (c['peak_force_after_settle_N'], c['peak_force_after_settle_at_s']) == (31.0, 1.5)
+    assert tq['peak_command_Nm'] == [281.0, 136.0]
+    assert tq['peak_command_after_settle_Nm'] == [12.0, 7.5]
+    later = metrics.compute(_run(tmp_path, rec, 'again'), settle=1.6)   # the window follows settle
+    assert later['contact']['peak_force_after_settle_N'] == 0.0
+    assert later['torques']['peak_command_after_settle_Nm'][1] == 7.5
+    short = metrics.compute(_run(tmp_path, rec, 'short'), settle=5.0)   # no sample after it
+    assert short['contact']['peak_force_after_settle_N'] is None
+    assert short['contact']['peak_force_after_settle_at_s'] is None
+    assert short['torques']['peak_command_after_settle_Nm'] is None
+
+
 def test_power_balance_agrees_to_rounding(tmp_path, sim_bags):
     for name, bag in sim_bags.items():
         pb = metrics.compute(load_run(bag))['power_balance']
