@@ -108,7 +108,7 @@ def cores() -> int:
 def _check_workers(workers: int | None, oversubscribe: bool, address: str | None, client) -> None:
     """Robot2RError for more embedded workers than cores, unless ``oversubscribe``: each
     runs a simulation flat out, so more only share the cores, and hundreds take the
-    machine's memory (a worker process with its runs holds 150-250 MB)."""
+    machine's memory (a worker process running in-process points holds about 130 MB)."""
     if workers is None or address or client is not None or oversubscribe:
         return
     n = cores()
