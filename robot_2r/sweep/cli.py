@@ -15,7 +15,7 @@ spec.yaml, sweep.json; at the end plots/; with --bags, bags/<point>/.
 
 Exit codes: 0 every point ran and none failed; 1 some point failed (its row says why); 2 a
 bad spec, argument, --out or scheduler, or --workers above the machine's cores without
---oversubscribe, one line naming it (``robot-2r-sweep: error: <key>: <reason>``) before a
+--oversubscribe (or above what its free memory holds), one line naming it (``robot-2r-sweep: error: <key>: <reason>``) before a
 worker starts; 128 + N when stopped by signal N (130 Ctrl-C, 143 SIGTERM), at any moment,
 the cluster's start included: the running points stop within seconds, every finished row
 is kept, --resume runs the rest.

@@ -41,6 +41,8 @@ __all__ = ['ALLOWED_FAILURES', 'STOP_GRACE', 'SweepResult', 'cores', 'sweep']
 ALLOWED_FAILURES = 1    # a point is retried once after its worker died, then recorded failed
 STOP_GRACE = 5.0        # s of wall time the running points get to stop after a stop request
 POLL = 0.5              # s at most between looks at the stop request and the progress line
+WORKER_MEMORY = 200e6   # bytes a worker process may hold (about 130 MB running in-process points)
+MEMORY_SHARE = 0.8      # of the memory available, the most the workers may take
 
 
 @dataclass
@@ -105,16 +107,34 @@ def cores() -> int:
         return os.cpu_count() or 1
 
 
+def _available_memory() -> int | None:
+    """Bytes of memory available to new processes (Linux MemAvailable), or None."""
+    try:
+        with open('/proc/meminfo') as f:
+            for line in f:
+                if line.startswith('MemAvailable:'):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
 def _check_workers(workers: int | None, oversubscribe: bool, address: str | None, client) -> None:
     """Robot2RError for more embedded workers than cores, unless ``oversubscribe``: each
-    runs a simulation flat out, so more only share the cores, and hundreds take the
-    machine's memory (a worker process running in-process points holds about 130 MB)."""
-    if workers is None or address or client is not None or oversubscribe:
+    runs a simulation flat out, so more only share the cores; and, oversubscribed too, for
+    more than the memory available holds (:data:`WORKER_MEMORY` each, with a margin)."""
+    if workers is None or address or client is not None:
         return
     n = cores()
-    if workers > n:
+    if workers > n and not oversubscribe:
         raise Robot2RError(f'--workers: {workers} is more than the {n} cores of this machine; give at most '
                            f'{n}, or add --oversubscribe to start {workers} worker processes anyway')
+    available = _available_memory()
+    if available is not None and workers * WORKER_MEMORY > MEMORY_SHARE * available:
+        most = max(1, int(MEMORY_SHARE * available // WORKER_MEMORY))
+        raise Robot2RError(f'--workers: {workers} worker processes need about '
+                           f'{workers * WORKER_MEMORY / 1e9:.0f} GB, more than this machine has free '
+                           f'({available / 1e9:.1f} GB); give at most {most}')
 
 
 def _address(workers: int | None, scheduler: str | None, client) -> str | None:

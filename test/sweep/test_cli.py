@@ -70,6 +70,17 @@ def test_more_workers_than_cores_is_refused_before_a_worker_starts(tmp_path):
     assert not out.exists()
 
 
+def test_oversubscribed_beyond_the_memory_is_refused_too(tmp_path):
+    out = tmp_path / 'out'
+    done = subprocess.run(command(spec_file(tmp_path), '--out', out, '--workers', 1000, '--oversubscribe'),
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    (line,) = done.stderr.splitlines()
+    assert line.startswith('robot-2r-sweep: error: --workers: 1000 worker processes need about 200 GB, '
+                           'more than this machine has free ('), line
+    assert not out.exists()
+
+
 def test_oversubscribe_starts_them_anyway(tmp_path):
     n = cores() + 1
     result = robot_2r.sweep(SPEC, out=tmp_path / 'out', workers=n, oversubscribe=True, plots=False)
