@@ -26,6 +26,7 @@ import sys
 import threading
 import time
 import uuid
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -253,7 +254,10 @@ def _local_cluster(n: int):
     from distributed import LocalCluster
     # Dask's statistical profiler keeps an hour of each worker's call stacks: ~1 MB a run of
     # the suite's, for nothing a sweep reads (docs/performance.md, Sweeps).
-    with dask.config.set({'distributed.worker.profile.enabled': False}), _interrupt_blocked():
+    with dask.config.set({'distributed.worker.profile.enabled': False}), _interrupt_blocked(), \
+            warnings.catch_warnings():
+        # 8787 taken (another sweep, another Dask): a free port, which the dashboard line names
+        warnings.filterwarnings('ignore', message='Port 8787 is already in use', category=UserWarning)
         return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=':8787',
                             silence_logs=logging.ERROR)
 
