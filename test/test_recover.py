@@ -52,7 +52,7 @@ def test_a_cut_bag_is_refused_naming_the_command_and_recovered_by_it(recorded, t
         assert done.returncode == 2, done.stderr
         [line] = done.stderr.splitlines()
         assert line.startswith(f'{tool}: error: {broken}: cannot read bag: ')
-        assert line.endswith(f'(if its mcap was cut short, robot-2r-recover {broken} rebuilds it '
+        assert line.endswith(f'(its mcap was cut short: robot-2r-recover {broken} rebuilds it '
                              'from its complete chunks)')
     done = command('robot-2r-recover', str(broken))
     assert done.returncode == 0, done.stderr
