@@ -18,27 +18,34 @@ then runs only the points without a row.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import signal
 import sys
 import threading
 import time
 import uuid
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from robot_2r.arguments import writable_folder
 from robot_2r.errors import Robot2RError
 from robot_2r.sweep import table as tbl
 from robot_2r.sweep.spec import SweepSpec, load_spec, parse_spec
 from robot_2r.sweep.task import make_task
 
-__all__ = ['ALLOWED_FAILURES', 'STOP_GRACE', 'Engine', 'PointRunner', 'SweepResult', 'check_engine_args', 'sweep']
+__all__ = ['ALLOWED_FAILURES', 'STOP_GRACE', 'Engine', 'PointRunner', 'SweepResult', 'check_engine_args', 'cores',
+           'sweep']
 
 ALLOWED_FAILURES = 1    # a point is retried once after its worker died, then recorded failed
 STOP_GRACE = 5.0        # s of wall time the running points get to stop after a stop request
 POLL = 0.5              # s at most between looks at the stop request and the progress line
+WORKER_MEMORY = 200e6   # bytes a worker process may hold (about 130 MB running in-process points)
+MEMORY_SHARE = 0.8      # of the memory available, the most the workers may take
 
 
 @dataclass
@@ -68,10 +75,12 @@ class SweepResult:
         return self.points - len(self.table)
 
     def summary(self) -> dict[str, Any]:
-        """The figures as plain JSON-able values (``robot-2r-sweep --json``)."""
+        """The figures as plain JSON-able values (``robot-2r-sweep --json``); ``results``
+        is the results.parquet file, None while no point has a row."""
+        results = self.out / tbl.ResultsTable.PARQUET
         return {'out': str(self.out), 'points': self.points, 'rows': len(self.table),
                 'failed': self.failed, 'missing': self.missing, 'stopped': self.stopped,
-                'results': str(self.out / tbl.ResultsTable.PARQUET), 'dashboard': self.dashboard}
+                'results': str(results) if results.is_file() else None, 'dashboard': self.dashboard}
 
 
 def _spec(spec: SweepSpec | Mapping | str | os.PathLike) -> SweepSpec:
@@ -92,9 +101,49 @@ def _set_allowed_failures(dask_scheduler=None, n: int = ALLOWED_FAILURES) -> int
     return n
 
 
-def check_engine_args(workers: int | None, scheduler: str | None, client) -> str | None:
+def cores() -> int:
+    """The cores this process may run on (its CPU affinity, else the machine's): the
+    embedded cluster's most workers without ``oversubscribe``."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:   # not Linux
+        return os.cpu_count() or 1
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to new processes (Linux MemAvailable), or None."""
+    try:
+        with open('/proc/meminfo') as f:
+            for line in f:
+                if line.startswith('MemAvailable:'):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _check_workers(workers: int | None, oversubscribe: bool, address: str | None, client) -> None:
+    """Robot2RError for more embedded workers than cores, unless ``oversubscribe``: each
+    runs a simulation flat out, so more only share the cores; and, oversubscribed too, for
+    more than the memory available holds (:data:`WORKER_MEMORY` each, with a margin)."""
+    if workers is None or address or client is not None:
+        return
+    n = cores()
+    if workers > n and not oversubscribe:
+        raise Robot2RError(f'--workers: {workers} is more than the {n} cores of this machine; give at most '
+                           f'{n}, or add --oversubscribe to start {workers} worker processes anyway')
+    available = _available_memory()
+    if available is not None and workers * WORKER_MEMORY > MEMORY_SHARE * available:
+        most = max(1, int(MEMORY_SHARE * available // WORKER_MEMORY))
+        raise Robot2RError(f'--workers: {workers} worker processes need about '
+                           f'{workers * WORKER_MEMORY / 1e9:.0f} GB, more than this machine has free '
+                           f'({available / 1e9:.1f} GB); give at most {most}')
+
+
+def check_engine_args(workers: int | None, scheduler: str | None, client, oversubscribe: bool = False) -> str | None:
     """The scheduler to reach (None: the client given, or a LocalCluster); Robot2RError
-    for workers or a scheduler that cannot be."""
+    for workers or a scheduler that cannot be (more embedded workers than cores without
+    ``oversubscribe``, or than the free memory holds), before any worker starts."""
     import dask
     address = scheduler or (None if client is not None else dask.config.get('scheduler-address', None))
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
@@ -103,21 +152,23 @@ def check_engine_args(workers: int | None, scheduler: str | None, client) -> str
         raise Robot2RError('--workers: the cluster of --scheduler (or the client given) has its own workers')
     if scheduler is not None and (not isinstance(scheduler, str) or '://' not in scheduler):
         raise Robot2RError(f'--scheduler: expected an address such as tcp://HOST:8786, got {scheduler!r}')
+    _check_workers(workers, oversubscribe, address, client)
     return address
 
 
 class Engine:
     """The Dask client of a sweep or a study, and the cluster it made (closed by :meth:`close`).
 
-    ``workers``: processes of an embedded LocalCluster (default one per core); ``scheduler``:
-    an existing cluster's address; ``client``: the caller's (not closed here)."""
+    ``workers``: processes of an embedded LocalCluster (default one per core; more than
+    :func:`cores` only with ``oversubscribe``); ``scheduler``: an existing cluster's address;
+    ``client``: the caller's (not closed here)."""
 
-    def __init__(self, *, workers: int | None, scheduler: str | None, client):
+    def __init__(self, *, workers: int | None, scheduler: str | None, client, oversubscribe: bool = False):
         from distributed import Client
         self._asked, self._threads = 0.0, 1
         self.cluster = None
         self.own_client = client is None
-        address = check_engine_args(workers, scheduler, client)
+        address = check_engine_args(workers, scheduler, client, oversubscribe)
         if client is not None:
             self.client = client
         elif address:
@@ -127,7 +178,7 @@ class Engine:
                 raise Robot2RError(f'--scheduler: cannot reach the Dask scheduler at {address}: '
                                    f'{" ".join(str(err).split())}') from err
         else:
-            n = workers or os.cpu_count() or 1
+            n = workers or cores()
             try:
                 self.cluster = _local_cluster(n)
             except (OSError, RuntimeError, TimeoutError) as err:
@@ -174,16 +225,48 @@ class Engine:
             logger.setLevel(level)
 
 
+@contextlib.contextmanager
+def _interrupt_blocked():
+    """SIGINT blocked in this thread for the block, and so in every thread started in it
+    and every process those threads start (a signal mask is inherited by threads and kept
+    across fork and exec); a SIGINT that comes meanwhile waits, and is handled as the block
+    ends. The mask is this thread's only: the process's other threads still take signals."""
+    if not hasattr(signal, 'pthread_sigmask'):
+        yield
+        return
+    # multiprocessing starts its resource tracker with the first process, and unblocks
+    # SIGINT in the starting thread after it (resource_tracker.ensure_running): started
+    # here first, it leaves the mask alone.
+    from multiprocessing import resource_tracker
+    resource_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _local_cluster(n: int):
     """Worker processes (n) with one thread each (a run is single-threaded Python), the
-    dashboard on :8787 (or a free port), no statistical profiler."""
+    dashboard on :8787 (or a free port), no statistical profiler.
+
+    A Ctrl-C at the terminal reaches the worker processes too: one while they import would
+    end them with a traceback each and fail the start. So the cluster is made with SIGINT
+    blocked (:func:`_interrupt_blocked`): its event loop's thread, and so every worker
+    process it starts (a replacement after a death too), begins with SIGINT blocked, until
+    :class:`~robot_2r.sweep.plugin.IgnoreInterrupt` ignores it there and unblocks it. The
+    sweep's own Ctrl-C, if one came during the start, is handled once the cluster stands
+    (1-3 s for two workers), and the sweep then stops as at any other moment."""
     import logging
 
     import dask
     from distributed import LocalCluster
     # Dask's statistical profiler keeps an hour of each worker's call stacks: ~1 MB a run of
     # the suite's, for nothing a sweep reads (docs/performance.md, Sweeps).
-    with dask.config.set({'distributed.worker.profile.enabled': False}):
+    with dask.config.set({'distributed.worker.profile.enabled': False}), _interrupt_blocked(), \
+            warnings.catch_warnings():
+        # 8787 taken (another sweep, another Dask): a free port, which the dashboard line names
+        warnings.filterwarnings('ignore', message='Port 8787 is already in use', category=UserWarning)
         return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=':8787',
                             silence_logs=logging.ERROR)
 
@@ -243,14 +326,15 @@ def _lost(point: str, err: BaseException) -> dict[str, Any]:
 def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike | None = None,
           workers: int | None = None, scheduler: str | None = None, client=None, resume: bool = False,
           bags: bool = False, quiet: bool = True, stop_event: threading.Event | None = None,
-          plots: bool = True) -> SweepResult:
+          plots: bool = True, oversubscribe: bool = False) -> SweepResult:
     """Run every point of a sweep spec on Dask and return the table.
 
     Args:
         spec: a spec file, a mapping (as the file holds it) or a parsed :class:`SweepSpec`.
         out: the sweep's folder (default ``sweeps/<scenario>-<time>``); must hold no sweep
             unless ``resume``.
-        workers: worker processes of the embedded LocalCluster (default: one per core).
+        workers: worker processes of the embedded LocalCluster (default: one per core; more
+            than :func:`cores` only with ``oversubscribe``).
         scheduler: a Dask scheduler's address (``tcp://HOST:8786``) to run on instead.
         client: a ``distributed.Client`` of the caller's to run on (not closed here).
         resume: run only the points without a row in ``out`` (the spec must be the same).
@@ -259,17 +343,20 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
         quiet: False prints the dashboard's address and a progress line on stderr.
         stop_event: set it (from a signal handler, say) to stop the sweep.
         plots: write ``out/plots/`` at the end.
+        oversubscribe: allow more ``workers`` than the machine has cores.
 
     Raises:
-        Robot2RError: a bad spec, argument or scheduler, before any run starts.
+        Robot2RError: a bad spec, argument, ``out`` or scheduler, before a worker starts.
     """
     spec = _spec(spec)
-    check_engine_args(workers, scheduler, client)   # a bad argument stops the sweep before anything is written
+    # a bad argument stops the sweep before anything is written or started
+    check_engine_args(workers, scheduler, client, oversubscribe)
     out = Path(out) if out is not None else _default_out(spec)
     results = tbl.ResultsTable(out, spec, resume=resume)
+    writable_folder('--out', out)
     todo = [p for p in spec.points if p.id not in results.done]
     values = {p.id: p.values for p in spec.points}
-    engine = Engine(workers=workers, scheduler=scheduler, client=client) if todo else None
+    engine = Engine(workers=workers, scheduler=scheduler, client=client, oversubscribe=oversubscribe) if todo else None
     try:
         results.begin()
     except BaseException:
