@@ -2,11 +2,15 @@
 ros2cli (the ROS wheels have none), spelled and printed as ``ros2``'s.
 
     robot-2r-ros node list
+    robot-2r-ros node info /impedance_controller
     robot-2r-ros topic list -t
+    robot-2r-ros topic info /effort_command -v
     robot-2r-ros topic echo /joint_states --once
     robot-2r-ros topic hz /joint_states -s
+    robot-2r-ros topic pub --once /my_topic std_msgs/msg/String "data: hello"
     robot-2r-ros param list /impedance_controller
     robot-2r-ros param get /impedance_controller stiffness
+    robot-2r-ros param describe /impedance_controller stiffness
     robot-2r-ros param set /impedance_controller stiffness "[0.0, 0.0, 0.0, 0.0]"
     robot-2r-ros param dump /impedance_controller
 
@@ -15,9 +19,10 @@ ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise, as a run's nodes do: robot-2r-sim 
 ROS_DOMAIN_ID of its run as it starts (and writes it in its --run-file). With a sourced
 ROS 2, ``ros2 <the same verb>`` does the same.
 
-Exit codes: 0 done (echo and hz: also when stopped with Ctrl-C); 1 a node, topic or
+Exit codes: 0 done (echo, hz and pub: also when stopped with Ctrl-C); 1 a node, topic or
 parameter not found, a parameter set refused (its reason on stderr), no message before
---timeout with --once, or no answer from a node; 2 bad arguments or environment; 130
+--timeout with --once, no answer from a node, a pub's values that do not fit its type or
+no subscription before --max-wait-time-secs; 2 bad arguments or environment; 130
 stopped by Ctrl-C (or SIGTERM) while still waiting for the graph or an answer. Every
 failure is one line on stderr.
 """
@@ -66,6 +71,9 @@ def _param_parsers(verbs) -> None:
     _node_arguments(p)
     p.add_argument('parameter_name', help='name of the parameter')
     p.add_argument('--hide-type', action='store_true', help='print the value only')
+    p = param.add_parser('describe', help='show descriptive information about declared parameters')
+    _node_arguments(p)
+    p.add_argument('parameter_names', nargs='+', help='names of the parameters')
     p = param.add_parser('set', help='set a parameter')
     _node_arguments(p)
     p.add_argument('parameter_name', help='name of the parameter')
@@ -82,6 +90,12 @@ def _topic_parsers(verbs) -> None:
     p.add_argument('-v', '--verbose', action='store_true', help='publishers and subscribers of each')
     p.add_argument('--include-hidden-topics', action='store_true', help='hidden topics as well')
     _discovery(p)
+    p = topic.add_parser('info', help='print information about a topic')
+    p.add_argument('topic_name', help='topic to get info on (e.g. /effort_command)')
+    p.add_argument('-v', '--verbose', action='store_true',
+                   help='each publisher and subscription: node name and namespace, type, type hash, GID, QoS')
+    _discovery(p)
+    _pub_parser(topic)
     p = topic.add_parser('echo', help='output messages from a topic')
     p.add_argument('topic_name', help='topic to listen to (e.g. /joint_states)')
     p.add_argument('message_type', nargs='?', help='its type (e.g. sensor_msgs/msg/JointState); '
@@ -107,6 +121,44 @@ def _topic_parsers(verbs) -> None:
     _discovery(p, sim_time=True)
 
 
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f'expected a number > 0, got {text}')
+    return value
+
+
+def _count(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'expected a whole number >= 0, got {text}')
+    return value
+
+
+def _pub_parser(topic) -> None:
+    p = topic.add_parser('pub', help='publish a message to a topic')
+    p.add_argument('topic_name', help='topic to publish to (e.g. /chatter)')
+    p.add_argument('message_type', help='its type (e.g. std_msgs/msg/String)')
+    p.add_argument('values', nargs='?', default='{}',
+                   help='the message\'s fields, YAML (e.g. "data: hello"); default: the type\'s defaults')
+    p.add_argument('-r', '--rate', metavar='N', type=_positive, default=1.0, help='Hz (default: 1)')
+    p.add_argument('-p', '--print', metavar='N', dest='print_nth', type=int, default=1,
+                   help='only print every N-th message published (default: 1)')
+    once = p.add_mutually_exclusive_group()
+    once.add_argument('-1', '--once', action='store_true', help='publish one message and exit')
+    once.add_argument('-t', '--times', type=_count, default=0, help='publish this many and exit')
+    p.add_argument('-w', '--wait-matching-subscriptions', type=_count, default=None, metavar='N',
+                   help='wait for N matching subscriptions first (default 1 with --once or --times, else 0)')
+    p.add_argument('--max-wait-time-secs', type=_positive, default=None, metavar='S',
+                   help='wait for them at most S s')
+    p.add_argument('--keep-alive', metavar='S', type=_positive, default=0.1,
+                   help='stay S s after the last message (default: 0.1)')
+    p.add_argument('--qos-reliability', choices=('reliable', 'best_effort'))
+    p.add_argument('--qos-durability', choices=('volatile', 'transient_local'))
+    p.add_argument('--qos-depth', type=int, metavar='N')
+    _discovery(p, sim_time=True)
+
+
 def _parser() -> argparse.ArgumentParser:
     text = __doc__.replace('``', '')   # the help shows plain text, not reStructuredText
     parser = argparse.ArgumentParser(prog=PROG, description=text.split('\n\n')[0],
@@ -118,6 +170,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('-a', '--all', action='store_true', help='hidden nodes as well')
     p.add_argument('-c', '--count-nodes', action='store_true', help='only the number of nodes')
     _discovery(p)
+    p = node.add_parser('info', help='output information about a node')
+    _node_arguments(p)
+    p.add_argument('--include-hidden', action='store_true', help='hidden topics and services as well')
     _param_parsers(verbs)
     _topic_parsers(verbs)
     return parser
@@ -136,38 +191,63 @@ def _check(args) -> None:
 
 
 def _run(args, session) -> int:
-    from robot_2r.rosctl import param, topic
-    from robot_2r.rosctl.session import LIST_WAIT, LOOKUP_WAIT
+    from robot_2r.rosctl.session import LIST_WAIT
     spin = getattr(args, 'spin_time', None)
     with session:
         if args.group == 'node':
-            return topic.node_list(session, spin_time=LIST_WAIT if spin is None else spin,
-                                   all_=args.all, count=args.count_nodes)
-        if args.group == 'topic' and args.verb == 'list':
-            return topic.topic_list(session, spin_time=LIST_WAIT if spin is None else spin,
-                                    show_types=args.show_types, count=args.count_topics,
-                                    verbose=args.verbose, include_hidden=args.include_hidden_topics)
-        if args.group == 'topic' and args.verb == 'echo':
-            qos = {'reliability': args.qos_reliability, 'durability': args.qos_durability,
-                   'depth': args.qos_depth}
-            yaml_options = {'truncate_length': None if args.full_length else args.truncate_length,
-                            'no_arr': args.no_arr, 'no_str': args.no_str, 'flow_style': args.flow_style}
-            return topic.echo(session, args.topic_name, args.message_type,
-                              wait=LOOKUP_WAIT if spin is None else spin, once=args.once,
-                              timeout=args.timeout, field=args.field, qos=qos, yaml_options=yaml_options)
+            return _node(args, session, LIST_WAIT if spin is None else spin)
         if args.group == 'topic':
-            return topic.hz(session, list(args.topic_name), wait=LOOKUP_WAIT if spin is None else spin,
-                            window=args.window_size, wall_time=args.wall_time)
-        if args.verb == 'list':
-            return param.list_(session, args.node_name, timeout=LOOKUP_WAIT if args.timeout is None
-                               else args.timeout, spin_time=LIST_WAIT if spin is None else spin,
-                               param_type=args.param_type, regex=args.filter, prefixes=args.param_prefixes)
-        if args.verb == 'get':
-            return param.get(session, args.node_name, args.parameter_name, timeout=args.timeout,
-                             hide_type=args.hide_type)
-        if args.verb == 'set':
-            return param.set_(session, args.node_name, args.parameter_name, args.value, timeout=args.timeout)
-        return param.dump(session, args.node_name, timeout=args.timeout)
+            return _topic(args, session, spin)
+        return _param(args, session, LIST_WAIT if spin is None else spin)
+
+
+def _node(args, session, spin: float) -> int:
+    from robot_2r.rosctl import node
+    if args.verb == 'list':
+        return node.node_list(session, spin_time=spin, all_=args.all, count=args.count_nodes)
+    return node.node_info(session, args.node_name, timeout=args.timeout, include_hidden=args.include_hidden)
+
+
+def _topic(args, session, spin: float | None) -> int:
+    from robot_2r.rosctl import pub, topic
+    from robot_2r.rosctl.session import LIST_WAIT, LOOKUP_WAIT
+    wait = LOOKUP_WAIT if spin is None else spin
+    if args.verb == 'list':
+        return topic.topic_list(session, spin_time=LIST_WAIT if spin is None else spin,
+                                show_types=args.show_types, count=args.count_topics,
+                                verbose=args.verbose, include_hidden=args.include_hidden_topics)
+    if args.verb == 'info':
+        return topic.topic_info(session, args.topic_name, wait=wait, verbose=args.verbose)
+    qos = {'reliability': getattr(args, 'qos_reliability', None), 'durability': getattr(args, 'qos_durability', None),
+           'depth': getattr(args, 'qos_depth', None)}
+    if args.verb == 'pub':
+        return pub.publish(session, args.topic_name, args.message_type, args.values,
+                           times=1 if args.once else args.times, rate=args.rate, print_nth=args.print_nth,
+                           wait_matching=args.wait_matching_subscriptions, max_wait=args.max_wait_time_secs,
+                           keep_alive=args.keep_alive, qos=qos)
+    if args.verb == 'echo':
+        yaml_options = {'truncate_length': None if args.full_length else args.truncate_length,
+                        'no_arr': args.no_arr, 'no_str': args.no_str, 'flow_style': args.flow_style}
+        return topic.echo(session, args.topic_name, args.message_type, wait=wait, once=args.once,
+                          timeout=args.timeout, field=args.field, qos=qos, yaml_options=yaml_options)
+    return topic.hz(session, list(args.topic_name), wait=wait, window=args.window_size, wall_time=args.wall_time)
+
+
+def _param(args, session, spin: float) -> int:
+    from robot_2r.rosctl import param
+    from robot_2r.rosctl.session import LOOKUP_WAIT
+    if args.verb == 'list':
+        return param.list_(session, args.node_name, timeout=LOOKUP_WAIT if args.timeout is None
+                           else args.timeout, spin_time=spin,
+                           param_type=args.param_type, regex=args.filter, prefixes=args.param_prefixes)
+    if args.verb == 'get':
+        return param.get(session, args.node_name, args.parameter_name, timeout=args.timeout,
+                         hide_type=args.hide_type)
+    if args.verb == 'describe':
+        return param.describe(session, args.node_name, args.parameter_names, timeout=args.timeout)
+    if args.verb == 'set':
+        return param.set_(session, args.node_name, args.parameter_name, args.value, timeout=args.timeout)
+    return param.dump(session, args.node_name, timeout=args.timeout)
 
 
 def _own_stdout() -> None:

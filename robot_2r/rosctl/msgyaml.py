@@ -1,5 +1,6 @@
 """A ROS message as ``ros2 topic echo`` prints it: YAML, fields in the order of the
-``.msg`` file, block style, nested messages as mappings, arrays as lists.
+``.msg`` file, block style, nested messages as mappings, arrays as lists; and the way
+back, a message filled from ``ros2 topic pub``'s YAML values (:func:`fill_message`).
 
 The ROS wheels have no ``rosidl_runtime_py`` (whose ``message_to_yaml`` ``ros2 topic
 echo`` calls); this is the same conversion: strings and sequences longer than
@@ -19,7 +20,7 @@ import array
 import sys
 from typing import Any
 
-__all__ = ['message_to_dict', 'message_to_yaml']
+__all__ = ['fill_message', 'message_to_dict', 'message_to_yaml']
 
 
 def _type_name(value_type) -> str:
@@ -86,3 +87,77 @@ def message_to_yaml(msg: Any, *, truncate_length: int | None = None, no_arr: boo
     return yaml.dump(message_to_dict(msg, truncate_length=truncate_length, no_arr=no_arr, no_str=no_str),
                      sort_keys=False, allow_unicode=True, width=sys.maxsize,
                      default_flow_style=flow_style)
+
+
+def fill_message(msg: Any, values: dict, *, path: str = '') -> list:
+    """Set the fields of ``msg`` named in ``values`` (a mapping, as ``ros2 topic pub``
+    takes: nested messages as mappings, arrays as lists), in place, as rosidl_runtime_py's
+    ``set_message_fields`` does with ``expand_header_auto`` and ``expand_time_now``: a
+    ``std_msgs/Header`` given as ``auto`` and a ``builtin_interfaces/Time`` given as
+    ``now`` are stamped at each publish. Returns the stamp setters (each takes a
+    builtin_interfaces Time); ValueError naming the field for an unknown field or a value
+    of the wrong type.
+
+    >>> from geometry_msgs.msg import PoseStamped
+    >>> msg = PoseStamped()
+    >>> len(fill_message(msg, {'header': 'auto', 'pose': {'position': {'x': 1.0}}}))
+    1
+    >>> msg.pose.position.x
+    1.0
+    """
+    from rosidl_parser import definition as d
+    setters: list = []
+    fields = dict(zip(msg.get_fields_and_field_types(), msg.SLOT_TYPES))
+    for name, value in values.items():
+        where = f'{path}{name}'
+        if name not in fields:
+            raise ValueError(f"{type(msg).__name__} has no field '{where}' "
+                             f"(its fields: {', '.join(fields) or 'none'})")
+        field_type, current = fields[name], getattr(msg, name)
+        kind = '/'.join(field_type.namespaced_name()) if isinstance(field_type, d.NamespacedType) else ''
+        if kind == 'std_msgs/msg/Header' and value == 'auto':
+            setters.append(lambda stamp, header=current: setattr(header, 'stamp', stamp))
+        elif kind == 'builtin_interfaces/msg/Time' and value == 'now':
+            setters.append(lambda stamp, m=msg, n=name: setattr(m, n, stamp))
+        elif kind:
+            if not isinstance(value, dict):
+                raise ValueError(f"field '{where}' is a {kind} message: give it a mapping, got {value!r}")
+            setters += fill_message(current, value, path=where + '.')
+        elif isinstance(field_type, d.AbstractNestedType) and isinstance(field_type.value_type, d.NamespacedType):
+            if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+                raise ValueError(f"field '{where}' is a list of messages: give a list of mappings, got {value!r}")
+            items = []
+            for i, item in enumerate(value):
+                element = type(current[0])() if len(current) else _element_class(field_type.value_type)()
+                setters += fill_message(element, item, path=f'{where}[{i}].')
+                items.append(element)
+            _set(msg, name, items, where)
+        else:
+            _set(msg, name, value, where)
+    return setters
+
+
+def _element_class(value_type):
+    import importlib
+    *package, name = value_type.namespaced_name()
+    return getattr(importlib.import_module('.'.join(package)), name)
+
+
+def _set(msg: Any, name: str, value: Any, where: str) -> None:
+    """``msg.name = value`` (a float field takes an integer, as YAML's ``1`` for ``1.0``);
+    ValueError naming the field when the message's own check refuses it."""
+    current = getattr(msg, name)
+    if isinstance(current, float) and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    elif isinstance(value, list) and (isinstance(current, array.array) and current.typecode in 'fd'
+                                      or getattr(getattr(current, 'dtype', None), 'kind', '') == 'f'):
+        value = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in value]
+    for kind, words in ((bool, 'a boolean'), (str, 'a string'), (int, 'an integer'), (float, 'a number')):
+        if isinstance(current, kind):   # not every generated setter checks (Header's frame_id)
+            if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+                raise ValueError(f"field '{where}' takes {words}, got {value!r}")
+            break
+    try:
+        setattr(msg, name, value)
+    except (AssertionError, TypeError, ValueError, OverflowError) as err:
+        raise ValueError(f"field '{where}': {value!r} does not fit it ({err or 'wrong type'})") from None

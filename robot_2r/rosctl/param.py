@@ -1,13 +1,26 @@
-"""``robot-2r-ros param list|get|set|dump``: a node's parameters through its standard
-services (``rcl_interfaces`` ListParameters, GetParameters, SetParameters,
-DescribeParameters), printed as ``ros2 param`` prints them.
+"""``robot-2r-ros param list|get|describe|set|dump``: a node's parameters through its
+standard services (``rcl_interfaces`` ListParameters, GetParameters, SetParameters,
+DescribeParameters), printed as ``ros2 param`` of Jazzy and of Kilted prints them (their
+ros2cli, 0.32 and 0.37, print alike: an array as a Python list, ``Double values are:
+[600.0, 0.0]``; Humble's printed ``array('d', [600.0, 0.0])``).
 
     $ robot-2r-ros param get /impedance_controller stiffness
     Double values are: [600.0, 0.0, 0.0, 600.0]
+    $ robot-2r-ros param describe /plant m1
+    Parameter name: m1
+      Type: double
+      Description: kg, point mass at the middle of link 1
+      Constraints:
+        Read only: true
     $ robot-2r-ros param set /impedance_controller stiffness "[0.0, 0.0, 0.0, 0.0]"
     Set parameter successful
-    $ robot-2r-ros param set /plant m1 5.0
-    Setting parameter failed: plant.m1: read-only while the node runs ...
+    $ robot-2r-ros param set /impedance_controller stiffness "[1, 0, 0, 1]"
+    Setting parameter failed: /impedance_controller stiffness takes a double array, and [1, 0, 0, 1] is an integer array (write [1.0, 0.0, 0.0, 1.0])
+
+rclpy's own refusals (``Wrong parameter type, expected 'Type.DOUBLE' got 'Type.INTEGER'``,
+Kilted's ``expected '3' got '2'``; ``Invalid access to undeclared parameter(s): []``;
+``Trying to set a read-only parameter: m1.``) are put in words naming the node, the
+parameter and the types; a suite node's own reasons are printed as it gives them.
 
 A value is parsed as ``ros2 param set`` parses it (YAML: ``5`` an integer, ``5.0`` a
 double, ``[0.0, 1.0]`` a double array, anything else a string). ``dump`` prints the node's
@@ -22,7 +35,7 @@ import sys
 from robot_2r.errors import Robot2RError
 from robot_2r.rosctl.session import NotFound, Session
 
-__all__ = ['TYPE_NAMES', 'dump', 'get', 'list_', 'set_', 'value_line']
+__all__ = ['TYPE_NAMES', 'describe', 'dump', 'get', 'list_', 'plain_reason', 'set_', 'value_line']
 
 SERVICE_WAIT = 5.0   # s for a node's parameter services to show, and for each answer
 
@@ -109,9 +122,85 @@ def get(session: Session, node: str, name: str, *, timeout: float, hide_type: bo
     return 0
 
 
+def describe(session: Session, node: str, names: list[str], *, timeout: float) -> int:
+    """``param describe NODE NAME...``: each parameter's name, type, description and
+    constraints, as ros2 prints them; NotFound for a name the node does not have (ros2
+    prints nothing for it)."""
+    full = session.wait_for_node(node, timeout)
+    response = session.call(_client(session, full).describe_parameters(names), SERVICE_WAIT,
+                            f'{full}/describe_parameters')
+    if len(response.descriptors) != len(names):   # rclpy answers none at all then
+        have = set(_names(session, _client(session, full), full))
+        missing = [n for n in names if n not in have] or names
+        raise NotFound(f'node {full} has no parameter {", ".join(missing)}')
+    for d in response.descriptors:
+        lines = [f'Parameter name: {d.name}', f'  Type: {TYPE_NAMES.get(d.type, (str(d.type),))[0]}']
+        if d.description:
+            lines.append(f'  Description: {d.description}')
+        lines.append('  Constraints:')
+        if d.read_only:
+            lines.append('    Read only: true')
+        ranges = list(d.floating_point_range) + list(d.integer_range)
+        if ranges:
+            lines += [f'    Min value: {ranges[0].from_value}', f'    Max value: {ranges[0].to_value}']
+            if ranges[0].step:
+                lines.append(f'    Step: {ranges[0].step}')
+        if d.additional_constraints:
+            lines.append(f'    Additional constraints: {d.additional_constraints}')
+        print('\n'.join(lines))
+    return 0
+
+
+_WRONG_TYPE = re.compile(r"Wrong parameter type, expected '(?:Type\.)?(\w+)' got '(?:Type\.)?(\w+)'")
+_TYPE_IDS = {'NOT_SET': 0, 'BOOL': 1, 'INTEGER': 2, 'DOUBLE': 3, 'STRING': 4, 'BYTE_ARRAY': 5,
+             'BOOL_ARRAY': 6, 'INTEGER_ARRAY': 7, 'DOUBLE_ARRAY': 8, 'STRING_ARRAY': 9}
+
+
+def _type_words(token: str) -> str:
+    """``3``, ``DOUBLE`` -> ``double``; ``INTEGER_ARRAY`` -> ``integer array``."""
+    number = int(token) if token.isdigit() else _TYPE_IDS.get(token)
+    return TYPE_NAMES.get(number, (token.lower().replace('_', ' '),))[0]
+
+
+def _article(words: str) -> str:
+    return ('an ' if words[0] in 'aeiou' else 'a ') + words
+
+
+def _as_doubles(text: str) -> str | None:
+    """``5`` -> ``5.0``, ``[1, 0]`` -> ``[1.0, 0.0]``: the double (array) a user who typed
+    an integer (array) meant; None when ``text`` is not one."""
+    import yaml
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return None
+    if isinstance(value, int) and not isinstance(value, bool):
+        return repr(float(value))
+    if isinstance(value, list) and value and all(isinstance(v, int) and not isinstance(v, bool) for v in value):
+        return repr([float(v) for v in value])
+    return None
+
+
+def plain_reason(reason: str, node: str, name: str, text: str) -> str:
+    """A refused set's reason in words: rclpy's type, undeclared and read-only refusals
+    name the node, the parameter and the types; any other reason (a suite node's own:
+    ``impedance_controller.damping: must be positive definite ...``) is kept as it is."""
+    wrong = _WRONG_TYPE.search(reason)
+    if wrong:
+        expected, got = _type_words(wrong.group(1)), _type_words(wrong.group(2))
+        hint = _as_doubles(text) if expected.startswith('double') and got.startswith('integer') else None
+        return (f'{node} {name} takes {_article(expected)}, and {text} is {_article(got)}'
+                + (f' (write {hint})' if hint else ''))
+    if reason.startswith('Invalid access to undeclared parameter'):
+        return f'node {node} has no parameter {name}'
+    if reason.startswith('Trying to set a read-only parameter'):
+        return f'{node} {name} is read-only (it is set before the node starts: --params-file)'
+    return reason
+
+
 def set_(session: Session, node: str, name: str, text: str, *, timeout: float) -> int:
     """``param set NODE NAME VALUE``: ``Set parameter successful`` (0), or ``Setting
-    parameter failed: <the node's reason>`` on stderr (1)."""
+    parameter failed: <the reason, in words>`` on stderr (1)."""
     from rcl_interfaces.msg import Parameter
     from rclpy.parameter import get_parameter_value
     full = session.wait_for_node(node, timeout)
@@ -122,7 +211,8 @@ def set_(session: Session, node: str, name: str, text: str, *, timeout: float) -
     if result.successful:
         print('Set parameter successful' + (f': {result.reason}' if result.reason else ''))
         return 0
-    print('Setting parameter failed' + (f': {result.reason}' if result.reason else ''), file=sys.stderr)
+    reason = plain_reason(result.reason, full, name, text) if result.reason else ''
+    print('Setting parameter failed' + (f': {reason}' if reason else ''), file=sys.stderr)
     return 1
 
 

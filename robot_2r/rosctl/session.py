@@ -137,9 +137,9 @@ class Session:
             raise NotFound(f'node {full} not found on ROS_DOMAIN_ID={self.domain_id}{self.hint()}')
         return full
 
-    def wait_for_topic(self, topic: str, timeout: float) -> str:
-        """The one message type of ``topic`` once discovery shows the topic (up to
-        ``timeout`` s); NotFound otherwise, Robot2RError when it carries several types."""
+    def wait_for_topic_types(self, topic: str, timeout: float) -> list[str]:
+        """The message types of ``topic`` once discovery shows the topic (up to
+        ``timeout`` s); NotFound otherwise."""
         found: list[str] = []
 
         def seen() -> bool:
@@ -148,6 +148,12 @@ class Session:
             return bool(found)
         if not self.wait(seen, timeout):
             raise NotFound(f'topic {topic} not found on ROS_DOMAIN_ID={self.domain_id}{self.hint()}')
+        return list(found)
+
+    def wait_for_topic(self, topic: str, timeout: float) -> str:
+        """The one message type of ``topic`` once discovery shows the topic (up to
+        ``timeout`` s); NotFound otherwise, Robot2RError when it carries several types."""
+        found = self.wait_for_topic_types(topic, timeout)
         if len(found) > 1:
             raise Robot2RError(f'topic {topic} carries more than one type: {", ".join(found)}; '
                                'name the one to use')

@@ -1,9 +1,13 @@
-"""``robot-2r-ros topic list|echo|hz`` and ``node list``, printed as ``ros2`` prints them.
+"""``robot-2r-ros topic list|info|echo|hz``, printed as ``ros2`` prints them.
 
     $ robot-2r-ros topic list -t
     /clock [rosgraph_msgs/msg/Clock]
     /joint_states [sensor_msgs/msg/JointState]
     ...
+    $ robot-2r-ros topic info /effort_command
+    Type: sensor_msgs/msg/JointState
+    Publisher count: 1
+    Subscription count: 2
     $ robot-2r-ros topic echo /joint_states --once
     header:
       stamp:
@@ -34,29 +38,14 @@ every second of wall time until Ctrl-C.
 from __future__ import annotations
 
 import math
-import sys
 
 from robot_2r.errors import Robot2RError
 from robot_2r.rosctl.msgyaml import message_to_yaml
 from robot_2r.rosctl.session import Session, absolute_name
 
-__all__ = ['HZ_WINDOW', 'RateWindow', 'echo', 'echo_qos', 'hz', 'node_list', 'topic_list']
+__all__ = ['HZ_WINDOW', 'RateWindow', 'echo', 'echo_qos', 'hz', 'message_class', 'topic_info', 'topic_list']
 
 HZ_WINDOW = 10000   # messages in the rate window (ros2's default)
-
-
-def node_list(session: Session, *, spin_time: float, all_: bool = False, count: bool = False) -> int:
-    """``node list``: the nodes' full names, one a line, sorted (``-c``: their number)."""
-    session.discover(spin_time)
-    names = session.node_names(include_hidden=all_)
-    if count:
-        print(len(names))
-    elif names:
-        if len(set(names)) < len(names):
-            print('WARNING: Be aware that there are nodes in the graph that share an exact name, '
-                  'which can have unintended side effects.', file=sys.stderr)
-        print(*names, sep='\n')
-    return 0
 
 
 def topic_list(session: Session, *, spin_time: float, show_types: bool = False, count: bool = False,
@@ -82,10 +71,29 @@ def topic_list(session: Session, *, spin_time: float, show_types: bool = False, 
     return 0
 
 
-def _message_class(type_name: str):
-    from robot_2r.msgtypes import message_class
+def topic_info(session: Session, topic: str, *, wait: float, verbose: bool = False) -> int:
+    """``topic info TOPIC``: its type and how many publishers and subscriptions it has;
+    ``-v`` each endpoint (node, type hash, GID, QoS) as rclpy's TopicEndpointInfo prints
+    it, which is what ros2 of the same distribution prints, a blank line after each."""
+    topic = absolute_name(topic)
+    types = session.wait_for_topic_types(topic, wait)
+    end = '\n\n' if verbose else '\n'
+    node = session.node
+    out = [f'Type: {types[0] if len(types) == 1 else types}', f'Publisher count: {node.count_publishers(topic)}']
+    if verbose:
+        out += [str(info) for info in node.get_publishers_info_by_topic(topic)]
+    out.append(f'Subscription count: {node.count_subscribers(topic)}')
+    if verbose:
+        out += [str(info) for info in node.get_subscriptions_info_by_topic(topic)]
+    print(end.join(out), end=end)
+    return 0
+
+
+def message_class(type_name: str):
+    """The message class of ``type_name`` (``pkg/msg/Name``); Robot2RError when it is not installed."""
+    from robot_2r import msgtypes
     try:
-        return message_class(type_name)
+        return msgtypes.message_class(type_name)
     except (ValueError, ImportError, AttributeError) as err:
         raise Robot2RError(f'message type {type_name}: not installed here ({err})') from err
 
@@ -132,7 +140,7 @@ def echo(session: Session, topic: str, type_name: str | None, *, wait: float, on
     if field is not None and not path:
         raise Robot2RError(f"--field: invalid field value '{field}'")
     type_name = type_name or session.wait_for_topic(topic, wait)
-    msg_class = _message_class(type_name)
+    msg_class = message_class(type_name)
     printed = [0]
     options = yaml_options or {}
 
@@ -238,7 +246,7 @@ def hz(session: Session, topics: list[str], *, wait: float, window: int = HZ_WIN
                      reliability=qos_profile_sensor_data.reliability,
                      durability=qos_profile_sensor_data.durability)
     for topic in topics:
-        msg_class = _message_class(session.wait_for_topic(topic, wait))
+        msg_class = message_class(session.wait_for_topic(topic, wait))
         session.node.create_subscription(msg_class, topic,
                                          lambda _m, w=windows[topic]: w.add(clock.now().nanoseconds), qos)
         if len(topics) > 1:
