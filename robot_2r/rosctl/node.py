@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import sys
 
-from robot_2r.rosctl.session import Session
+from robot_2r.rosctl.session import LIST_WAIT, Session
 
 __all__ = ['node_info', 'node_list']
 
@@ -53,9 +53,10 @@ def _hidden(name: str) -> bool:
 def node_info(session: Session, node: str, *, timeout: float, include_hidden: bool = False) -> int:
     """``node info NODE``: its name, then its subscribed and published topics, service
     servers and clients, action servers and clients, each ``name: type, ...`` four spaces
-    in (the graph's order, as ros2's)."""
+    in (the graph's order, as ros2's), after LIST_WAIT s of discovery."""
     from rclpy.action import graph
     full = session.wait_for_node(node, timeout)
+    session.discover(LIST_WAIT)   # all of its endpoints, not only those seen with its name
     namespace, _, name = full.rpartition('/')
     namespace = namespace or '/'
     count = session.node_names(include_hidden=True).count(full)

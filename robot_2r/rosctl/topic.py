@@ -41,11 +41,12 @@ import math
 
 from robot_2r.errors import Robot2RError
 from robot_2r.rosctl.msgyaml import message_to_yaml
-from robot_2r.rosctl.session import Session, absolute_name
+from robot_2r.rosctl.session import LIST_WAIT, Session, absolute_name
 
 __all__ = ['HZ_WINDOW', 'RateWindow', 'echo', 'echo_qos', 'hz', 'message_class', 'topic_info', 'topic_list']
 
 HZ_WINDOW = 10000   # messages in the rate window (ros2's default)
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'   # rmw's name for an endpoint whose node is not known yet
 
 
 def topic_list(session: Session, *, spin_time: float, show_types: bool = False, count: bool = False,
@@ -74,11 +75,19 @@ def topic_list(session: Session, *, spin_time: float, show_types: bool = False, 
 def topic_info(session: Session, topic: str, *, wait: float, verbose: bool = False) -> int:
     """``topic info TOPIC``: its type and how many publishers and subscriptions it has;
     ``-v`` each endpoint (node, type hash, GID, QoS) as rclpy's TopicEndpointInfo prints
-    it, which is what ros2 of the same distribution prints, a blank line after each."""
+    it, which is what ros2 of the same distribution prints, a blank line after each. It
+    lets discovery run LIST_WAIT s, then waits (up to ``wait`` s) for every endpoint's
+    node name (rmw says ``_NODE_NAME_UNKNOWN_`` until its participant's names come)."""
     topic = absolute_name(topic)
     types = session.wait_for_topic_types(topic, wait)
-    end = '\n\n' if verbose else '\n'
     node = session.node
+    session.discover(LIST_WAIT)   # the topic's other endpoints, not only its first one
+
+    def named() -> bool:   # an endpoint whose participant's node names have not come yet
+        infos = node.get_publishers_info_by_topic(topic) + node.get_subscriptions_info_by_topic(topic)
+        return all(i.node_name != UNKNOWN_NODE for i in infos)
+    session.wait(named, wait)
+    end = '\n\n' if verbose else '\n'
     out = [f'Type: {types[0] if len(types) == 1 else types}', f'Publisher count: {node.count_publishers(topic)}']
     if verbose:
         out += [str(info) for info in node.get_publishers_info_by_topic(topic)]

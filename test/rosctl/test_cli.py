@@ -313,3 +313,130 @@ def test_param_set_refuses_read_only_and_bad_values_and_applies_a_live_one(run):
     np.testing.assert_allclose(data.force[k:][answered[k:]], after[k:][answered[k:]], rtol=0, atol=1e-9)
     before = answered[:k]
     assert np.abs(data.force[:k][before] - after[:k][before]).max() > 1e-3   # there K = 600 held
+
+
+# ros2cli 0.32 (Jazzy) and 0.37 (Kilted), ros2param/verb/get.py: the label of each type, and
+# the value printed as Python prints it (integer and double arrays as lists since 0.23,
+# ros2cli#804; Humble's 0.18 printed array('d', [...])).
+ROS2_GET_LABELS = {bool: 'Boolean value is:', int: 'Integer value is:', float: 'Double value is:',
+                   str: 'String value is:'}
+ROS2_GET_ARRAY_LABELS = {bool: 'Boolean values are:', int: 'Integer values are:', float: 'Double values are:',
+                         str: 'String values are:'}
+
+
+def test_param_get_prints_every_type_as_ros2_of_this_distribution(run):
+    """Each of the plant's parameters (booleans, integers, doubles, strings, double and
+    string arrays) as ros2 param get prints it, its value the one param dump gives."""
+    dumped = yaml.safe_load(ros(run, 'param', 'dump', '/plant')[0])['/plant']['ros__parameters']
+    flat = {}
+
+    def walk(tree, prefix=''):
+        for key, value in tree.items():
+            if isinstance(value, dict):
+                walk(value, f'{prefix}{key}.')
+            else:
+                flat[prefix + key] = value
+    walk(dumped)
+    kinds = set()
+    for name, value in flat.items():
+        if isinstance(value, list):
+            label = ROS2_GET_ARRAY_LABELS[type(value[0])]
+            kinds.add(('array', type(value[0])))
+        else:
+            label = ROS2_GET_LABELS[type(value)]
+            kinds.add(type(value))
+        out, _, _ = ros(run, 'param', 'get', '/plant', name)
+        assert out == f'{label} {value!r}\n' if isinstance(value, list) else f'{label} {value}\n', (name, out)
+        assert "array('" not in out
+    assert {bool, int, float, str, ('array', float), ('array', str)} <= kinds, kinds
+    out, _, _ = ros(run, 'param', 'get', '/plant', 'friction', '--hide-type')
+    assert out == f'{flat["friction"]}\n'
+
+
+def test_refused_sets_name_the_parameter_and_the_types_in_words(run):
+    """rclpy's own refusals (Wrong parameter type, expected 'Type.DOUBLE' got 'Type.INTEGER'
+    on Jazzy, expected '3' got '2' on Kilted; Invalid access to undeclared parameter(s): [])
+    read as what they mean; the value is unchanged."""
+    _, err, code = ros(run, 'param', 'set', '/impedance_controller', 'stiffness', '[1, 0, 0, 1]', check=False)
+    assert code == 1 and one_line(err) == (
+        'Setting parameter failed: /impedance_controller stiffness takes a double array, and [1, 0, 0, 1] '
+        'is an integer array (write [1.0, 0.0, 0.0, 1.0])')
+    _, err, code = ros(run, 'param', 'set', '/impedance_controller', 'stiffness', '600.0', check=False)
+    assert code == 1 and one_line(err) == (
+        'Setting parameter failed: /impedance_controller stiffness takes a double array, and 600.0 is a double')
+    _, err, code = ros(run, 'param', 'set', '/plant', 'torque_limit', 'high', check=False)
+    assert code == 1 and one_line(err) == (
+        'Setting parameter failed: /plant torque_limit takes a double array, and high is a string')
+    _, err, code = ros(run, 'param', 'set', '/plant', 'no_such_parameter', '5', check=False)
+    assert code == 1 and one_line(err) == 'Setting parameter failed: node /plant has no parameter no_such_parameter'
+    _, err, code = ros(run, 'param', 'set', '/plant', 'm2', '3.0', check=False)
+    assert code == 1 and 'read-only' in one_line(err) and '/plant m2' in err
+    for line in (err,):
+        assert 'Type.' not in line and "'3'" not in line and '[]' not in line
+    loaded = robot_2r.load(scenario='free')
+    stiffness = [float(v) for v in loaded['impedance_controller']['stiffness']]
+    assert ros(run, 'param', 'get', '/impedance_controller', 'stiffness')[0] == f'Double values are: {stiffness}\n'
+
+
+def test_param_describe_prints_type_description_and_constraints(run):
+    """As ros2 param describe: the node's own descriptors (the suite's describe each
+    parameter with its unit), read-only ones marked."""
+    out, _, _ = ros(run, 'param', 'describe', '/plant', 'm1', 'torque_limit')
+    blocks = out.split('Parameter name: ')[1:]
+    assert [b.splitlines()[0] for b in blocks] == ['m1', 'torque_limit']
+    m1 = blocks[0].splitlines()
+    assert m1[1] == '  Type: double' and m1[2].startswith('  Description: kg, ')
+    assert m1[3:] == ['  Constraints:', '    Read only: true']
+    limit = blocks[1].splitlines()
+    assert limit[1] == '  Type: double array' and limit[-1] == '  Constraints:'   # live: no read-only line
+    _, err, code = ros(run, 'param', 'describe', '/plant', 'm1', 'no_such_parameter', check=False)
+    assert code == 1 and one_line(err) == 'robot-2r-ros: error: node /plant has no parameter no_such_parameter'
+
+
+def test_topic_info_counts_and_verbose_endpoints_are_the_run_s(run):
+    """/effort_command: one publisher (the controller), the plant and the recorder
+    subscribed; -v names each with ros2's fields, a GID each, reliable QoS."""
+    out, _, _ = ros(run, 'topic', 'info', topics.EFFORT_COMMAND)
+    assert out == (f'Type: {topics.TYPES[topics.EFFORT_COMMAND]}\nPublisher count: 1\nSubscription count: 2\n')
+    out, _, _ = ros(run, 'topic', 'info', topics.EFFORT_COMMAND, '-v')
+    head, publishers, subscriptions = out.split('count: ')
+    assert head == f'Type: {topics.TYPES[topics.EFFORT_COMMAND]}\n\nPublisher '
+    endpoints = [block for block in (publishers + subscriptions).split('\n\n') if block.startswith('Node name: ')]
+    fields = [dict(line.split(': ', 1) for line in block.splitlines() if ': ' in line) for block in endpoints]
+    ends = [(f['Node name'], f['Endpoint type']) for f in fields]
+    assert ends[0] == ('impedance_controller', 'PUBLISHER')
+    assert sorted(ends[1:]) == [('bag_recorder', 'SUBSCRIPTION'), ('plant', 'SUBSCRIPTION')]
+    for f in fields:
+        assert f['Topic type'] == topics.TYPES[topics.EFFORT_COMMAND] and f['Node namespace'] == '/'
+        assert f['Topic type hash'].startswith('RIHS01_') and f['  Reliability'] == 'RELIABLE'
+        assert len(f['GID'].split('.')) >= 16
+    assert len({f['GID'] for f in fields}) == 3
+    assert publishers.startswith('1\n\nNode name: ') and subscriptions.startswith('2\n\nNode name: ')
+    assert out.endswith('\n\n')
+    _, err, code = ros(run, 'topic', 'info', '/no_such_topic', '--spin-time', '1', check=False)
+    assert code == 1 and 'topic /no_such_topic not found' in one_line(err)
+
+
+def test_node_info_lists_what_the_node_subscribes_publishes_and_serves(run):
+    """/impedance_controller as ros2 node info prints it: the contract's inputs and
+    outputs of the controller, its parameter services, and empty sections as blank lines."""
+    out, _, _ = ros(run, 'node', 'info', 'impedance_controller')
+    lines = out.splitlines()
+    assert lines[0] == '/impedance_controller'
+    titles = ['  Subscribers:', '  Publishers:', '  Service Servers:', '  Service Clients:',
+              '  Action Servers:', '  Action Clients:']
+    at = [lines.index(t) for t in titles]
+    assert at == sorted(at)
+    section = {t: lines[a + 1:b] for t, a, b in zip(titles, at, at[1:] + [len(lines)])}
+    subscribed = dict(line.strip().split(': ') for line in section['  Subscribers:'])
+    published = dict(line.strip().split(': ') for line in section['  Publishers:'])
+    for topic in (topics.JOINT_STATES, topics.TARGET_POSE, topics.TARGET_TWIST):
+        assert subscribed[topic] == topics.TYPES[topic]
+    for topic in topics.PUBLISHES['impedance_controller']:
+        assert published[topic] == topics.TYPES[topic]
+    servers = dict(line.strip().split(': ') for line in section['  Service Servers:'])
+    assert servers['/impedance_controller/set_parameters'] == 'rcl_interfaces/srv/SetParameters'
+    assert section['  Action Servers:'] == [''] and section['  Action Clients:'] == ['']
+    assert all(line.startswith('    ') for t in titles for line in section[t] if line)
+    _, err, code = ros(run, 'node', 'info', '/no_such_node', '--timeout', '1', check=False)
+    assert code == 1 and 'node /no_such_node not found' in one_line(err)
