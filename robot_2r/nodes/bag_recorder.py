@@ -142,9 +142,12 @@ class BagRecorder(SuiteNode):
 
     def on_ambiguous_topic(self, reason: str) -> None:
         """Jazzy: a topic whose messages cannot be attributed fails the recording, and
-        nothing more is written: the bag keeps what came before."""
+        nothing more is written: the bag keeps what came before. It finishes the run
+        (``on_finished``), as a failed write does: a free-running run would otherwise go on
+        unrecorded until stopped, and its stop line would hide why the bag ends there."""
         self.failure = self.failure or f'not recorded: {reason}'
         self._refusing = True
+        self.mark_finished()
 
     def _callback(self, topic: str, connection):
         """The subscription callback of ``topic``. A per-step topic's message is gated like

@@ -440,3 +440,76 @@ def test_node_info_lists_what_the_node_subscribes_publishes_and_serves(run):
     assert all(line.startswith('    ') for t in titles for line in section[t] if line)
     _, err, code = ros(run, 'node', 'info', '/no_such_node', '--timeout', '1', check=False)
     assert code == 1 and 'node /no_such_node not found' in one_line(err)
+
+
+STRANGER_EFFORT = [12.5, -7.25]
+
+
+def test_topic_pub_once_on_a_run_s_input_is_counted_and_kept_out_of_the_bag(tmp_path):
+    """A user's ``topic pub --once /effort_command`` (printed as ros2's) on a recording run
+    of its own: the plant logs and counts the stranger and the bag holds none of its
+    message, every command in it the controller's, one a step from t = 0 on. Kilted: the
+    run goes on, recorded. Jazzy (its messages name no publisher): the run goes on, or, if
+    the message reached the recorder while both writers were matched, the run stops at
+    once, exit 1, with the line saying so (before the fix it went on unrecorded, and its
+    Ctrl-C line hid why the bag ended there)."""
+    from robot_2r.testing import read_bag_messages
+    from test.markers import NAMES_PUBLISHER
+    live = LiveRun(tmp_path)
+    try:
+        values = f'{{header: auto, name: [joint1, joint2], effort: {STRANGER_EFFORT}}}'
+        # --keep-alive 1.5: the stranger stays in the graph past the nodes' 0.5 s look at it
+        out, _, _ = ros(live, 'topic', 'pub', '--once', '--keep-alive', '1.5', topics.EFFORT_COMMAND,
+                        topics.TYPES[topics.EFFORT_COMMAND], values)
+        lines = out.splitlines()
+        assert 'publisher: beginning loop' in lines and lines[-1] == '', out
+        [published] = [line for line in lines if line.startswith('publishing #1: sensor_msgs.msg.JointState(')]
+        assert f'effort={STRANGER_EFFORT})' in published
+        assert all(line == 'Waiting for at least 1 matching subscription(s)...'
+                   for line in lines[:lines.index('publisher: beginning loop')])
+        deadline = time.monotonic() + 5.0   # a failed recording stops the run within this
+        while live.proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        going_on = live.proc.poll() is None
+        if going_on:
+            after = yaml.safe_load(ros(live, 'topic', 'echo', topics.JOINT_STATES, '--once')[0].rsplit('---\n', 1)[0])
+    finally:
+        code, stdout, stderr = live.stop()
+    assert 'Traceback' not in stderr
+    assert 'a stranger on /effort_command (publisher ' in stderr
+    [strangers] = [line for line in stdout.splitlines() if line.startswith('strangers ')]
+    assert int(strangers.split()[1]) >= 1, stdout
+    commands = [m for _, m in read_bag_messages(live.bag)[topics.EFFORT_COMMAND]]
+    assert len(commands) > 1000 and not any(list(m.effort) == STRANGER_EFFORT for m in commands)
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in commands]
+    assert stamps == list(range(0, stamps[-1] + 1, 1_000_000))   # one a step of the grid, in order
+    if NAMES_PUBLISHER or going_on:
+        assert going_on and code == 130, stderr[-2000:]
+        assert stamps[-1] >= after['header']['stamp']['sec'] * 10**9   # recorded past the stranger
+    else:
+        assert code == 1, stderr[-2000:]
+        last = stderr.strip().splitlines()[-1]
+        assert last.startswith('robot-2r-sim: run failed: not recorded: ') and 'cannot be told' in last, last
+
+
+@pytest.mark.parametrize('args, message', [
+    (('std_msgs/msg/String', 'dat: 1'), "Failed to populate field: String has no field 'dat'"),
+    (('std_msgs/msg/String', 'data: 5'), "Failed to populate field: field 'data' takes a string, got 5"),
+    (('std_msgs/msg/String', '[1, 2]'), 'the passed value needs to be a dictionary in YAML format'),
+    (('std_msgs/msg/NoSuchType',), 'message type std_msgs/msg/NoSuchType: not installed here'),
+])
+def test_topic_pub_refuses_what_does_not_fit_in_one_line(args, message):
+    from robot_2r.domain import DomainLock
+    with DomainLock(use_env=False) as empty:
+        _, err, code = ros(empty.domain_id, 'topic', 'pub', '--once', '/robot_2r_test_note', *args, check=False)
+    assert code == 1 and message in one_line(err), err
+
+
+def test_topic_pub_gives_up_waiting_after_max_wait_time_secs():
+    from robot_2r.domain import DomainLock
+    with DomainLock(use_env=False) as empty:
+        out, err, code = ros(empty.domain_id, 'topic', 'pub', '-1', '/robot_2r_test_note', 'std_msgs/msg/String',
+                             '--max-wait-time-secs', '1', check=False)
+    assert code == 1 and one_line(err) == ('robot-2r-ros: error: Timed out waiting for subscribers: '
+                                           'Expected 1 subscribers but only got 0 subscribers')
+    assert out.startswith('Waiting for at least 1 matching subscription(s)...\n')
