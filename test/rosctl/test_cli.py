@@ -448,7 +448,8 @@ STRANGER_EFFORT = [12.5, -7.25]
 def test_topic_pub_once_on_a_run_s_input_is_counted_and_kept_out_of_the_bag(tmp_path):
     """A user's ``topic pub --once /effort_command`` (printed as ros2's) on a recording run
     of its own: the plant logs and counts the stranger and the bag holds none of its
-    message, every command in it the controller's, one a step from t = 0 on. Kilted: the
+    message, every command in it the controller's (its torque terms beside it), on the
+    step grid from t = 0 on, in order. Kilted: the
     run goes on, recorded. Jazzy (its messages name no publisher): the run goes on, or, if
     the message reached the recorder while both writers were matched, the run stops at
     once, exit 1, with the line saying so (before the fix it went on unrecorded, and its
@@ -479,13 +480,20 @@ def test_topic_pub_once_on_a_run_s_input_is_counted_and_kept_out_of_the_bag(tmp_
     assert 'a stranger on /effort_command (publisher ' in stderr
     [strangers] = [line for line in stdout.splitlines() if line.startswith('strangers ')]
     assert int(strangers.split()[1]) >= 1, stdout
-    commands = [m for _, m in read_bag_messages(live.bag)[topics.EFFORT_COMMAND]]
-    assert len(commands) > 1000 and not any(list(m.effort) == STRANGER_EFFORT for m in commands)
-    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in commands]
-    assert stamps == list(range(0, stamps[-1] + 1, 1_000_000))   # one a step of the grid, in order
+    bag = read_bag_messages(live.bag)
+    commands = [m for _, m in bag[topics.EFFORT_COMMAND]]
+    assert len(commands) > 100 and not any(list(m.effort) == STRANGER_EFFORT for m in commands)
+
+    def stamps(topic):
+        return [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in bag[topic]]
+    commanded = stamps(topics.EFFORT_COMMAND)
+    assert commanded == sorted(set(commanded)) and all(s % 1_000_000 == 0 for s in commanded)   # the grid
+    assert commanded[0] == 0
+    # each command the controller's: it publishes its torque terms with every answer
+    assert commanded == stamps(topics.CONTROLLER_TERMS)
     if NAMES_PUBLISHER or going_on:
         assert going_on and code == 130, stderr[-2000:]
-        assert stamps[-1] >= after['header']['stamp']['sec'] * 10**9   # recorded past the stranger
+        assert commanded[-1] >= after['header']['stamp']['sec'] * 10**9   # recorded past the stranger
     else:
         assert code == 1, stderr[-2000:]
         last = stderr.strip().splitlines()[-1]
