@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import sys
 
-from robot_2r.rosctl.session import LIST_WAIT, Session
+from robot_2r.rosctl.session import LIST_WAIT, NotFound, Session
 
 __all__ = ['node_info', 'node_list']
 
@@ -55,6 +55,7 @@ def node_info(session: Session, node: str, *, timeout: float, include_hidden: bo
     servers and clients, action servers and clients, each ``name: type, ...`` four spaces
     in (the graph's order, as ros2's), after LIST_WAIT s of discovery."""
     from rclpy.action import graph
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     full = session.wait_for_node(node, timeout)
     session.discover(LIST_WAIT)   # all of its endpoints, not only those seen with its name
     namespace, _, name = full.rpartition('/')
@@ -72,7 +73,11 @@ def node_info(session: Session, node: str, *, timeout: float, include_hidden: bo
                 ('Action Clients', lambda n, ns: graph.get_action_client_names_and_types_by_node(own, n, ns)))
     lines = [full]
     for title, lookup in sections:
-        found = [(t, types) for t, types in lookup(name, namespace) if include_hidden or not _hidden(t)]
+        try:
+            names_and_types = lookup(name, namespace)
+        except _rclpy.NodeNameNonExistentError:   # it left the graph while we looked
+            raise NotFound(f'node {full} left ROS_DOMAIN_ID={session.domain_id} while being looked at') from None
+        found = [(t, types) for t, types in names_and_types if include_hidden or not _hidden(t)]
         lines.append(f'  {title}:')
         lines += [f'    {t}: {", ".join(types)}' for t, types in found] or ['']
     print('\n'.join(lines))

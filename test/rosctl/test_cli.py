@@ -275,46 +275,6 @@ def test_bad_arguments_exit_2(args, env, message):
                           text=True, timeout=CLI_TIMEOUT)
     assert done.returncode == 2 and message in done.stderr and 'Traceback' not in done.stderr, done.stderr
 
-
-def _forces_without_stiffness(run_data) -> np.ndarray:
-    """F = D (v~ - v) of eq. 3.11 with K = 0, at every step, from the recorded states."""
-    from robot_2r.model.arm import jacobian
-    D = np.diag([100.0, 100.0])
-    v = np.array([jacobian(q, run_data.arm) @ qd for q, qd in zip(run_data.q, run_data.qd)])
-    return (D @ (run_data.v_target - v).T).T
-
-
-def test_param_set_refuses_read_only_and_bad_values_and_applies_a_live_one(run):
-    """The refused sets change nothing; the accepted one applies from one step on, and the
-    recorded run shows it (the change on /robot_2r/parameter_changes, then the K = 0 law)."""
-    _, err, code = ros(run, 'param', 'set', '/plant', 'm1', '5.0', check=False)
-    assert code == 1 and one_line(err).startswith('Setting parameter failed: ') and 'read-only' in err
-    _, err, code = ros(run, 'param', 'set', '/impedance_controller', 'damping', '[-1.0, 0.0, 0.0, -1.0]',
-                       check=False)
-    assert code == 1 and 'must be positive definite' in one_line(err)
-    assert ros(run, 'param', 'get', '/plant', 'm1')[0] == 'Double value is: 2.0\n'
-    out, _, _ = ros(run, 'param', 'set', '/impedance_controller', 'stiffness', '[0.0, 0.0, 0.0, 0.0]')
-    assert out == 'Set parameter successful\n'
-    assert ros(run, 'param', 'get', '/impedance_controller', 'stiffness')[0] == f'Double values are: {ZERO}\n'
-    out, _, _ = ros(run, 'topic', 'echo', topics.JOINT_STATES, '--once')   # the run goes on
-    code, _, err = run.stop()
-    assert code == 130, err
-
-    from robot_2r.analysis.bag import load_run
-    data = load_run(run.bag)
-    [change] = [c for c in data.parameter_changes if c['node'] == 'impedance_controller']
-    assert (change['name'], change['new']) == ('stiffness', ZERO)
-    assert not any(c['node'] == 'plant' or c['name'] == 'damping' for c in data.parameter_changes)
-    k = change['step']
-    assert 0 < k < data.n - 1
-    after = _forces_without_stiffness(data)
-    answered = np.isfinite(data.force).all(axis=1)   # free-running: a step the controller missed
-    assert answered[k:].sum() > 0.9 * (data.n - k)
-    np.testing.assert_allclose(data.force[k:][answered[k:]], after[k:][answered[k:]], rtol=0, atol=1e-9)
-    before = answered[:k]
-    assert np.abs(data.force[:k][before] - after[:k][before]).max() > 1e-3   # there K = 600 held
-
-
 # ros2cli 0.32 (Jazzy) and 0.37 (Kilted), ros2param/verb/get.py: the label of each type, and
 # the value printed as Python prints it (integer and double arrays as lists since 0.23,
 # ros2cli#804; Humble's 0.18 printed array('d', [...])).
@@ -440,6 +400,46 @@ def test_node_info_lists_what_the_node_subscribes_publishes_and_serves(run):
     assert all(line.startswith('    ') for t in titles for line in section[t] if line)
     _, err, code = ros(run, 'node', 'info', '/no_such_node', '--timeout', '1', check=False)
     assert code == 1 and 'node /no_such_node not found' in one_line(err)
+
+
+def _forces_without_stiffness(run_data) -> np.ndarray:
+    """F = D (v~ - v) of eq. 3.11 with K = 0, at every step, from the recorded states."""
+    from robot_2r.model.arm import jacobian
+    D = np.diag([100.0, 100.0])
+    v = np.array([jacobian(q, run_data.arm) @ qd for q, qd in zip(run_data.q, run_data.qd)])
+    return (D @ (run_data.v_target - v).T).T
+
+
+def test_param_set_refuses_read_only_and_bad_values_and_applies_a_live_one(run):
+    """The refused sets change nothing; the accepted one applies from one step on, and the
+    recorded run shows it (the change on /robot_2r/parameter_changes, then the K = 0 law)."""
+    _, err, code = ros(run, 'param', 'set', '/plant', 'm1', '5.0', check=False)
+    assert code == 1 and one_line(err).startswith('Setting parameter failed: ') and 'read-only' in err
+    _, err, code = ros(run, 'param', 'set', '/impedance_controller', 'damping', '[-1.0, 0.0, 0.0, -1.0]',
+                       check=False)
+    assert code == 1 and 'must be positive definite' in one_line(err)
+    assert ros(run, 'param', 'get', '/plant', 'm1')[0] == 'Double value is: 2.0\n'
+    out, _, _ = ros(run, 'param', 'set', '/impedance_controller', 'stiffness', '[0.0, 0.0, 0.0, 0.0]')
+    assert out == 'Set parameter successful\n'
+    assert ros(run, 'param', 'get', '/impedance_controller', 'stiffness')[0] == f'Double values are: {ZERO}\n'
+    out, _, _ = ros(run, 'topic', 'echo', topics.JOINT_STATES, '--once')   # the run goes on
+    code, _, err = run.stop()
+    assert code == 130, err
+
+    from robot_2r.analysis.bag import load_run
+    data = load_run(run.bag)
+    [change] = [c for c in data.parameter_changes if c['node'] == 'impedance_controller']
+    assert (change['name'], change['new']) == ('stiffness', ZERO)
+    assert not any(c['node'] == 'plant' or c['name'] == 'damping' for c in data.parameter_changes)
+    k = change['step']
+    assert 0 < k < data.n - 1
+    after = _forces_without_stiffness(data)
+    answered = np.isfinite(data.force).all(axis=1)   # free-running: a step the controller missed
+    assert answered[k:].sum() > 0.9 * (data.n - k)
+    np.testing.assert_allclose(data.force[k:][answered[k:]], after[k:][answered[k:]], rtol=0, atol=1e-9)
+    before = answered[:k]
+    assert np.abs(data.force[:k][before] - after[:k][before]).max() > 1e-3   # there K = 600 held
+
 
 
 STRANGER_EFFORT = [12.5, -7.25]
