@@ -315,27 +315,27 @@ def test_param_get_prints_every_type_as_ros2_of_this_distribution(run):
 
 def test_refused_sets_name_the_parameter_and_the_types_in_words(run):
     """rclpy's own refusals (Wrong parameter type, expected 'Type.DOUBLE' got 'Type.INTEGER'
-    on Jazzy, expected '3' got '2' on Kilted; Invalid access to undeclared parameter(s): [])
-    read as what they mean; the value is unchanged."""
-    _, err, code = ros(run, 'param', 'set', '/impedance_controller', 'stiffness', '[1, 0, 0, 1]', check=False)
-    assert code == 1 and one_line(err) == (
-        'Setting parameter failed: /impedance_controller stiffness takes a double array, and [1, 0, 0, 1] '
-        'is an integer array (write [1.0, 0.0, 0.0, 1.0])')
-    _, err, code = ros(run, 'param', 'set', '/impedance_controller', 'stiffness', '600.0', check=False)
-    assert code == 1 and one_line(err) == (
-        'Setting parameter failed: /impedance_controller stiffness takes a double array, and 600.0 is a double')
-    _, err, code = ros(run, 'param', 'set', '/plant', 'torque_limit', 'high', check=False)
-    assert code == 1 and one_line(err) == (
-        'Setting parameter failed: /plant torque_limit takes a double array, and high is a string')
-    _, err, code = ros(run, 'param', 'set', '/plant', 'no_such_parameter', '5', check=False)
-    assert code == 1 and one_line(err) == 'Setting parameter failed: node /plant has no parameter no_such_parameter'
-    _, err, code = ros(run, 'param', 'set', '/plant', 'm2', '3.0', check=False)
-    assert code == 1 and 'read-only' in one_line(err) and '/plant m2' in err
-    for line in (err,):
-        assert 'Type.' not in line and "'3'" not in line and '[]' not in line
+    on Jazzy, expected '3' got '2' on Kilted; Invalid access to undeclared parameter(s): [];
+    Trying to set a read-only parameter) read as what they mean; the value is unchanged."""
+    refusals = {
+        ('/impedance_controller', 'stiffness', '[1, 0, 0, 1]'):
+            '/impedance_controller stiffness takes a double array, and [1, 0, 0, 1] is an integer array '
+            '(write [1.0, 0.0, 0.0, 1.0])',
+        ('/impedance_controller', 'stiffness', '600.0'):
+            '/impedance_controller stiffness takes a double array, and 600.0 is a double',
+        ('/plant', 'torque_limit', 'high'): '/plant torque_limit takes a double array, and high is a string',
+        ('/plant', 'watchdog_timeout', '1'): '/plant watchdog_timeout takes a double, and 1 is an integer (write 1.0)',
+        ('/plant', 'no_such_parameter', '5'): 'node /plant has no parameter no_such_parameter',
+        ('/plant', 'm2', '3.0'): '/plant m2 is read-only (it is set before the node starts: --params-file)',
+    }
+    for (node, name, value), reason in refusals.items():
+        _, err, code = ros(run, 'param', 'set', node, name, value, check=False)
+        assert code == 1 and one_line(err) == f'Setting parameter failed: {reason}', (name, value, err)
+        assert 'Type.' not in err and "'3'" not in err and '[]' not in err
     loaded = robot_2r.load(scenario='free')
     stiffness = [float(v) for v in loaded['impedance_controller']['stiffness']]
     assert ros(run, 'param', 'get', '/impedance_controller', 'stiffness')[0] == f'Double values are: {stiffness}\n'
+    assert ros(run, 'param', 'get', '/plant', 'm2')[0] == 'Double value is: 2.0\n'
 
 
 def test_param_describe_prints_type_description_and_constraints(run):
