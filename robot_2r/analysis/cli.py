@@ -47,8 +47,20 @@ from robot_2r.errors import Robot2RError
 PROG = 'robot-2r-analyze'
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors as one line (a Robot2RError), worded for this command."""
+
+    def error(self, message: str):
+        if message.startswith('argument --export') and 'expected one argument' in message:
+            message = (f'--export: give a format ({", ".join(export.FORMATS)}) or a file name '
+                       f'ending {", ".join(export.FORMATS.values())}')
+        elif message.startswith('argument '):
+            message = message.removeprefix('argument ')
+        raise Robot2RError(f'{message} (robot-2r-analyze --help)')
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description=plain_help(__doc__.split('\n\n')[0]),
+    parser = _Parser(prog=PROG, description=plain_help(__doc__.split('\n\n')[0]),
                                      epilog='Definitions: see robot_2r/analysis/metrics.py.')
     parser.add_argument('bags', nargs='+', metavar='BAG', help='rosbag2 bag folder (or its .mcap)')
     parser.add_argument('--out', metavar='DIR', help='write metrics.json and the figures here')
@@ -118,6 +130,7 @@ def _rows(m: dict[str, Any]) -> list[tuple[str, str]]:
     if ct is not None:
         rows += [
             ('contact force peak', _num(ct['peak_force_N'], 'N')),
+            (f'contact force peak after {settle}', _num(ct['peak_force_after_settle_N'], 'N')),
             ('contact force mean (in contact)', _num(ct['mean_force_in_contact_N'], 'N')),
             ('max penetration' + (' (from q)' if 'contact_state' in m.get('recomputed', ()) else ''),
              _mm(ct['max_penetration_m'])),
@@ -125,10 +138,12 @@ def _rows(m: dict[str, Any]) -> list[tuple[str, str]]:
             ('first contact', _s(ct['first_contact_s'])),
         ]
     else:
-        rows += [(name, '-') for name in ('contact force peak', 'contact force mean (in contact)',
+        rows += [(name, '-') for name in ('contact force peak', f'contact force peak after {settle}',
+                                          'contact force mean (in contact)',
                                           'max penetration', 'time in contact', 'first contact')]
     rows += [
         ('peak |tau| command j1 / j2', _pair(tq['peak_command_Nm'], 'N m')),
+        (f'peak |tau| command after {settle}', _pair(tq['peak_command_after_settle_Nm'], 'N m')),
         ('peak |tau_g| j1 / j2', _pair(tq['peak_gravity_Nm'], 'N m')),
         ('peak |tau_f| j1 / j2', _pair(tq['peak_friction_Nm'], 'N m')),
         ('peak |tau_i| j1 / j2', _pair(tq['peak_impedance_Nm'], 'N m')),
@@ -314,10 +329,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Console script entry point; returns the exit code (see the module docstring)."""
     parser = _parser()
     try:
-        args = parser.parse_args(None if argv is None else list(argv))
-    except SystemExit as exc:   # argparse already printed its one-line usage error
-        return int(exc.code or 0)
-    try:
+        try:
+            args = parser.parse_args(None if argv is None else list(argv))
+        except SystemExit as exc:   # --help
+            return int(exc.code or 0)
         return run(args)
     except Robot2RError as err:
         message = ' '.join(str(err).split()) or type(err).__name__   # one line, always

@@ -18,26 +18,34 @@ then runs only the points without a row.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import signal
 import sys
 import threading
 import time
 import uuid
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from robot_2r.arguments import writable_folder
 from robot_2r.errors import Robot2RError
 from robot_2r.sweep import table as tbl
-from robot_2r.sweep.spec import SweepSpec, load_spec, params_yaml, parse_spec
+from robot_2r.sweep.spec import SweepSpec, load_spec, parse_spec
+from robot_2r.sweep.task import make_task
 
-__all__ = ['ALLOWED_FAILURES', 'STOP_GRACE', 'SweepResult', 'sweep']
+__all__ = ['ALLOWED_FAILURES', 'STOP_GRACE', 'Engine', 'PointRunner', 'SweepResult', 'check_engine_args', 'cores',
+           'sweep']
 
 ALLOWED_FAILURES = 1    # a point is retried once after its worker died, then recorded failed
 STOP_GRACE = 5.0        # s of wall time the running points get to stop after a stop request
 POLL = 0.5              # s at most between looks at the stop request and the progress line
+WORKER_MEMORY = 200e6   # bytes a worker process may hold (about 130 MB running in-process points)
+MEMORY_SHARE = 0.8      # of the memory available, the most the workers may take
 
 
 @dataclass
@@ -67,10 +75,12 @@ class SweepResult:
         return self.points - len(self.table)
 
     def summary(self) -> dict[str, Any]:
-        """The figures as plain JSON-able values (``robot-2r-sweep --json``)."""
+        """The figures as plain JSON-able values (``robot-2r-sweep --json``); ``results``
+        is the results.parquet file, None while no point has a row."""
+        results = self.out / tbl.ResultsTable.PARQUET
         return {'out': str(self.out), 'points': self.points, 'rows': len(self.table),
                 'failed': self.failed, 'missing': self.missing, 'stopped': self.stopped,
-                'results': str(self.out / tbl.ResultsTable.PARQUET), 'dashboard': self.dashboard}
+                'results': str(results) if results.is_file() else None, 'dashboard': self.dashboard}
 
 
 def _spec(spec: SweepSpec | Mapping | str | os.PathLike) -> SweepSpec:
@@ -91,9 +101,49 @@ def _set_allowed_failures(dask_scheduler=None, n: int = ALLOWED_FAILURES) -> int
     return n
 
 
-def _address(workers: int | None, scheduler: str | None, client) -> str | None:
+def cores() -> int:
+    """The cores this process may run on (its CPU affinity, else the machine's): the
+    embedded cluster's most workers without ``oversubscribe``."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:   # not Linux
+        return os.cpu_count() or 1
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to new processes (Linux MemAvailable), or None."""
+    try:
+        with open('/proc/meminfo') as f:
+            for line in f:
+                if line.startswith('MemAvailable:'):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _check_workers(workers: int | None, oversubscribe: bool, address: str | None, client) -> None:
+    """Robot2RError for more embedded workers than cores, unless ``oversubscribe``: each
+    runs a simulation flat out, so more only share the cores; and, oversubscribed too, for
+    more than the memory available holds (:data:`WORKER_MEMORY` each, with a margin)."""
+    if workers is None or address or client is not None:
+        return
+    n = cores()
+    if workers > n and not oversubscribe:
+        raise Robot2RError(f'--workers: {workers} is more than the {n} cores of this machine; give at most '
+                           f'{n}, or add --oversubscribe to start {workers} worker processes anyway')
+    available = _available_memory()
+    if available is not None and workers * WORKER_MEMORY > MEMORY_SHARE * available:
+        most = max(1, int(MEMORY_SHARE * available // WORKER_MEMORY))
+        raise Robot2RError(f'--workers: {workers} worker processes need about '
+                           f'{workers * WORKER_MEMORY / 1e9:.0f} GB, more than this machine has free '
+                           f'({available / 1e9:.1f} GB); give at most {most}')
+
+
+def check_engine_args(workers: int | None, scheduler: str | None, client, oversubscribe: bool = False) -> str | None:
     """The scheduler to reach (None: the client given, or a LocalCluster); Robot2RError
-    for workers or a scheduler that cannot be."""
+    for workers or a scheduler that cannot be (more embedded workers than cores without
+    ``oversubscribe``, or than the free memory holds), before any worker starts."""
     import dask
     address = scheduler or (None if client is not None else dask.config.get('scheduler-address', None))
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
@@ -102,18 +152,23 @@ def _address(workers: int | None, scheduler: str | None, client) -> str | None:
         raise Robot2RError('--workers: the cluster of --scheduler (or the client given) has its own workers')
     if scheduler is not None and (not isinstance(scheduler, str) or '://' not in scheduler):
         raise Robot2RError(f'--scheduler: expected an address such as tcp://HOST:8786, got {scheduler!r}')
+    _check_workers(workers, oversubscribe, address, client)
     return address
 
 
-class _Engine:
-    """The Dask client of a sweep, and the cluster it made (closed by :meth:`close`)."""
+class Engine:
+    """The Dask client of a sweep or a study, and the cluster it made (closed by :meth:`close`).
 
-    def __init__(self, *, workers: int | None, scheduler: str | None, client):
+    ``workers``: processes of an embedded LocalCluster (default one per core; more than
+    :func:`cores` only with ``oversubscribe``); ``scheduler``: an existing cluster's address;
+    ``client``: the caller's (not closed here)."""
+
+    def __init__(self, *, workers: int | None, scheduler: str | None, client, oversubscribe: bool = False):
         from distributed import Client
         self._asked, self._threads = 0.0, 1
         self.cluster = None
         self.own_client = client is None
-        address = _address(workers, scheduler, client)
+        address = check_engine_args(workers, scheduler, client, oversubscribe)
         if client is not None:
             self.client = client
         elif address:
@@ -123,7 +178,7 @@ class _Engine:
                 raise Robot2RError(f'--scheduler: cannot reach the Dask scheduler at {address}: '
                                    f'{" ".join(str(err).split())}') from err
         else:
-            n = workers or os.cpu_count() or 1
+            n = workers or cores()
             try:
                 self.cluster = _local_cluster(n)
             except (OSError, RuntimeError, TimeoutError) as err:
@@ -136,6 +191,7 @@ class _Engine:
 
     @property
     def dashboard(self) -> str | None:
+        """The Dask dashboard's address, or None."""
         try:
             return self.client.dashboard_link
         except Exception:  # noqa: BLE001 - no dashboard (bokeh missing, or a remote one off)
@@ -169,16 +225,48 @@ class _Engine:
             logger.setLevel(level)
 
 
+@contextlib.contextmanager
+def _interrupt_blocked():
+    """SIGINT blocked in this thread for the block, and so in every thread started in it
+    and every process those threads start (a signal mask is inherited by threads and kept
+    across fork and exec); a SIGINT that comes meanwhile waits, and is handled as the block
+    ends. The mask is this thread's only: the process's other threads still take signals."""
+    if not hasattr(signal, 'pthread_sigmask'):
+        yield
+        return
+    # multiprocessing starts its resource tracker with the first process, and unblocks
+    # SIGINT in the starting thread after it (resource_tracker.ensure_running): started
+    # here first, it leaves the mask alone.
+    from multiprocessing import resource_tracker
+    resource_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _local_cluster(n: int):
     """Worker processes (n) with one thread each (a run is single-threaded Python), the
-    dashboard on :8787 (or a free port), no statistical profiler."""
+    dashboard on :8787 (or a free port), no statistical profiler.
+
+    A Ctrl-C at the terminal reaches the worker processes too: one while they import would
+    end them with a traceback each and fail the start. So the cluster is made with SIGINT
+    blocked (:func:`_interrupt_blocked`): its event loop's thread, and so every worker
+    process it starts (a replacement after a death too), begins with SIGINT blocked, until
+    :class:`~robot_2r.sweep.plugin.IgnoreInterrupt` ignores it there and unblocks it. The
+    sweep's own Ctrl-C, if one came during the start, is handled once the cluster stands
+    (1-3 s for two workers), and the sweep then stops as at any other moment."""
     import logging
 
     import dask
     from distributed import LocalCluster
     # Dask's statistical profiler keeps an hour of each worker's call stacks: ~1 MB a run of
     # the suite's, for nothing a sweep reads (docs/performance.md, Sweeps).
-    with dask.config.set({'distributed.worker.profile.enabled': False}):
+    with dask.config.set({'distributed.worker.profile.enabled': False}), _interrupt_blocked(), \
+            warnings.catch_warnings():
+        # 8787 taken (another sweep, another Dask): a free port, which the dashboard line names
+        warnings.filterwarnings('ignore', message='Port 8787 is already in use', category=UserWarning)
         return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=':8787',
                             silence_logs=logging.ERROR)
 
@@ -218,11 +306,11 @@ class _Progress:
             print(file=sys.stderr, flush=True)
 
 
-def _tasks(spec: SweepSpec, points, out: Path, bags: bool, stop: str) -> list[dict[str, Any]]:
-    """Plain values for each worker: what run_point takes."""
-    return [{'point': p.id, 'scenario': spec.scenario, 'duration': spec.duration, 'mode': spec.mode,
-             'diagnostics': spec.diagnostics, 'params': params_yaml(spec, p),
-             'bag': str((out / 'bags' / p.id).resolve()) if bags else None, 'stop': stop}
+def _tasks(spec: SweepSpec, points, out: Path, bags: bool) -> list[dict[str, Any]]:
+    """What run_point takes for each point."""
+    return [make_task(p.id, scenario=spec.scenario, duration=spec.duration, mode=spec.mode,
+                      diagnostics=spec.diagnostics, overrides={**spec.fixed, **p.values},
+                      bag=(out / 'bags' / p.id).resolve() if bags else None)
             for p in points]
 
 
@@ -238,14 +326,15 @@ def _lost(point: str, err: BaseException) -> dict[str, Any]:
 def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike | None = None,
           workers: int | None = None, scheduler: str | None = None, client=None, resume: bool = False,
           bags: bool = False, quiet: bool = True, stop_event: threading.Event | None = None,
-          plots: bool = True) -> SweepResult:
+          plots: bool = True, oversubscribe: bool = False) -> SweepResult:
     """Run every point of a sweep spec on Dask and return the table.
 
     Args:
         spec: a spec file, a mapping (as the file holds it) or a parsed :class:`SweepSpec`.
         out: the sweep's folder (default ``sweeps/<scenario>-<time>``); must hold no sweep
             unless ``resume``.
-        workers: worker processes of the embedded LocalCluster (default: one per core).
+        workers: worker processes of the embedded LocalCluster (default: one per core; more
+            than :func:`cores` only with ``oversubscribe``).
         scheduler: a Dask scheduler's address (``tcp://HOST:8786``) to run on instead.
         client: a ``distributed.Client`` of the caller's to run on (not closed here).
         resume: run only the points without a row in ``out`` (the spec must be the same).
@@ -254,17 +343,20 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
         quiet: False prints the dashboard's address and a progress line on stderr.
         stop_event: set it (from a signal handler, say) to stop the sweep.
         plots: write ``out/plots/`` at the end.
+        oversubscribe: allow more ``workers`` than the machine has cores.
 
     Raises:
-        Robot2RError: a bad spec, argument or scheduler, before any run starts.
+        Robot2RError: a bad spec, argument, ``out`` or scheduler, before a worker starts.
     """
     spec = _spec(spec)
-    _address(workers, scheduler, client)   # a bad argument stops the sweep before anything is written
+    # a bad argument stops the sweep before anything is written or started
+    check_engine_args(workers, scheduler, client, oversubscribe)
     out = Path(out) if out is not None else _default_out(spec)
     results = tbl.ResultsTable(out, spec, resume=resume)
+    writable_folder('--out', out)
     todo = [p for p in spec.points if p.id not in results.done]
     values = {p.id: p.values for p in spec.points}
-    engine = _Engine(workers=workers, scheduler=scheduler, client=client) if todo else None
+    engine = Engine(workers=workers, scheduler=scheduler, client=client, oversubscribe=oversubscribe) if todo else None
     try:
         results.begin()
     except BaseException:
@@ -295,76 +387,121 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
                        dashboard=dashboard)
 
 
-def _run(engine: _Engine, spec, todo, values, results, out, bags, progress, stop_event) -> str | None:
-    """Submit the points, write each row as it arrives; the stop's reason if stopped.
+class PointRunner:
+    """Runs on an engine's workers, as many in flight as the cluster has worker threads: the
+    one way a sweep's points and a study's trials reach :func:`robot_2r.sweep.task.run_point`.
 
-    As many points are in flight as the cluster has worker threads, each submitted as a
-    thread frees: a point is on a worker only while it runs, so a worker's death counts
-    against the point it was running alone (Dask also counts the tasks queued on a dead
-    worker), and the running count is exact."""
+    The caller submits a task (:func:`robot_2r.sweep.task.make_task`) while :meth:`slots` is
+    above zero and collects the outcomes as they end (:meth:`collect`). A point is on a worker
+    only while it runs, so a worker's death counts against the point it was running alone
+    (Dask also counts the tasks queued on a dead worker), and :attr:`running` is exact.
+    :meth:`stop` sets the Dask event the running points watch: they stop between steps and
+    return ``status: stopped``. A task that raised (its worker died twice: KilledWorker)
+    comes back as a failed outcome, never as an exception.
+    """
+
+    def __init__(self, engine: Engine, *, kind: str = 'sweep'):
+        from distributed import Event, as_completed
+        self.engine = engine
+        run_id = uuid.uuid4().hex[:8]
+        self._prefix = f'robot_2r-{kind}-{run_id}-'
+        self.stop_name = f'robot_2r-{kind}-stop-{run_id}'
+        self._stop = Event(self.stop_name, client=engine.client)
+        self._in_flight: dict[str, Any] = {}
+        self._queue = as_completed()
+
+    @property
+    def running(self) -> int:
+        """Runs submitted and not yet collected."""
+        return len(self._in_flight)
+
+    def slots(self) -> int:
+        """How many more runs may be submitted now."""
+        return max(0, self.engine.threads() - len(self._in_flight))
+
+    def submit(self, task: dict[str, Any]) -> None:
+        """Start one run (its ``point`` must be unique among those in flight)."""
+        from robot_2r.sweep.task import run_point
+        key = self._prefix + task['point']
+        future = self.engine.client.submit(run_point, {**task, 'stop': self.stop_name}, key=key, pure=False)
+        self._in_flight[key] = future
+        self._queue.add(future)
+
+    def collect(self, timeout: float = POLL) -> list[tuple[str, dict[str, Any]]]:
+        """The runs that have ended, as (point id, outcome), waiting up to ``timeout`` s for
+        the first; [] if none ended by then. Cancelled runs are left out."""
+        from distributed import wait
+        if not self._queue.has_ready() and self._in_flight:
+            try:   # back as soon as a run is done
+                wait(list(self._in_flight.values()), timeout=timeout, return_when='FIRST_COMPLETED')
+            except TimeoutError:
+                pass
+        if not self._queue.has_ready():
+            return []
+        ended = []
+        for future in self._queue.next_batch(block=False):
+            self._in_flight.pop(future.key, None)
+            point = future.key[len(self._prefix):]
+            if not future.cancelled():
+                try:
+                    outcome = future.result()
+                except Exception as err:  # noqa: BLE001 - a lost task is a failed run, never the caller's end
+                    outcome = _lost(point, err)
+                ended.append((point, outcome))
+            future.release()
+        return ended
+
+    def stop(self) -> None:
+        """The running points stop between steps (their outcomes say ``stopped``)."""
+        self._stop.set()
+
+    def cancel(self) -> None:
+        """Cancel every run still in flight (after :meth:`stop` and its grace)."""
+        self.engine.client.cancel(list(self._in_flight.values()))
+        self._in_flight.clear()
+
+
+def _run(engine: Engine, spec, todo, values, results, out, bags, progress, stop_event) -> str | None:
+    """Submit the points, write each row as it arrives; the stop's reason if stopped."""
     from collections import deque
-
-    from distributed import Event, as_completed, wait
-
-    from robot_2r.sweep.task import run_point
-    sweep_id = uuid.uuid4().hex[:8]
-    stop_name = f'robot_2r-sweep-stop-{sweep_id}'
-    stop = Event(stop_name, client=engine.client)
-    waiting = deque((f'robot_2r-{sweep_id}-{t["point"]}', t) for t in _tasks(spec, todo, out, bags, stop_name))
-    in_flight: dict[str, Any] = {}
-    queue = as_completed()
+    runner = PointRunner(engine)
+    waiting = deque(_tasks(spec, todo, out, bags))
     stopped = None
     deadline = math.inf
 
     def top_up() -> None:
-        slots = engine.threads() - len(in_flight)
-        while waiting and slots > 0:
-            key, task = waiting.popleft()
-            in_flight[key] = future = engine.client.submit(run_point, task, key=key, pure=False)
-            queue.add(future)
-            slots -= 1
-        progress.running = len(in_flight)
+        while waiting and runner.slots():
+            runner.submit(waiting.popleft())
+        progress.running = runner.running
     try:
-        while waiting or in_flight:
+        while waiting or runner.running:
             if stopped is None and stop_event is not None and stop_event.is_set():
                 stopped = getattr(stop_event, 'name', None) or 'a stop request'
-                stop.set()       # the running points stop between steps
+                runner.stop()    # the running points stop between steps
                 waiting.clear()  # and no new one starts
                 deadline = time.monotonic() + STOP_GRACE
             if time.monotonic() > deadline:
                 break
             top_up()
-            if not queue.has_ready():
+            ended = runner.collect(POLL)
+            if not ended:
                 progress.show()
-                try:   # back as soon as a point is done, or to look at the stop request
-                    wait(list(in_flight.values()), timeout=POLL, return_when='FIRST_COMPLETED')
-                except TimeoutError:
-                    pass
                 continue
-            done = queue.next_batch(block=False)
-            for future in done:
-                del in_flight[future.key]
             top_up()   # the freed workers start their next points before the rows are written
-            for future in done:
-                _record(future, future.key.rsplit('-', 1)[1], values, results, progress)
-                future.release()
+            for point, outcome in ended:
+                _record(point, outcome, values, results, progress)
+            progress.running = runner.running
             progress.show(force=not progress.tty)
     except KeyboardInterrupt:
         stopped = 'SIGINT'
-        stop.set()
+        runner.stop()
     finally:
-        engine.client.cancel(list(in_flight.values()))
+        runner.cancel()
     return stopped
 
 
-def _record(future, point: str, values, results: tbl.ResultsTable, progress: _Progress) -> None:
-    """The row of a finished future, written; a stopped run's result is dropped."""
-    if future.cancelled():
-        return
-    try:
-        outcome = future.result()
-    except Exception as err:  # noqa: BLE001 - a lost task is a failed row, never the sweep's end
-        outcome = _lost(point, err)
+def _record(point: str, outcome: dict[str, Any], values, results: tbl.ResultsTable, progress: _Progress) -> None:
+    """The row of a finished run, written; a stopped run's result is dropped."""
     if outcome.get('status') == 'stopped':
         return
     results.add(tbl.row(point, values[point], outcome))

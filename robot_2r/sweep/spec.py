@@ -46,7 +46,8 @@ import yaml
 from robot_2r import config as cfg
 from robot_2r.errors import Robot2RError
 
-__all__ = ['MODES', 'Point', 'SweepSpec', 'load_spec', 'params_yaml', 'parse_key', 'parse_spec']
+__all__ = ['MODES', 'Point', 'SweepSpec', 'check_overrides', 'load_spec', 'nest', 'params_yaml', 'parse_key',
+           'parse_spec']
 
 MODES = ('in-process', 'processes')
 TOP_KEYS = ('scenario', 'duration', 'mode', 'diagnostics', 'fixed', 'grid', 'zip', 'samples')
@@ -89,11 +90,20 @@ class SweepSpec:
 
     def overrides(self, point: Point) -> cfg.Config:
         """The point's parameter overrides as {node: {param: value}} (fixed ones included)."""
-        out: cfg.Config = {}
-        for key, value in {**self.fixed, **point.values}.items():
-            node, name = parse_key(key)
-            out.setdefault(node, {})[name] = value
-        return out
+        return nest({**self.fixed, **point.values})
+
+
+def nest(values: dict[str, Any]) -> cfg.Config:
+    """Overrides keyed as a spec names them ({``node.param``: value}) as {node: {param: value}}.
+
+    >>> nest({'impedance_controller.stiffness': [1.0, 0.0, 0.0, 1.0], '/**.m1': 2.0})
+    {'impedance_controller': {'stiffness': [1.0, 0.0, 0.0, 1.0]}, '/**': {'m1': 2.0}}
+    """
+    out: cfg.Config = {}
+    for key, value in values.items():
+        node, name = parse_key(key)
+        out.setdefault(node, {})[name] = value
+    return out
 
 
 def parse_key(key: Any) -> tuple[str, str]:
@@ -231,15 +241,17 @@ def parse_spec(source: Any, *, label: str = 'spec') -> SweepSpec:
     Raises:
         Robot2RError: one line naming the key (and the point, for a point's value).
     """
-    if not isinstance(source, dict):
-        raise Robot2RError(f'{label}: expected a mapping (scenario, duration, grid, ...), got {type(source).__name__}')
+    _top(source, label)
     for key in source:
         if key not in TOP_KEYS:
             raise Robot2RError(f'{key}: unknown spec key (known: {", ".join(TOP_KEYS)})')
     scenario = source.get('scenario')
     if not isinstance(scenario, str) or not scenario:
         raise Robot2RError(f'scenario: expected a scenario name or file, got {scenario!r}')
-    cfg.scenario_path(scenario)
+    try:
+        cfg.scenario_path(scenario)
+    except Robot2RError as err:   # worded for robot-2r-sim's --scenario: here it is the spec's key
+        raise Robot2RError('scenario: ' + str(err).removeprefix('--scenario: ')) from None
     duration = source.get('duration')
     if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not math.isfinite(duration) \
             or duration <= 0:
@@ -266,6 +278,25 @@ def parse_spec(source: Any, *, label: str = 'spec') -> SweepSpec:
     return spec
 
 
+def _top(source: Any, label: str) -> None:
+    """Robot2RError unless the document is a mapping (an empty one, or one of another kind)."""
+    if source is None:
+        raise Robot2RError(f'{label} is empty: a spec names a scenario, a duration and grid, zip or samples')
+    if not isinstance(source, dict):
+        raise Robot2RError(f'{label}: expected a mapping (scenario, duration, grid, ...), got {_kind(source)}')
+
+
+def _kind(value: Any) -> str:
+    """What a YAML document holds, in words: a list, the text 'abc', the number 3."""
+    if isinstance(value, list):
+        return 'a list'
+    if isinstance(value, str):
+        return f'the text {value!r}'
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return f'the number {value!r}'
+    return repr(value)
+
+
 def _check_points(spec: SweepSpec) -> None:
     """Every point's configuration validated as robot-2r-sim does (config.load), each
     distinct one once; a bad one names the point and its values."""
@@ -276,12 +307,19 @@ def _check_points(spec: SweepSpec) -> None:
         if frozen in seen:
             continue
         seen.add(frozen)
-        layer = cfg.merge(overrides, {'plant': {'duration': spec.duration}})
-        try:
-            cfg.load(scenario=spec.scenario, overrides=layer)
-        except Robot2RError as err:
-            values = ', '.join(f'{k}={v!r}' for k, v in point.values.items())
-            raise Robot2RError(f'{err} (point {point.id}: {values})') from None
+        values = ', '.join(f'{k}={v!r}' for k, v in point.values.items())
+        check_overrides(spec.scenario, spec.duration, overrides, where=f'point {point.id}: {values}')
+
+
+def check_overrides(scenario: str, duration: float, overrides: cfg.Config, *, where: str) -> cfg.Config:
+    """The whole configuration of a run of ``scenario`` for ``duration`` s with ``overrides``
+    ({node: {param: value}}), validated as robot-2r-sim validates it (config.load); a bad
+    one raises Robot2RError with its reason and ``(where)``."""
+    layer = cfg.merge(overrides, {'plant': {'duration': duration}})
+    try:
+        return cfg.load(scenario=scenario, overrides=layer)
+    except Robot2RError as err:
+        raise Robot2RError(f'{err} ({where})') from None
 
 
 def params_yaml(spec: SweepSpec, point: Point) -> str:
@@ -300,7 +338,8 @@ def load_spec(path: str | Path) -> SweepSpec:
         source = yaml.load(text, Loader=cfg._Loader)
     except yaml.YAMLError as err:
         raise Robot2RError(f'{path}: not valid YAML: {cfg._yaml_problem(err)}') from err
+    _top(source, str(path))
     try:
-        return parse_spec(source, label=str(path))
-    except Robot2RError as err:
+        return parse_spec(source)
+    except Robot2RError as err:   # the path once, then what is wrong
         raise Robot2RError(f'{path}: {err}') from None

@@ -275,6 +275,132 @@ def test_bad_arguments_exit_2(args, env, message):
                           text=True, timeout=CLI_TIMEOUT)
     assert done.returncode == 2 and message in done.stderr and 'Traceback' not in done.stderr, done.stderr
 
+# ros2cli 0.32 (Jazzy) and 0.37 (Kilted), ros2param/verb/get.py: the label of each type, and
+# the value printed as Python prints it (integer and double arrays as lists since 0.23,
+# ros2cli#804; Humble's 0.18 printed array('d', [...])).
+ROS2_GET_LABELS = {bool: 'Boolean value is:', int: 'Integer value is:', float: 'Double value is:',
+                   str: 'String value is:'}
+ROS2_GET_ARRAY_LABELS = {bool: 'Boolean values are:', int: 'Integer values are:', float: 'Double values are:',
+                         str: 'String values are:'}
+
+
+def test_param_get_prints_every_type_as_ros2_of_this_distribution(run):
+    """Each of the plant's parameters (booleans, integers, doubles, strings, double and
+    string arrays) as ros2 param get prints it, its value the one param dump gives."""
+    dumped = yaml.safe_load(ros(run, 'param', 'dump', '/plant')[0])['/plant']['ros__parameters']
+    flat = {}
+
+    def walk(tree, prefix=''):
+        for key, value in tree.items():
+            if isinstance(value, dict):
+                walk(value, f'{prefix}{key}.')
+            else:
+                flat[prefix + key] = value
+    walk(dumped)
+    kinds = set()
+    for name, value in flat.items():
+        if isinstance(value, list):
+            label = ROS2_GET_ARRAY_LABELS[type(value[0])]
+            kinds.add(('array', type(value[0])))
+        else:
+            label = ROS2_GET_LABELS[type(value)]
+            kinds.add(type(value))
+        out, _, _ = ros(run, 'param', 'get', '/plant', name)
+        assert out == f'{label} {value!r}\n' if isinstance(value, list) else f'{label} {value}\n', (name, out)
+        assert "array('" not in out
+    assert {bool, int, float, str, ('array', float), ('array', str)} <= kinds, kinds
+    out, _, _ = ros(run, 'param', 'get', '/plant', 'friction', '--hide-type')
+    assert out == f'{flat["friction"]}\n'
+
+
+def test_refused_sets_name_the_parameter_and_the_types_in_words(run):
+    """rclpy's own refusals (Wrong parameter type, expected 'Type.DOUBLE' got 'Type.INTEGER'
+    on Jazzy, expected '3' got '2' on Kilted; Invalid access to undeclared parameter(s): [];
+    Trying to set a read-only parameter) read as what they mean; the value is unchanged."""
+    refusals = {
+        ('/impedance_controller', 'stiffness', '[1, 0, 0, 1]'):
+            '/impedance_controller stiffness takes a double array, and [1, 0, 0, 1] is an integer array '
+            '(write [1.0, 0.0, 0.0, 1.0])',
+        ('/impedance_controller', 'stiffness', '600.0'):
+            '/impedance_controller stiffness takes a double array, and 600.0 is a double',
+        ('/plant', 'torque_limit', 'high'): '/plant torque_limit takes a double array, and high is a string',
+        ('/plant', 'watchdog_timeout', '1'): '/plant watchdog_timeout takes a double, and 1 is an integer (write 1.0)',
+        ('/plant', 'no_such_parameter', '5'): 'node /plant has no parameter no_such_parameter',
+        ('/plant', 'm2', '3.0'): '/plant m2 is read-only (it is set before the node starts: --params-file)',
+    }
+    for (node, name, value), reason in refusals.items():
+        _, err, code = ros(run, 'param', 'set', node, name, value, check=False)
+        assert code == 1 and one_line(err) == f'Setting parameter failed: {reason}', (name, value, err)
+        assert 'Type.' not in err and "'3'" not in err and '[]' not in err
+    loaded = robot_2r.load(scenario='free')
+    stiffness = [float(v) for v in loaded['impedance_controller']['stiffness']]
+    assert ros(run, 'param', 'get', '/impedance_controller', 'stiffness')[0] == f'Double values are: {stiffness}\n'
+    assert ros(run, 'param', 'get', '/plant', 'm2')[0] == 'Double value is: 2.0\n'
+
+
+def test_param_describe_prints_type_description_and_constraints(run):
+    """As ros2 param describe: the node's own descriptors (the suite's describe each
+    parameter with its unit), read-only ones marked."""
+    out, _, _ = ros(run, 'param', 'describe', '/plant', 'm1', 'torque_limit')
+    blocks = out.split('Parameter name: ')[1:]
+    assert [b.splitlines()[0] for b in blocks] == ['m1', 'torque_limit']
+    m1 = blocks[0].splitlines()
+    assert m1[1] == '  Type: double' and m1[2].startswith('  Description: kg, ')
+    assert m1[3:] == ['  Constraints:', '    Read only: true']
+    limit = blocks[1].splitlines()
+    assert limit[1] == '  Type: double array' and limit[-1] == '  Constraints:'   # live: no read-only line
+    _, err, code = ros(run, 'param', 'describe', '/plant', 'm1', 'no_such_parameter', check=False)
+    assert code == 1 and one_line(err) == 'robot-2r-ros: error: node /plant has no parameter no_such_parameter'
+
+
+def test_topic_info_counts_and_verbose_endpoints_are_the_run_s(run):
+    """/effort_command: one publisher (the controller), the plant and the recorder
+    subscribed; -v names each with ros2's fields, a GID each, reliable QoS."""
+    out, _, _ = ros(run, 'topic', 'info', topics.EFFORT_COMMAND)
+    assert out == (f'Type: {topics.TYPES[topics.EFFORT_COMMAND]}\nPublisher count: 1\nSubscription count: 2\n')
+    out, _, _ = ros(run, 'topic', 'info', topics.EFFORT_COMMAND, '-v')
+    head, publishers, subscriptions = out.split('count: ')
+    assert head == f'Type: {topics.TYPES[topics.EFFORT_COMMAND]}\n\nPublisher '
+    endpoints = [block for block in (publishers + subscriptions).split('\n\n') if block.startswith('Node name: ')]
+    fields = [dict(line.split(': ', 1) for line in block.splitlines() if ': ' in line) for block in endpoints]
+    ends = [(f['Node name'], f['Endpoint type']) for f in fields]
+    assert ends[0] == ('impedance_controller', 'PUBLISHER')
+    assert sorted(ends[1:]) == [('bag_recorder', 'SUBSCRIPTION'), ('plant', 'SUBSCRIPTION')]
+    for f in fields:
+        assert f['Topic type'] == topics.TYPES[topics.EFFORT_COMMAND] and f['Node namespace'] == '/'
+        assert f['Topic type hash'].startswith('RIHS01_') and f['  Reliability'] == 'RELIABLE'
+        assert len(f['GID'].split('.')) >= 16
+    assert len({f['GID'] for f in fields}) == 3
+    assert publishers.startswith('1\n\nNode name: ') and subscriptions.startswith('2\n\nNode name: ')
+    assert out.endswith('\n\n')
+    _, err, code = ros(run, 'topic', 'info', '/no_such_topic', '--spin-time', '1', check=False)
+    assert code == 1 and 'topic /no_such_topic not found' in one_line(err)
+
+
+def test_node_info_lists_what_the_node_subscribes_publishes_and_serves(run):
+    """/impedance_controller as ros2 node info prints it: the contract's inputs and
+    outputs of the controller, its parameter services, and empty sections as blank lines."""
+    out, _, _ = ros(run, 'node', 'info', 'impedance_controller')
+    lines = out.splitlines()
+    assert lines[0] == '/impedance_controller'
+    titles = ['  Subscribers:', '  Publishers:', '  Service Servers:', '  Service Clients:',
+              '  Action Servers:', '  Action Clients:']
+    at = [lines.index(t) for t in titles]
+    assert at == sorted(at)
+    section = {t: lines[a + 1:b] for t, a, b in zip(titles, at, at[1:] + [len(lines)])}
+    subscribed = dict(line.strip().split(': ') for line in section['  Subscribers:'])
+    published = dict(line.strip().split(': ') for line in section['  Publishers:'])
+    for topic in (topics.JOINT_STATES, topics.TARGET_POSE, topics.TARGET_TWIST):
+        assert subscribed[topic] == topics.TYPES[topic]
+    for topic in topics.PUBLISHES['impedance_controller']:
+        assert published[topic] == topics.TYPES[topic]
+    servers = dict(line.strip().split(': ') for line in section['  Service Servers:'])
+    assert servers['/impedance_controller/set_parameters'] == 'rcl_interfaces/srv/SetParameters'
+    assert section['  Action Servers:'] == [''] and section['  Action Clients:'] == ['']
+    assert all(line.startswith('    ') for t in titles for line in section[t] if line)
+    _, err, code = ros(run, 'node', 'info', '/no_such_node', '--timeout', '1', check=False)
+    assert code == 1 and 'node /no_such_node not found' in one_line(err)
+
 
 def _forces_without_stiffness(run_data) -> np.ndarray:
     """F = D (v~ - v) of eq. 3.11 with K = 0, at every step, from the recorded states."""
@@ -313,3 +439,85 @@ def test_param_set_refuses_read_only_and_bad_values_and_applies_a_live_one(run):
     np.testing.assert_allclose(data.force[k:][answered[k:]], after[k:][answered[k:]], rtol=0, atol=1e-9)
     before = answered[:k]
     assert np.abs(data.force[:k][before] - after[:k][before]).max() > 1e-3   # there K = 600 held
+
+
+
+STRANGER_EFFORT = [12.5, -7.25]
+
+
+def test_topic_pub_once_on_a_run_s_input_is_counted_and_kept_out_of_the_bag(tmp_path):
+    """A user's ``topic pub --once /effort_command`` (printed as ros2's) on a recording run
+    of its own: the plant logs and counts the stranger and the bag holds none of its
+    message, every command in it the controller's (its torque terms beside it), on the
+    step grid from t = 0 on, in order. Kilted: the
+    run goes on, recorded. Jazzy (its messages name no publisher): the run goes on, or, if
+    the message reached the recorder while both writers were matched, the run stops at
+    once, exit 1, with the line saying so (before the fix it went on unrecorded, and its
+    Ctrl-C line hid why the bag ended there)."""
+    from robot_2r.testing import read_bag_messages
+    from test.markers import NAMES_PUBLISHER
+    live = LiveRun(tmp_path)
+    try:
+        values = f'{{header: auto, name: [joint1, joint2], effort: {STRANGER_EFFORT}}}'
+        # --keep-alive 1.5: the stranger stays in the graph past the nodes' 0.5 s look at it
+        out, _, _ = ros(live, 'topic', 'pub', '--once', '--keep-alive', '1.5', topics.EFFORT_COMMAND,
+                        topics.TYPES[topics.EFFORT_COMMAND], values)
+        lines = out.splitlines()
+        assert 'publisher: beginning loop' in lines and lines[-1] == '', out
+        [published] = [line for line in lines if line.startswith('publishing #1: sensor_msgs.msg.JointState(')]
+        assert f'effort={STRANGER_EFFORT})' in published
+        assert all(line == 'Waiting for at least 1 matching subscription(s)...'
+                   for line in lines[:lines.index('publisher: beginning loop')])
+        deadline = time.monotonic() + 5.0   # a failed recording stops the run within this
+        while live.proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        going_on = live.proc.poll() is None
+        if going_on:
+            after = yaml.safe_load(ros(live, 'topic', 'echo', topics.JOINT_STATES, '--once')[0].rsplit('---\n', 1)[0])
+    finally:
+        code, stdout, stderr = live.stop()
+    assert 'Traceback' not in stderr
+    assert 'a stranger on /effort_command (publisher ' in stderr
+    [strangers] = [line for line in stdout.splitlines() if line.startswith('strangers ')]
+    assert int(strangers.split()[1]) >= 1, stdout
+    bag = read_bag_messages(live.bag)
+    commands = [m for _, m in bag[topics.EFFORT_COMMAND]]
+    assert len(commands) > 100 and not any(list(m.effort) == STRANGER_EFFORT for m in commands)
+
+    def stamps(topic):
+        return [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in bag[topic]]
+    commanded = stamps(topics.EFFORT_COMMAND)
+    assert commanded == sorted(set(commanded)) and all(s % 1_000_000 == 0 for s in commanded)   # the grid
+    assert commanded[0] == 0
+    # each command the controller's: it publishes its torque terms with every answer
+    assert commanded == stamps(topics.CONTROLLER_TERMS)
+    if NAMES_PUBLISHER or going_on:
+        assert going_on and code == 130, stderr[-2000:]
+        assert commanded[-1] >= after['header']['stamp']['sec'] * 10**9   # recorded past the stranger
+    else:
+        assert code == 1, stderr[-2000:]
+        last = stderr.strip().splitlines()[-1]
+        assert last.startswith('robot-2r-sim: run failed: not recorded: ') and 'cannot be told' in last, last
+
+
+@pytest.mark.parametrize('args, message', [
+    (('std_msgs/msg/String', 'dat: 1'), "Failed to populate field: String has no field 'dat'"),
+    (('std_msgs/msg/String', 'data: 5'), "Failed to populate field: field 'data' takes a string, got 5"),
+    (('std_msgs/msg/String', '[1, 2]'), 'the passed value needs to be a dictionary in YAML format'),
+    (('std_msgs/msg/NoSuchType',), 'message type std_msgs/msg/NoSuchType: not installed here'),
+])
+def test_topic_pub_refuses_what_does_not_fit_in_one_line(args, message):
+    from robot_2r.domain import DomainLock
+    with DomainLock(use_env=False) as empty:
+        _, err, code = ros(empty.domain_id, 'topic', 'pub', '--once', '/robot_2r_test_note', *args, check=False)
+    assert code == 1 and message in one_line(err), err
+
+
+def test_topic_pub_gives_up_waiting_after_max_wait_time_secs():
+    from robot_2r.domain import DomainLock
+    with DomainLock(use_env=False) as empty:
+        out, err, code = ros(empty.domain_id, 'topic', 'pub', '-1', '/robot_2r_test_note', 'std_msgs/msg/String',
+                             '--max-wait-time-secs', '1', check=False)
+    assert code == 1 and one_line(err) == ('robot-2r-ros: error: Timed out waiting for subscribers: '
+                                           'Expected 1 subscribers but only got 0 subscribers')
+    assert out.startswith('Waiting for at least 1 matching subscription(s)...\n')
