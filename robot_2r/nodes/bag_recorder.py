@@ -135,7 +135,10 @@ class BagRecorder(SuiteNode):
                 sub = self.create_subscription(message_class(topics.TYPES[topic]), topic, callback, qos, raw=True)
             if topic == topics.CLOCK:
                 self._clock_sub = sub
-        self.ready = ReadyReporter(self, [], self.step_topics)
+        # Its report goes on until the run's t_1, saying which topics' t_0 the bag holds
+        # ("first"): the plant's first step waits for those (robot_2r.nodes.first_step).
+        self._reporting = True
+        self.ready = ReadyReporter(self, [], self.step_topics, extra=self._first_steps)
         if self.expected == 0 and self._clock_sub is not None:
             # Not told how long the run is: it ends when the plant's /clock writer has gone.
             self.create_timer(0.1, self._check_run_over, clock=RosClock(clock_type=ClockType.STEADY_TIME))
@@ -203,6 +206,8 @@ class BagRecorder(SuiteNode):
                     if self._clocks % PROGRESS_EVERY == 0:
                         self.report_progress()
             counts[topic] = count = counts[topic] + 1
+            if count == 1 and self._reporting:
+                self.ready.report()  # its t_0 is in the bag: the plant may be waiting for that
             if count >= expected > 0 and not self.finished and self.complete():
                 self._settle()
             return True  # one of the run's steps, written: the topic's publisher is bound
@@ -233,13 +238,19 @@ class BagRecorder(SuiteNode):
         self.others += 1  # (not in ``recent``: the run's own step may come with its bytes)
         return True
 
+    def _first_steps(self) -> dict:
+        """For the readiness report: the per-step topics whose t_0 is written."""
+        return {'first': [t for t in self.step_topics if self.counts[t] > 0]}
+
     def _clock_step(self, ns: int) -> None:
         """The run's step ``ns`` on /clock: the recorder's clock follows it; the first one
-        ends the wait for readiness and, in lockstep, freezes the binding."""
-        if self.last_clock_ns < 0:
+        (t_0), in lockstep, freezes the binding, and the next (t_1: the plant has taken its
+        first step) ends the readiness reports."""
+        if self.last_clock_ns < 0 and self.expected > 0:  # lockstep: every writer of the run is matched by now
+            self.binding.freeze()
+        if ns > 0 and self._reporting:
+            self._reporting = False
             self.ready.stop()
-            if self.expected > 0:  # lockstep: every writer of the run is matched by now
-                self.binding.freeze()
         self.last_clock_ns = ns
         self.step_clock.set(ns)
 

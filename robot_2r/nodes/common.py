@@ -104,10 +104,12 @@ class Rejections:
 
 class ReadyReporter:
     """Publishes, until stopped, how many readers each of a node's publishers has matched,
-    and which writers (GIDs) it has on each of their topics."""
+    and which writers (GIDs) it has on each of their topics; ``extra()``, if given, adds
+    its keys to each report (the recorder's ``first``: robot_2r.nodes.first_step)."""
 
-    def __init__(self, node: Node, publishers: list, subscribes: list[str]):
+    def __init__(self, node: Node, publishers: list, subscribes: list[str], extra: Callable[[], dict] | None = None):
         self._node = node
+        self._extra = extra
         self._publishers = publishers
         self._subscribes = list(subscribes)
         before = _gids(node, READY_TOPIC)
@@ -136,9 +138,11 @@ class ReadyReporter:
             if sub.topic_name in self._subscribes:
                 count = sub.get_publisher_count()
                 heard[sub.topic_name] = min(count, heard.get(sub.topic_name, count))
-        self._pub.publish(String(data=json.dumps({
-            'node': self._node.get_name(), 'matched': counts, 'subscribes': self._subscribes,
-            'heard': heard, 'writers': self._writers})))
+        report = {'node': self._node.get_name(), 'matched': counts, 'subscribes': self._subscribes,
+                  'heard': heard, 'writers': self._writers}
+        if self._extra is not None:
+            report.update(self._extra())
+        self._pub.publish(String(data=json.dumps(report)))
 
     def stop(self) -> None:
         if self._timer is not None:

@@ -37,6 +37,7 @@ from robot_2r.model.simtime import step_ns
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import Rejections, StepClock, declare_parameters
+from robot_2r.nodes.first_step import FirstDelivery
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.readiness import Readiness
 from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, READY_QOS, READY_TOPIC
@@ -112,6 +113,7 @@ class Plant(SuiteNode):
         self._answered = False  # any input accepted yet (fast re-announcements until then)
         self._ready_since: float | None = None
         self.waiting_for: str | None = 'the ROS graph'
+        self.first: FirstDelivery | None = None  # lockstep, until t_1: the bag must hold t_0 first
         self.resends = 0
 
         self.rejections = Rejections(self)
@@ -177,13 +179,16 @@ class Plant(SuiteNode):
             if not self.finished:  # a start-up failure is final: no second look, no late start
                 self.try_start(now)
             return
-        wait = RESEND_AFTER if self._answered else RESEND_FIRST
+        if self.first is not None:
+            self.try_step()  # the recorder's report that the bag holds t_0 may be in
+        wait = RESEND_AFTER if self._answered and self.first is None else RESEND_FIRST
         if self.rtf == 0.0 and not self.finished and not self._held and now - self._last_progress > wait \
                 and now - self._last_resend > wait:
             self.resend_state(wait)
         if self.rtf == 0.0 and self.params['stall_timeout'] > 0 and not self.finished \
                 and now - self._last_progress > self.params['stall_timeout']:
-            waiting = 'the recorder' if self._held else 'effort_command' if self.command is None else 'contact wrench'
+            waiting = 'the recorder' if self._held else 'effort_command' if self.command is None else \
+                'contact wrench' if self.use_contact and self.force is None else self.waiting_for
             self.fail(f'stalled at t = {self.k * self.settings.dt:.3f} s waiting for {waiting} '
                       f'for {self.params["stall_timeout"]:g} s')
 
@@ -237,9 +242,11 @@ class Plant(SuiteNode):
         self.started = True
         self.waiting_for = None
         self._started_wall = time.monotonic()
-        self.reports.clear()
         if self.rtf == 0.0:  # every input's writer is matched: only those can be bound
             self.binding.freeze()
+            self.first = FirstDelivery(self, self.reports, published=[p.topic_name for p in self.publishers],
+                                       inputs=[sub.topic_name for sub in self._inputs])
+        self.reports.clear()
         self._last_progress = time.monotonic()
         if self.rtf > 0.0:
             self._pace = self.create_timer(self.settings.dt / self.rtf, self.free_step, clock=self._steady)
@@ -269,7 +276,7 @@ class Plant(SuiteNode):
         self._last_resend = time.monotonic()
         self._resent_ns = self.stamp_ns
         self.resends += 1
-        if self._answered:
+        if self._answered and self.first is None:
             self.get_logger().warning(f'no answer for t = {self.k * self.settings.dt:.3f} s after '
                                       f'{after:g} s; announcing it again')
         self.publish_state()
@@ -344,12 +351,26 @@ class Plant(SuiteNode):
     def try_step(self) -> None:
         if self.command is None or (self.use_contact and self.force is None):
             return
+        if self.first is not None and self.hold_first():
+            return
         if self._recorded_ns >= 0 and self.stamp_ns - self._recorded_ns > RECORDER_WINDOW * self.settings.dt_ns:
             self._held = True  # the recorder's next report steps it
             return
         self.advance(self.command, self.force)
         self.command = None
         self.force = None
+
+    def hold_first(self) -> bool:
+        """Whether t_0 is held (announced again every RESEND_FIRST s) until the recorder
+        holds t_0 of every topic of the run (robot_2r.nodes.first_step)."""
+        waiting = self.first.waiting_for()
+        if waiting is None:
+            self.first = self.waiting_for = None
+            return False
+        if waiting != self.waiting_for:
+            self.waiting_for = waiting
+            self.get_logger().info(f'waiting for {waiting}')
+        return True
 
     def _take_live(self) -> None:
         """A live change (torque_limit, friction, watchdog_*) from this step (t_k) on."""
