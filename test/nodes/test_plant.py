@@ -169,7 +169,11 @@ def test_publishes_clock_then_state_at_t0_and_waits_for_the_command(
     assert_states_match(peer.states, reference(PLANT, 3), 1_000_000)
 
 
-def test_steps_exactly_once_per_command(make_node, probe, spin, spin_idle):
+def test_steps_exactly_once_per_command(make_node, probe, spin, spin_idle, monkeypatch):
+    # No re-announcement of t_0 while the test holds its first command back (10 idle spins
+    # took over RESEND_FIRST, 50 ms, on a loaded machine): each state here is a step's.
+    import robot_2r.nodes.plant as plant_module
+    monkeypatch.setattr(plant_module, 'RESEND_FIRST', 60.0)
     params = dict(PLANT, dt=0.002)
     plant = make_node(Plant, duration=0.0, **params)
     peer = Peer(probe)                       # manual: the test sends each command
