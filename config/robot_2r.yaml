@@ -11,6 +11,7 @@
     I1: 0.0          # kg m^2, link 1 inertia about its centre
     I2: 0.0          # kg m^2, link 2 inertia about its centre
     dt: 0.001        # s, the lockstep step (integration, control, contact sampling)
+    wait_for_readers: false  # lockstep: pace to the slowest matched reader (robot-2r-sim --wait-for-readers)
 
 plant:
   ros__parameters:

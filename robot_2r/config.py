@@ -61,7 +61,11 @@ ARM = (
     _d('I2', 0.0, 'kg m^2, rotational inertia of link 2 about its centre', 0.0, INF),
 )
 SHARED_SPECS = (ParamSpec('use_sim_time', 'bool', True, 'follow /clock (always true in the suite)'),) + ARM + (
-    _d('dt', 0.001, 's, the lockstep step: integration, control and contact sampling (a whole number of ns)', 0.0, 1.0, positive=True),)
+    _d('dt', 0.001, 's, the lockstep step: integration, control and contact sampling (a whole number of ns)', 0.0, 1.0, positive=True),
+    ParamSpec('wait_for_readers', 'bool', False,
+              'lockstep: every 500 steps each writer of the run waits until every matched reader has '
+              'acknowledged all it wrote, so the run paces to its slowest reader and none loses a sample '
+              '(a stopped one fails the run after plant.stall_timeout)'),)
 
 SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
     SHARED: SHARED_SPECS,

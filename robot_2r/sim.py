@@ -111,6 +111,10 @@ def _parser() -> _Parser:
                         'processes: one OS process per node')
     parser.add_argument('--real-time', type=float, metavar='FACTOR', default=None,
                         help='free-running, paced by the wall clock at FACTOR x real time')
+    parser.add_argument('--wait-for-readers', action='store_true',
+                        help='lockstep paced to the slowest reader: every 500 steps the writers wait until '
+                        'every matched reader (outside the run too) has acknowledged all, so none loses a '
+                        'sample; a stopped reader fails the run after stall_timeout')
     parser.add_argument('--params-file', action='append', default=[], metavar='FILE',
                         help='ROS 2 parameter file with overrides (repeatable)')
     parser.add_argument('--quiet', action='store_true',
@@ -152,7 +156,7 @@ def _main(argv: list[str] | None, stop_event: StopRequest) -> int:
         result = simulate(args.scenario, mode=args.mode, duration=args.duration, bag=args.bag,
                           record=not args.no_bag, quiet=args.quiet, real_time=args.real_time,
                           diagnostics=not args.no_diagnostics, params_files=args.params_file,
-                          display=args.display,
+                          display=args.display, wait_for_readers=args.wait_for_readers,
                           without=args.without, stop_event=stop_event, run_file=args.run_file)
     except Robot2RError as err:
         _line(f'error: {err}')

@@ -323,6 +323,13 @@ class LastAnswer:
     def __init__(self, dt_ns: int | None = None):
         self._messages: tuple = ()
         self._gate = StepGate(dt_ns)
+        self._pacer = None
+
+    def pace(self, pacer) -> None:
+        """Hold each answer whose step ``pacer`` says is due until the readers have
+        acknowledged all before it (a :class:`robot_2r.nodes.pacing.AckPacer`:
+        ``wait_for_readers``)."""
+        self._pacer = pacer
 
     @property
     def ns(self) -> int:
@@ -339,9 +346,15 @@ class LastAnswer:
             self.resend()
         return verdict == StepGate.NEXT
 
-    def send(self, *messages) -> None:
-        """Publish (publisher, bytes) pairs and keep them as the latest answer."""
+    def send(self, *messages, ns: int | None = None) -> None:
+        """Publish (publisher, bytes) pairs and keep them as the latest answer, the answer
+        to step ``ns`` (default: the step admitted last); paced, an answer to a step that
+        is due waits for the readers first."""
         self._messages = messages
+        pacer = self._pacer
+        if pacer is not None and pacer.due(self.ns if ns is None else ns) and pacer.unacknowledged():
+            pacer.hold(self.resend)
+            return
         for publisher, data in messages:
             publisher.publish(data)
 

@@ -30,6 +30,7 @@ from robot_2r.nodes.common import (
 )
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.markers import object_marker
+from robot_2r.nodes.pacing import AckPacer
 from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, LATCHED_QOS
 
 NODE_NAME = 'contact_emulator'
@@ -59,8 +60,10 @@ class ContactEmulator(SuiteNode):
         self.pub_markers.publish(MarkerArray(markers=[object_marker(self.shape)]))
         source = self.binding.subscribe(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS)
         EndWithUpstream(self, source, lambda: self.answer.ns >= 0)
-        self.ready = ReadyReporter(self, [pub for pub in (self.pub_wrench, self.pub_state) if pub],
-                                   [topics.JOINT_STATES])
+        pubs = [pub for pub in (self.pub_wrench, self.pub_state) if pub]
+        if p['wait_for_readers']:
+            self.answer.pace(AckPacer(self, pubs, step_ns(p['dt'])))
+        self.ready = ReadyReporter(self, pubs, [topics.JOINT_STATES])
 
     @staticmethod
     def _physics(p: dict) -> tuple:

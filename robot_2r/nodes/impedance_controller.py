@@ -26,6 +26,7 @@ from robot_2r.nodes.common import (
     declare_parameters,
 )
 from robot_2r.nodes.live import LiveParameters
+from robot_2r.nodes.pacing import AckPacer
 from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS
 
 NODE_NAME = 'impedance_controller'
@@ -67,6 +68,8 @@ class ImpedanceController(SuiteNode):
         EndWithUpstream(self, source, lambda: self.answered_ns >= 0)
         self.binding.subscribe(PoseStamped, topics.TARGET_POSE, self.on_pose, DATA_QOS)
         self.binding.subscribe(TwistStamped, topics.TARGET_TWIST, self.on_twist, DATA_QOS)
+        if p['wait_for_readers']:
+            self.answer.pace(AckPacer(self, pubs, step_ns(p['dt'])))
         self.ready = ReadyReporter(self, pubs, [topics.JOINT_STATES, topics.TARGET_POSE,
                                                 topics.TARGET_TWIST])
 
@@ -131,10 +134,10 @@ class ImpedanceController(SuiteNode):
         # tau = tau_g + tau_f + tau_i (eq. 3.9), summed as impedance_control sums it
         command = wire.EFFORT.encode_floats(ns, g1 + f1 + i1, g2 + f2 + i2)
         if self.pub_force is None:
-            self.answer.send((self.pub_cmd, command))
+            self.answer.send((self.pub_cmd, command), ns=ns)
         else:
             self.answer.send((self.pub_cmd, command), (self.pub_force, wire.encode_wrench(ns, (fx, fy))),
-                             (self.pub_terms, wire.TORQUE_TERMS.encode_floats(ns, g1, g2, f1, f2, i1, i2)))
+                             (self.pub_terms, wire.TORQUE_TERMS.encode_floats(ns, g1, g2, f1, f2, i1, i2)), ns=ns)
 
 
 def main(argv=None) -> int:

@@ -39,6 +39,7 @@ from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import Rejections, StepClock, declare_parameters
 from robot_2r.nodes.first_step import FirstDelivery
 from robot_2r.nodes.live import LiveParameters
+from robot_2r.nodes.pacing import AckPacer
 from robot_2r.nodes.readiness import Readiness
 from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, READY_QOS, READY_TOPIC
 
@@ -114,6 +115,7 @@ class Plant(SuiteNode):
         self._ready_since: float | None = None
         self.waiting_for: str | None = 'the ROS graph'
         self.first: FirstDelivery | None = None  # lockstep, until t_1: the bag must hold t_0 first
+        self._first_held = False  # t_0 answered, held until the bag holds t_0 (announced every RESEND_FIRST s)
         self.resends = 0
 
         self.rejections = Rejections(self)
@@ -128,6 +130,10 @@ class Plant(SuiteNode):
         if self.use_contact:
             self._inputs.append(self.binding.subscribe(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench,
                                                        DATA_QOS))
+        # wait_for_readers: every EVERY steps the next waits for the readers' acknowledgements
+        self.pacer = AckPacer(self, [self.pub_clock, self.pub_state] + ([self.pub_ext] if self.pub_ext else []),
+                              self.settings.dt_ns) if p['wait_for_readers'] and self.rtf == 0.0 else None
+        self._acking = False
         self.ready = Readiness(self, inputs=self._inputs, publishers=[self.pub_clock, self.pub_state] + (
             [self.pub_ext] if self.pub_ext else []), state=self.pub_state, expect_nodes=p['expect_nodes'],
             lockstep=self.rtf == 0.0, rejections=self.rejections)
@@ -181,8 +187,9 @@ class Plant(SuiteNode):
             return
         if self.first is not None:
             self.try_step()  # the recorder's report that the bag holds t_0 may be in
-        wait = RESEND_AFTER if self._answered and self.first is None else RESEND_FIRST
-        if self.rtf == 0.0 and not self.finished and not self._held and now - self._last_progress > wait \
+        wait = RESEND_FIRST if not self._answered or self._first_held else RESEND_AFTER
+        if self.rtf == 0.0 and not self.finished and not self._held and not self._acking \
+                and now - self._last_progress > wait \
                 and now - self._last_resend > wait:
             self.resend_state(wait)
         if self.rtf == 0.0 and self.params['stall_timeout'] > 0 and not self.finished \
@@ -276,7 +283,7 @@ class Plant(SuiteNode):
         self._last_resend = time.monotonic()
         self._resent_ns = self.stamp_ns
         self.resends += 1
-        if self._answered and self.first is None:
+        if self._answered and not self._first_held:
             self.get_logger().warning(f'no answer for t = {self.k * self.settings.dt:.3f} s after '
                                       f'{after:g} s; announcing it again')
         self.publish_state()
@@ -353,6 +360,8 @@ class Plant(SuiteNode):
             return
         if self.first is not None and self.hold_first():
             return
+        if self.pacer is not None and self.pacer.due(self.stamp_ns + self.settings.dt_ns) and self.hold_for_readers():
+            return
         if self._recorded_ns >= 0 and self.stamp_ns - self._recorded_ns > RECORDER_WINDOW * self.settings.dt_ns:
             self._held = True  # the recorder's next report steps it
             return
@@ -364,6 +373,7 @@ class Plant(SuiteNode):
         """Whether t_0 is held (announced again every RESEND_FIRST s) until the recorder
         holds t_0 of every topic of the run (robot_2r.nodes.first_step)."""
         waiting = self.first.waiting_for()
+        self._first_held = waiting is not None
         if waiting is None:
             self.first = self.waiting_for = None
             return False
@@ -371,6 +381,16 @@ class Plant(SuiteNode):
             self.waiting_for = waiting
             self.get_logger().info(f'waiting for {waiting}')
         return True
+
+    def hold_for_readers(self) -> bool:
+        """wait_for_readers: whether the next step waits until every reader has acknowledged
+        all the plant wrote (robot_2r.nodes.pacing); it is then taken once they have."""
+        topic = self.pacer.unacknowledged()
+        self._acking = topic is not None
+        if topic is not None:
+            self.waiting_for = f'the readers of {topic} to acknowledge its samples'
+            self.pacer.hold(lambda: None if self.finished else self.try_step())
+        return self._acking
 
     def _take_live(self) -> None:
         """A live change (torque_limit, friction, watchdog_*) from this step (t_k) on."""

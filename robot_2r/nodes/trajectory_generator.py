@@ -26,6 +26,7 @@ from robot_2r.nodes.common import (
 )
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.markers import ellipse_marker
+from robot_2r.nodes.pacing import AckPacer
 from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, LATCHED_QOS
 
 NODE_NAME = 'trajectory_generator'
@@ -50,6 +51,8 @@ class TrajectoryGenerator(SuiteNode):
         self.pub_markers.publish(MarkerArray(markers=[ellipse_marker(self.ellipse)]))
         source = self.binding.subscribe(Clock, topics.CLOCK, self.on_clock, DATA_QOS)
         EndWithUpstream(self, source, lambda: self.answer.ns >= 0)
+        if p['wait_for_readers']:
+            self.answer.pace(AckPacer(self, [self.pub_pose, self.pub_twist], step_ns(p['dt'])))
         self.ready = ReadyReporter(self, [self.pub_pose, self.pub_twist], [topics.CLOCK])
 
     @property

@@ -36,7 +36,8 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
              display: bool = False, node_classes: Mapping[str, Callable] | None = None,
              executables: Mapping[str, Sequence[str]] | None = None,
              stop_event: StopRequest | None = None, run_file: str | None = None,
-             parameter_schedule: Mapping[float, Mapping[str, Mapping]] | None = None) -> RunResult:
+             parameter_schedule: Mapping[float, Mapping[str, Mapping]] | None = None,
+             wait_for_readers: bool = False) -> RunResult:
     """Run the node suite once and return what happened.
 
     Args:
@@ -64,6 +65,10 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
         parameter_schedule: in-process, scripted live changes ``{t_s: {node: {name: value}}}``,
             each applied from the step whose t_k == t_s (a time off the step grid or outside
             the run, a read-only parameter or a bad value is refused before the run).
+        wait_for_readers: lockstep paced to the slowest reader: every 500 steps the run's
+            writers wait until every matched reader, outside the run too, has acknowledged
+            all they wrote, so a slow reliable reader loses nothing (a stopped one fails the
+            run after ``stall_timeout``); ``robot-2r-sim --wait-for-readers``.
 
     Returns:
         The run's :class:`RunResult`; ``result.failure`` says why, when it failed.
@@ -82,7 +87,8 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
     if extra_nodes and mode != 'in-process':
         raise Robot2RError("extra_nodes: runs in the run's own executor, so needs mode='in-process'")
     config = resolve(scenario_or_config, duration=duration, real_time=real_time,
-                     diagnostics=diagnostics, params_files=params_files, without=without)
+                     diagnostics=diagnostics, params_files=params_files, without=without,
+                     wait_for_readers=wait_for_readers)
     scenario = scenario_or_config if isinstance(scenario_or_config, str) else 'run'
     nodes, config = plan(config, bag=None if bag is None else str(bag), record=record,
                          scenario=scenario, without=without, display=display)

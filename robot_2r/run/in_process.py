@@ -19,6 +19,7 @@ __all__ = ['PROGRESS_PERIOD', 'RECORDER_GRACE', 'SIGNAL_POLL', 'build_nodes', 'p
 PROGRESS_PERIOD = 2.0  # s of wall time between progress lines
 SIGNAL_POLL = 0.1      # s of wall time between checks for a stop signal while spinning
 RECORDER_GRACE = 10.0  # s of wall time the recorder may take to catch up after the last step (both modes)
+FLUSH_LIMIT = 10.0     # s a node waits at most, with wait_for_readers and stall_timeout 0, for its readers at the end
 
 
 def progress_line(sim_t: float, duration: float, wall: float, asked: float = 0.0) -> None:
@@ -78,6 +79,14 @@ def quiet_logs(nodes, quiet: bool) -> None:
         node.get_logger().set_level(LoggingSeverity.WARN if quiet else LoggingSeverity.UNSET)
 
 
+def _flush(instances: dict, limit: float) -> None:
+    """wait_for_readers: before the run's writers go, every reader gets what they wrote
+    since the last wait (robot_2r.nodes.pacing), within ``limit`` s of wall time a node."""
+    from robot_2r.nodes.common import flush_publishers
+    for node in instances.values():
+        flush_publishers(node, limit)
+
+
 def _destroy(instances: dict, executor, context) -> None:
     import rclpy
     for node in instances.values():
@@ -125,6 +134,8 @@ def run_in_process(config: cfg.Config, nodes: list[str], *, domain_id: int, quie
         return _spin_run(executor, context, instances['plant'], recorder, config,
                          domain_id=domain_id, quiet=quiet, stop_event=stop_event)
     finally:
+        if config[cfg.SHARED]['wait_for_readers']:
+            _flush(instances, config['plant']['stall_timeout'] or FLUSH_LIMIT)
         _destroy(instances, executor, context)
 
 

@@ -37,10 +37,11 @@ def _positive(field: str, value: float | None, what: str) -> None:
 def resolve(scenario_or_config: str | cfg.Config = 'free', *, duration: float | None = None,
             real_time: float | None = None, diagnostics: bool = True,
             params_files: tuple[str, ...] | list[str] = (),
-            without: tuple[str, ...] | list[str] = ()) -> cfg.Config:
+            without: tuple[str, ...] | list[str] = (), wait_for_readers: bool = False) -> cfg.Config:
     """The run's validated configuration: a scenario (name in config/ or YAML file) with
     ``params_files`` on top, or a configuration from :func:`robot_2r.config.load`; then
-    ``duration`` (s), ``real_time`` (free-running factor) and ``diagnostics``."""
+    ``duration`` (s), ``real_time`` (free-running factor), ``diagnostics`` and
+    ``wait_for_readers`` (true sets ``/**: wait_for_readers``; lockstep only)."""
     if duration is not None and not (isinstance(duration, (int, float)) and math.isfinite(duration)
                                      and duration >= 0):
         raise Robot2RError(f'--duration: must be a number of seconds >= 0 (0: until stopped), got {duration!r}')
@@ -50,6 +51,8 @@ def resolve(scenario_or_config: str | cfg.Config = 'free', *, duration: float | 
         overrides['plant']['duration'] = duration
     if real_time is not None:
         overrides['plant']['real_time_factor'] = real_time
+    if wait_for_readers:
+        overrides[cfg.SHARED] = {'wait_for_readers': True}
     if not diagnostics:
         for node in DIAGNOSTIC_NODES:
             overrides.setdefault(node, {})['publish_diagnostics'] = False
@@ -58,6 +61,9 @@ def resolve(scenario_or_config: str | cfg.Config = 'free', *, duration: float | 
         config = cfg.validate(cfg.merge(scenario_or_config, *layers, overrides))
     else:
         config = cfg.load(scenario=scenario_or_config, params_files=params_files, overrides=overrides)
+    if config[cfg.SHARED]['wait_for_readers'] and config['plant']['real_time_factor'] > 0:
+        raise Robot2RError('--wait-for-readers: paces a lockstep run; free-running (--real-time) '
+                           'follows the wall clock')
     unknown = [n for n in without if n not in OPTIONAL_NODES]
     if unknown:
         raise Robot2RError(f'--without: {unknown[0]!r} is not one of {", ".join(OPTIONAL_NODES)}')
