@@ -104,10 +104,12 @@ class Rejections:
 
 class ReadyReporter:
     """Publishes, until stopped, how many readers each of a node's publishers has matched,
-    and which writers (GIDs) it has on each of their topics."""
+    and which writers (GIDs) it has on each of their topics; ``extra()``, if given, adds
+    its keys to each report (the recorder's ``first``: robot_2r.nodes.first_step)."""
 
-    def __init__(self, node: Node, publishers: list, subscribes: list[str]):
+    def __init__(self, node: Node, publishers: list, subscribes: list[str], extra: Callable[[], dict] | None = None):
         self._node = node
+        self._extra = extra
         self._publishers = publishers
         self._subscribes = list(subscribes)
         before = _gids(node, READY_TOPIC)
@@ -136,9 +138,11 @@ class ReadyReporter:
             if sub.topic_name in self._subscribes:
                 count = sub.get_publisher_count()
                 heard[sub.topic_name] = min(count, heard.get(sub.topic_name, count))
-        self._pub.publish(String(data=json.dumps({
-            'node': self._node.get_name(), 'matched': counts, 'subscribes': self._subscribes,
-            'heard': heard, 'writers': self._writers})))
+        report = {'node': self._node.get_name(), 'matched': counts, 'subscribes': self._subscribes,
+                  'heard': heard, 'writers': self._writers}
+        if self._extra is not None:
+            report.update(self._extra())
+        self._pub.publish(String(data=json.dumps(report)))
 
     def stop(self) -> None:
         if self._timer is not None:
@@ -319,6 +323,13 @@ class LastAnswer:
     def __init__(self, dt_ns: int | None = None):
         self._messages: tuple = ()
         self._gate = StepGate(dt_ns)
+        self._pacer = None
+
+    def pace(self, pacer) -> None:
+        """Hold each answer whose step ``pacer`` says is due until the readers have
+        acknowledged all before it (a :class:`robot_2r.nodes.acks.AckPacer`:
+        ``wait_for_readers``)."""
+        self._pacer = pacer
 
     @property
     def ns(self) -> int:
@@ -335,9 +346,15 @@ class LastAnswer:
             self.resend()
         return verdict == StepGate.NEXT
 
-    def send(self, *messages) -> None:
-        """Publish (publisher, bytes) pairs and keep them as the latest answer."""
+    def send(self, *messages, ns: int | None = None) -> None:
+        """Publish (publisher, bytes) pairs and keep them as the latest answer, the answer
+        to step ``ns`` (default: the step admitted last); paced, an answer to a step that
+        is due waits for the readers first."""
         self._messages = messages
+        pacer = self._pacer
+        if pacer is not None and pacer.due(self.ns if ns is None else ns) and pacer.unacknowledged():
+            pacer.hold(self.resend)
+            return
         for publisher, data in messages:
             publisher.publish(data)
 

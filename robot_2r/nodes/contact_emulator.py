@@ -18,6 +18,7 @@ from robot_2r.errors import Robot2RError
 from robot_2r.model.arm import end_effector_terms
 from robot_2r.model.contact import contact_floats
 from robot_2r.model.simtime import step_ns
+from robot_2r.nodes.acks import AckPacer
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import (
@@ -60,8 +61,10 @@ class ContactEmulator(SuiteNode):
         self.pub_markers.publish(encode_marker_array([object_marker(self.shape)]))
         source = self.binding.subscribe(JointState, topics.JOINT_STATES, self.on_state, DATA_QOS)
         EndWithUpstream(self, source, lambda: self.answer.ns >= 0)
-        self.ready = ReadyReporter(self, [pub for pub in (self.pub_wrench, self.pub_state) if pub],
-                                   [topics.JOINT_STATES])
+        pubs = [pub for pub in (self.pub_wrench, self.pub_state) if pub]
+        if p['wait_for_readers']:
+            self.answer.pace(AckPacer(self, pubs, step_ns(p['dt'])))
+        self.ready = ReadyReporter(self, pubs, [topics.JOINT_STATES])
 
     @staticmethod
     def _physics(p: dict) -> tuple:

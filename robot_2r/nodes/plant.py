@@ -34,9 +34,11 @@ from robot_2r.arguments import writable_file
 from robot_2r.errors import Robot2RError
 from robot_2r.model.closed_loop import PlantSettings, plant_step_floats, safe_torque
 from robot_2r.model.simtime import step_ns
+from robot_2r.nodes.acks import AckPacer
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import Rejections, StepClock, declare_parameters
+from robot_2r.nodes.first_step import FirstDelivery
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.readiness import Readiness
 from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, READY_QOS, READY_TOPIC
@@ -112,6 +114,8 @@ class Plant(SuiteNode):
         self._answered = False  # any input accepted yet (fast re-announcements until then)
         self._ready_since: float | None = None
         self.waiting_for: str | None = 'the ROS graph'
+        self.first: FirstDelivery | None = None  # lockstep, until t_1: the bag must hold t_0 first
+        self._first_held = False  # t_0 answered, held until the bag holds t_0 (announced every RESEND_FIRST s)
         self.resends = 0
         self.pacer = None   # robot_2r.nodes.pacing.Pacer: pause, step and pace (robot-2r-sim --view)
 
@@ -127,6 +131,10 @@ class Plant(SuiteNode):
         if self.use_contact:
             self._inputs.append(self.binding.subscribe(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench,
                                                        DATA_QOS))
+        # wait_for_readers: every EVERY steps the next waits for the readers' acknowledgements
+        self.acks = AckPacer(self, [self.pub_clock, self.pub_state] + ([self.pub_ext] if self.pub_ext else []),
+                             self.settings.dt_ns) if p['wait_for_readers'] and self.rtf == 0.0 else None
+        self._acking = False
         self.ready = Readiness(self, inputs=self._inputs, publishers=[self.pub_clock, self.pub_state] + (
             [self.pub_ext] if self.pub_ext else []), state=self.pub_state, expect_nodes=p['expect_nodes'],
             lockstep=self.rtf == 0.0, rejections=self.rejections)
@@ -178,16 +186,20 @@ class Plant(SuiteNode):
             if not self.finished:  # a start-up failure is final: no second look, no late start
                 self.try_start(now)
             return
-        wait = RESEND_AFTER if self._answered else RESEND_FIRST
-        held = self._held or (self.pacer is not None and self.pacer.holding)
-        if held and self.pacer is not None and self.pacer.holding:
+        if self.first is not None:
+            self.try_step()  # the recorder's report that the bag holds t_0 may be in
+        wait = RESEND_FIRST if not self._answered or self._first_held else RESEND_AFTER
+        paused = self.pacer is not None and self.pacer.holding
+        if paused:
             self._last_progress = now   # paused: no answer is awaited
-        if self.rtf == 0.0 and not self.finished and not held and now - self._last_progress > wait \
+        if self.rtf == 0.0 and not self.finished and not self._held and not self._acking and not paused \
+                and now - self._last_progress > wait \
                 and now - self._last_resend > wait:
             self.resend_state(wait)
         if self.rtf == 0.0 and self.params['stall_timeout'] > 0 and not self.finished \
                 and now - self._last_progress > self.params['stall_timeout']:
-            waiting = 'the recorder' if self._held else 'effort_command' if self.command is None else 'contact wrench'
+            waiting = 'the recorder' if self._held else 'effort_command' if self.command is None else \
+                'contact wrench' if self.use_contact and self.force is None else self.waiting_for
             self.fail(f'stalled at t = {self.k * self.settings.dt:.3f} s waiting for {waiting} '
                       f'for {self.params["stall_timeout"]:g} s')
 
@@ -241,9 +253,11 @@ class Plant(SuiteNode):
         self.started = True
         self.waiting_for = None
         self._started_wall = time.monotonic()
-        self.reports.clear()
         if self.rtf == 0.0:  # every input's writer is matched: only those can be bound
             self.binding.freeze()
+            self.first = FirstDelivery(self, self.reports, published=[p.topic_name for p in self.publishers],
+                                       inputs=[sub.topic_name for sub in self._inputs])
+        self.reports.clear()
         self._last_progress = time.monotonic()
         if self.rtf > 0.0:
             self._pace = self.create_timer(self.settings.dt / self.rtf, self.free_step, clock=self._steady)
@@ -273,7 +287,7 @@ class Plant(SuiteNode):
         self._last_resend = time.monotonic()
         self._resent_ns = self.stamp_ns
         self.resends += 1
-        if self._answered:
+        if self._answered and not self._first_held:
             self.get_logger().warning(f'no answer for t = {self.k * self.settings.dt:.3f} s after '
                                       f'{after:g} s; announcing it again')
         self.publish_state()
@@ -348,6 +362,10 @@ class Plant(SuiteNode):
     def try_step(self) -> None:
         if self.command is None or (self.use_contact and self.force is None):
             return
+        if self.first is not None and self.hold_first():
+            return
+        if self.acks is not None and self.acks.due(self.stamp_ns + self.settings.dt_ns) and self.hold_for_readers():
+            return
         if self._recorded_ns >= 0 and self.stamp_ns - self._recorded_ns > RECORDER_WINDOW * self.settings.dt_ns:
             self._held = True  # the recorder's next report steps it
             return
@@ -356,6 +374,29 @@ class Plant(SuiteNode):
         self.advance(self.command, self.force)
         self.command = None
         self.force = None
+
+    def hold_first(self) -> bool:
+        """Whether t_0 is held (announced again every RESEND_FIRST s) until the recorder
+        holds t_0 of every topic of the run (robot_2r.nodes.first_step)."""
+        waiting = self.first.waiting_for()
+        self._first_held = waiting is not None
+        if waiting is None:
+            self.first = self.waiting_for = None
+            return False
+        if waiting != self.waiting_for:
+            self.waiting_for = waiting
+            self.get_logger().info(f'waiting for {waiting}')
+        return True
+
+    def hold_for_readers(self) -> bool:
+        """wait_for_readers: whether the next step waits until every reader has acknowledged
+        all the plant wrote (robot_2r.nodes.acks); it is then taken once they have."""
+        topic = self.acks.unacknowledged()
+        self._acking = topic is not None
+        if topic is not None:
+            self.waiting_for = f'the readers of {topic} to acknowledge its samples'
+            self.acks.hold(lambda: None if self.finished else self.try_step())
+        return self._acking
 
     def _take_live(self) -> None:
         """A live change (torque_limit, friction, watchdog_*) from this step (t_k) on."""

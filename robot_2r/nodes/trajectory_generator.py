@@ -14,6 +14,7 @@ from robot_2r import topics, wire
 from robot_2r.errors import Robot2RError
 from robot_2r.model.simtime import seconds_from_ns, step_ns
 from robot_2r.model.trajectory import target_floats
+from robot_2r.nodes.acks import AckPacer
 from robot_2r.nodes.base import SuiteNode, run
 from robot_2r.nodes.binding import Binding
 from robot_2r.nodes.common import (
@@ -51,6 +52,8 @@ class TrajectoryGenerator(SuiteNode):
         self.pub_markers.publish(encode_marker_array([ellipse_marker(self.ellipse)]))
         source = self.binding.subscribe(Clock, topics.CLOCK, self.on_clock, DATA_QOS)
         EndWithUpstream(self, source, lambda: self.answer.ns >= 0)
+        if p['wait_for_readers']:
+            self.answer.pace(AckPacer(self, [self.pub_pose, self.pub_twist], step_ns(p['dt'])))
         self.ready = ReadyReporter(self, [self.pub_pose, self.pub_twist], [topics.CLOCK])
 
     @property

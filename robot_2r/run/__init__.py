@@ -37,7 +37,7 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
              executables: Mapping[str, Sequence[str]] | None = None,
              stop_event: StopRequest | None = None, run_file: str | None = None,
              parameter_schedule: Mapping[float, Mapping[str, Mapping]] | None = None,
-             view=False) -> RunResult:
+             view=False, wait_for_readers: bool = False) -> RunResult:
     """Run the node suite once and return what happened.
 
     Args:
@@ -69,6 +69,10 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
             page in the browser (robot_2r.view.live; address on stderr unless quiet), a
             lockstep run paced at 1x real time by default; with ``linger`` (the default) the
             page stays up after the last step until ``stop_event`` is set or Ctrl-C.
+        wait_for_readers: lockstep paced to the slowest reader: every 500 steps the run's
+            writers wait until every matched reader, outside the run too, has acknowledged
+            all they wrote, so a slow reliable reader loses nothing (a stopped one fails the
+            run after ``stall_timeout``); ``robot-2r-sim --wait-for-readers``.
 
     Returns:
         The run's :class:`RunResult`; ``result.failure`` says why, when it failed.
@@ -87,7 +91,8 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
     if extra_nodes and mode != 'in-process':
         raise Robot2RError("extra_nodes: runs in the run's own executor, so needs mode='in-process'")
     config = resolve(scenario_or_config, duration=duration, real_time=real_time,
-                     diagnostics=diagnostics, params_files=params_files, without=without)
+                     diagnostics=diagnostics, params_files=params_files, without=without,
+                     wait_for_readers=wait_for_readers)
     scenario = scenario_or_config if isinstance(scenario_or_config, str) else 'run'
     nodes, config = plan(config, bag=None if bag is None else str(bag), record=record,
                          scenario=scenario, without=without, display=display)
