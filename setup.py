@@ -20,6 +20,7 @@ TOOLS = {
     'robot-2r-ros': 'robot_2r.rosctl.cli:main',
     'robot-2r-recover': 'robot_2r.recover:main',
     'robot-2r-sweep': 'robot_2r.sweep.cli:main',
+    'robot-2r-tune': 'robot_2r.tune.cli:main',
 }
 
 setup(

@@ -74,15 +74,16 @@ class Constraint:
     low: float | None
     high: float | None
 
-    def violations(self, value: Any) -> list[float]:
-        """Optuna's constraint values of ``value`` (a number or list): <= 0 where it is met,
-        the amount it misses by otherwise (the largest over a list's elements)."""
+    def violations(self, value: Any) -> dict[str, float]:
+        """Optuna's constraint values of ``value`` (a number or list), named ``KEY <= X`` or
+        ``KEY >= X``: <= 0 where it is met, the amount it misses by otherwise (the largest
+        over a list's elements)."""
         values = value if isinstance(value, list) else [value]
-        out = []
+        out = {}
         if self.high is not None:
-            out.append(max(float(v) - self.high for v in values))
+            out[f'{self.key} <= {self.high!r}'] = max(float(v) - self.high for v in values)
         if self.low is not None:
-            out.append(max(self.low - float(v) for v in values))
+            out[f'{self.key} >= {self.low!r}'] = max(self.low - float(v) for v in values)
         return out
 
 
