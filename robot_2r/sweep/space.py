@@ -36,7 +36,7 @@ from typing import Any
 from robot_2r import config as cfg
 from robot_2r.errors import Robot2RError
 
-__all__ = ['MATRIX_WORDS', 'WORDS', 'Dimension', 'Term', 'corners', 'param_spec', 'parse_term', 'sample']
+__all__ = ['MATRIX_WORDS', 'WORDS', 'Dimension', 'Term', 'bounds', 'corners', 'param_spec', 'parse_term', 'sample']
 
 MATRIX_WORDS = ('diagonal', 'isotropic', 'scale', 'elements')
 WORDS = ('range', 'choice') + MATRIX_WORDS
@@ -105,7 +105,8 @@ def _number(where: str, value: Any) -> float:
     return float(value)
 
 
-def _bounds(where: str, value: Any, log: bool) -> tuple[float, float]:
+def bounds(where: str, value: Any, log: bool = False) -> tuple[float, float]:
+    """``[low, high]`` checked: two finite numbers, low <= high, low > 0 on a log scale."""
     if not isinstance(value, list) or len(value) != 2:
         raise Robot2RError(f'{where}: expected [low, high], got {value!r}')
     low, high = (_number(where, v) for v in value)
@@ -145,10 +146,10 @@ def parse_term(section: str, key: str, source: Any) -> Term:
             raise Robot2RError(f'{where}.log: a choice has no scale')
         return Term(key, word, (Dimension(key, choices=tuple(options)),))
     if word == 'range':
-        if spec.type not in ('double', 'integer'):
+        if spec.type != 'double':
             raise Robot2RError(f'{where}: range needs a number parameter ({spec.type}); use choice, '
                                f'or {", ".join(MATRIX_WORDS)} for a matrix')
-        low, high = _bounds(f'{where}.range', source['range'], log)
+        low, high = bounds(f'{where}.range', source['range'], log)
         return Term(key, word, (Dimension(key, low, high, log),))
     return _matrix_term(where, key, spec, word, source, log)
 
@@ -161,11 +162,11 @@ def _matrix_term(where: str, key: str, spec: cfg.ParamSpec, word: str, source: d
                            + ' (use range or choice)')
     n = _side(length)
     if word == 'diagonal':
-        low, high = _bounds(f'{where}.diagonal', source['diagonal'], log)
+        low, high = bounds(f'{where}.diagonal', source['diagonal'], log)
         dims = tuple(Dimension(f'{key}[{i * n + i}]', low, high, log) for i in range(n))
         return Term(key, word, dims, length)
     if word in ('isotropic', 'scale'):
-        low, high = _bounds(f'{where}.{word}', source[word], log)
+        low, high = bounds(f'{where}.{word}', source[word], log)
         template = None
         if word == 'scale':
             matrix = source.get('matrix')
@@ -181,7 +182,7 @@ def _matrix_term(where: str, key: str, spec: cfg.ParamSpec, word: str, source: d
     dims, template = [], []
     for i, item in enumerate(elements):
         if isinstance(item, list):
-            low, high = _bounds(f'{where}.elements[{i}]', item, log)
+            low, high = bounds(f'{where}.elements[{i}]', item, log)
             dims.append(Dimension(f'{key}[{i}]', low, high, log))
             template.append(None)
         else:

@@ -16,7 +16,9 @@ no ROS).
     samples:                        # count points drawn with numpy's default_rng(seed)
       count: 50
       seed: 1
-      uniform: {contact_emulator.friction: [0.0, 0.6]}          # low, high
+      uniform:                                                   # low, high, or a word of
+        contact_emulator.friction: [0.0, 0.6]                    # robot_2r.sweep.space
+        impedance_controller.stiffness: {diagonal: [100.0, 3000.0], log: true}
       choice: {contact_emulator.shape: [half_plane, box]}        # one of the values
 
 Each key is a parameter as the validation errors name it: ``node.param``, or ``/**.m1`` for
@@ -45,6 +47,7 @@ import yaml
 
 from robot_2r import config as cfg
 from robot_2r.errors import Robot2RError
+from robot_2r.sweep import space
 
 __all__ = ['MODES', 'Point', 'SweepSpec', 'check_overrides', 'load_spec', 'nest', 'params_yaml', 'parse_key',
            'parse_spec']
@@ -192,15 +195,18 @@ def _samples(section: Any) -> tuple[list[str], list[tuple]]:
     rng = np.random.default_rng(seed)
     columns = []
     for key, bounds in ranges.items():
+        where = f'samples.uniform.{key}'
+        if isinstance(bounds, dict):   # a word of robot_2r.sweep.space: diagonal, scale, elements, ...
+            term = space.parse_term('samples.uniform', key, bounds)
+            if term.word == 'choice':
+                raise Robot2RError(f'{where}: a choice goes under samples.choice')
+            columns.append(space.sample(term, rng, count))
+            continue
         spec = _spec_of(key)
         if spec.type != 'double':
-            raise Robot2RError(f'samples.uniform.{key}: uniform needs a number parameter ({spec.type}); '
-                               'use choice for the others')
-        if not isinstance(bounds, list) or len(bounds) != 2:
-            raise Robot2RError(f'samples.uniform.{key}: expected [low, high], got {bounds!r}')
-        low, high = (float(_number(f'samples.uniform.{key}', b)) for b in bounds)
-        if not low <= high:
-            raise Robot2RError(f'samples.uniform.{key}: low must be <= high, got [{low!r}, {high!r}]')
+            raise Robot2RError(f'{where}: uniform needs a number parameter ({spec.type}); use choice for '
+                               f'the others, or {{diagonal: [low, high]}} (or isotropic, scale, elements) for a matrix')
+        low, high = space.bounds(where, bounds)
         columns.append([float(v) for v in rng.uniform(low, high, count)])
     for key, values in options.items():
         values = _values('samples.choice', key, values)

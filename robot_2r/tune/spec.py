@@ -283,7 +283,7 @@ def parse_spec(source: Any, *, label: str = 'spec', trials: int | None = None) -
     if not isinstance(fixed, dict):
         raise Robot2RError(f'fixed: expected a mapping of parameter keys, got {fixed!r}')
     for key in list(fixed) + list(source.get('search') or {}):
-        if parse_key(key) == ('plant', 'duration'):
+        if key == 'plant.duration':
             raise Robot2RError(f'{key}: the spec\'s duration sets it')
     terms = _terms(source.get('search'), fixed)
     known = metric_keys(scenario)

@@ -253,7 +253,8 @@ def _run(study, spec: TuneSpec, runner: PointRunner, progress: _Progress, stop_e
     deadline = math.inf
 
     def top_up() -> None:
-        while stopped is None and len(counted(study)) + len(in_flight) < spec.trials and runner.slots():
+        while stopped is None and not (stop_event is not None and stop_event.is_set()) \
+                and len(counted(study)) + len(in_flight) < spec.trials and runner.slots():
             trial = study.ask()
             values = spec.values(_suggest(trial, spec))
             trial.set_user_attr('values', values)
@@ -414,20 +415,31 @@ def tune(spec: TuneSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike
     import yaml
     spec = _spec(spec, trials)
     check_engine_args(workers, scheduler, client)
+    created = out is not None and not Path(out).exists()
     out, url = _prepare_out(spec, out, storage)
-    study = open_study(spec, url, resume=resume)
+    try:
+        study = open_study(spec, url, resume=resume)
+    except Robot2RError:
+        if created:   # made just now for this study: nothing of it is left behind
+            import shutil
+            shutil.rmtree(out, ignore_errors=True)
+        raise
     (out / 'spec.yaml').write_text(yaml.safe_dump(spec.source, sort_keys=False))
     progress = _Progress(spec, not quiet)
     for t in sorted(counted(study), key=lambda t: t.number):
         progress.add(t)
-    stopped = None
-    if len(counted(study)) < spec.trials:
+    stopped = getattr(stop_event, 'name', None) or 'a stop request' if stop_event is not None and stop_event.is_set() \
+        else None
+    if len(counted(study)) < spec.trials and not (stop_event is not None and stop_event.is_set()):
         engine = Engine(workers=workers, scheduler=scheduler, client=client)
         try:
             if not quiet and engine.dashboard:
                 print(f'robot-2r-tune: {spec.trials - progress.done} trials to run; Dask dashboard '
                       f'{engine.dashboard}', file=sys.stderr, flush=True)
-            stopped = _run(study, spec, PointRunner(engine, kind='tune'), progress, stop_event)
+            if stop_event is not None and stop_event.is_set():   # stopped while the cluster started
+                stopped = getattr(stop_event, 'name', None) or 'a stop request'
+            else:
+                stopped = _run(study, spec, PointRunner(engine, kind='tune'), progress, stop_event)
         finally:
             progress.end()
             engine.close()
