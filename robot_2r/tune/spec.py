@@ -44,7 +44,7 @@ import yaml
 from robot_2r import config as cfg
 from robot_2r.errors import Robot2RError
 from robot_2r.sweep import space
-from robot_2r.sweep.spec import MODES, check_overrides, nest, parse_key
+from robot_2r.sweep.spec import MODES, check_overrides, nest
 
 __all__ = ['DIRECTIONS', 'SAMPLERS', 'Constraint', 'Objective', 'TuneSpec', 'load_spec', 'metric_keys',
            'metric_value', 'parse_spec']

@@ -68,6 +68,7 @@ class TuneResult:
 
     @property
     def finished(self) -> int:
+        """The study's finished trials (COMPLETE, or FAIL from the run)."""
         return len(self.trials)
 
     def summary(self) -> dict[str, Any]:
@@ -402,7 +403,9 @@ def tune(spec: TuneSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike
         spec: a spec file, a mapping (as the file holds it) or a parsed :class:`TuneSpec`.
         out: the study's folder (default ``tunes/<scenario>-<time>``).
         trials: the count of finished trials (default: the spec's ``trials``).
-        workers, scheduler, client: the Dask cluster, as :func:`robot_2r.sweep.sweep` takes.
+        workers: worker processes of the embedded LocalCluster (default: one per core).
+        scheduler: a Dask scheduler's address (``tcp://HOST:8786``) to run on instead.
+        client: a ``distributed.Client`` of the caller's to run on (not closed here).
         storage: an SQLAlchemy URL for the study (default ``sqlite:///DIR/study.db``).
         resume: go on with the study in the storage (the same spec; trials may differ).
         quiet: False prints the dashboard's address and a progress line on stderr.
@@ -412,6 +415,7 @@ def tune(spec: TuneSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike
     Raises:
         Robot2RError: a bad spec, argument, storage or scheduler, before any trial.
     """
+    import pandas  # noqa: F401 - the trials' table: imported now, not in the seconds after a stop
     import yaml
     spec = _spec(spec, trials)
     check_engine_args(workers, scheduler, client)
@@ -446,7 +450,7 @@ def tune(spec: TuneSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike
     best, front = best_trials(study, spec)
     files = _write_answers(out, spec, best, front)
     frame = trials_frame(study)
-    if plots and len(frame):
+    if plots and len(frame) and stopped is None:   # a stopped study draws once resumed to its end
         from robot_2r.tune import plots as plotting
         plotting.write_plots(out / 'plots', study, spec)
     return TuneResult(study=study, best=best, front=front, trials=frame, out=out, stopped=stopped, spec=spec,
