@@ -105,3 +105,14 @@ def test_the_command_refuses_bad_arguments_in_one_line(tmp_path, capsys):
     assert cli.main([str(empty)]) == 2
     assert 'expected a mapping (scenario, duration, search, objectives, ...), got an empty file' in \
         capsys.readouterr().err
+
+
+def test_the_spec_of_design_md_section_12_is_valid():
+    import re
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[2] / 'docs' / 'design.md').read_text()
+    section = text[text.index('## 12. Tuning'):]
+    block = re.search(r'```yaml\n(.*?)```', section, re.S).group(1)
+    s = parse_spec(yaml.safe_load(block))
+    assert s.sampler_name == 'nsga2' and s.trials == 200 and len(s.constraints) == 2
+    assert [t.word for t in s.terms] == ['diagonal', 'diagonal', 'range', 'choice']
