@@ -254,8 +254,9 @@ def _run(study, spec: TuneSpec, runner: PointRunner, progress: _Progress, stop_e
     deadline = math.inf
 
     def top_up() -> None:
+        done = len(counted(study))   # the storage's count: a study shared by several machines
         while stopped is None and not (stop_event is not None and stop_event.is_set()) \
-                and len(counted(study)) + len(in_flight) < spec.trials and runner.slots():
+                and done + len(in_flight) < spec.trials and runner.slots():
             trial = study.ask()
             values = spec.values(_suggest(trial, spec))
             trial.set_user_attr('values', values)
