@@ -36,7 +36,7 @@ from robot_2r.sweep.engine import STOP_GRACE, Engine, PointRunner, check_engine_
 from robot_2r.sweep.task import make_task
 from robot_2r.tune.spec import TuneSpec, load_spec, metric_value, parse_spec
 
-__all__ = ['TuneResult', 'feasible', 'open_study', 'tune']
+__all__ = ['TuneResult', 'best_trials', 'counted', 'feasible', 'open_study', 'params_file', 'trial_id', 'trials_frame', 'tune']
 
 POLL = 0.5   # s at most between looks at the stop request and the progress line
 
