@@ -276,40 +276,49 @@ def _read_decoded(path: Path) -> tuple[dict[str, str], dict[str, cdr.Decoded], d
     try:
         with AnyReader([path], default_typestore=typestore()) as reader:
             custom = custom_data(reader, path)
-            msgtypes = topic_types(reader.connections)   # a topic's first connection
-            counts: dict[str, int] = {}
-            for conn in reader.connections:
-                counts[conn.topic] = counts.get(conn.topic, 0) + conn.msgcount
-            # A connection of another type than its topic's is not decoded as that type.
-            wanted = [c for c in reader.connections if c.topic in topics.TYPES
-                      and c.msgtype == msgtypes[c.topic] and c.msgtype in cdr.SUPPORTED_TYPES]
-            deserialize = lenient_deserializer(reader.typestore)
-            decoders = {c.topic: cdr.TopicDecoder(c.msgtype, deserialize, expected=counts[c.topic])
-                        for c in wanted}
-            stamps = {c.topic: array.array('q') for c in wanted}
-            add_raw = {c.id: decoders[c.topic].add for c in wanted}
-            add_ts = {c.id: stamps[c.topic].append for c in wanted}
-            current = ''
-            try:
-                for conn, timestamp, raw in reader.messages(connections=wanted):
-                    current = conn.topic
-                    add_raw[conn.id](raw)
-                    add_ts[conn.id](timestamp)
-                decoded = {}
-                for current, decoder in decoders.items():
-                    counts[current] = decoder.count
-                    if decoder.count:  # a topic that never got a message: nothing to place
-                        decoded[current] = decoder.result()
-            except cdr.DecodeError as err:
-                raise Robot2RError(f'{path}: {current}: cannot decode {msgtypes[current]}: {err}') from err
-            return custom, decoded, {t: np.frombuffer(a, dtype=np.int64) for t, a in stamps.items()}, \
-                counts, msgtypes
+            decoded = _decode(path, reader.connections, lambda wanted: reader.messages(connections=wanted),
+                              lenient_deserializer(reader.typestore))
+            return (custom, *decoded)
     except (AnyReaderError, ReaderError) as err:
         raise unreadable(path, err) from err
     except (OSError, ValueError, KeyError, IndexError, TypeError, EOFError, AssertionError,
             struct.error) as err:
         # A damaged file surfaces from deep inside the reader as any of these.
         raise unreadable(path, err, named=True) from err
+
+
+def _decode(path: Path, connections, messages, deserialize) -> tuple[dict[str, cdr.Decoded], dict[str, np.ndarray],
+                                                                     dict[str, int], dict[str, str]]:
+    """Each wanted topic of ``connections`` (a reader's: ``id``, ``topic``, ``msgtype``,
+    ``msgcount``) decoded from ``messages(wanted)`` ((connection, timestamp, bytes), each
+    topic's in bag order), its bag timestamps, every topic's count and type: what a bag's
+    file and a recording in memory (robot_2r.memory_bag) both go through."""
+    msgtypes = topic_types(connections)   # a topic's first connection
+    counts: dict[str, int] = {}
+    for conn in connections:
+        counts[conn.topic] = counts.get(conn.topic, 0) + conn.msgcount
+    # A connection of another type than its topic's is not decoded as that type.
+    wanted = [c for c in connections if c.topic in topics.TYPES
+              and c.msgtype == msgtypes[c.topic] and c.msgtype in cdr.SUPPORTED_TYPES]
+    decoders = {c.topic: cdr.TopicDecoder(c.msgtype, deserialize, expected=counts[c.topic])
+                for c in wanted}
+    stamps = {c.topic: array.array('q') for c in wanted}
+    add_raw = {c.id: decoders[c.topic].add for c in wanted}
+    add_ts = {c.id: stamps[c.topic].append for c in wanted}
+    current = ''
+    try:
+        for conn, timestamp, raw in messages(wanted):
+            current = conn.topic
+            add_raw[conn.id](raw)
+            add_ts[conn.id](timestamp)
+        decoded = {}
+        for current, decoder in decoders.items():
+            counts[current] = decoder.count
+            if decoder.count:  # a topic that never got a message: nothing to place
+                decoded[current] = decoder.result()
+    except cdr.DecodeError as err:
+        raise Robot2RError(f'{path}: {current}: cannot decode {msgtypes[current]}: {err}') from err
+    return decoded, {t: np.frombuffer(a, dtype=np.int64) for t, a in stamps.items()}, counts, msgtypes
 
 
 def unreadable(path: Path, err: BaseException, *, named: bool = False) -> Robot2RError:
@@ -325,14 +334,18 @@ def read_parameter_changes(path: Path) -> list[dict[str, Any]]:
     """The live parameter changes recorded on /robot_2r/parameter_changes (JSON records,
     nodes/live.py), ordered by the step they applied from."""
     from rosbags.highlevel import AnyReader
-    out = []
     with AnyReader([path], default_typestore=typestore()) as reader:
         conns = [c for c in reader.connections if c.topic == topics.PARAMETER_CHANGES]
-        for conn, _ts, raw in reader.messages(connections=conns):
-            try:
-                out.append(json.loads(reader.deserialize(raw, conn.msgtype).data))
-            except (ValueError, AttributeError):
-                continue   # not one of ours
+        return _parameter_changes(reader.messages(connections=conns), reader.deserialize)
+
+
+def _parameter_changes(messages, deserialize) -> list[dict[str, Any]]:
+    out = []
+    for conn, _ts, raw in messages:
+        try:
+            out.append(json.loads(deserialize(raw, conn.msgtype).data))
+        except (ValueError, AttributeError):
+            continue   # not one of ours
     return sorted(out, key=lambda c: (c.get('stamp_ns', 0), c.get('node', ''), c.get('name', '')))
 
 
@@ -406,6 +419,26 @@ def load_run(path: str | Path) -> Run:
     path = Path(path)
     folder = bag_folder(path)
     custom, decoded, bag_ts, counts, msgtypes = _read_decoded(folder)
+    return _make_run(path, custom, decoded, bag_ts, counts, msgtypes, lambda: read_parameter_changes(folder))
+
+
+def load_memory(bag) -> Run:
+    """The :class:`Run` of a recording kept in memory (a :class:`robot_2r.memory_bag.MemoryBag`):
+    what :func:`load_run` gives for the bag file the same recording writes, through the same
+    decoding and placing (``Run.path`` is the bag folder the recording stands for)."""
+    path = Path(bag.path)
+    store = typestore()
+    conns = bag.connections
+    decoded, bag_ts, counts, msgtypes = _decode(path, conns, bag.messages, lenient_deserializer(store))
+
+    def changes() -> list[dict[str, Any]]:
+        wanted = [c for c in conns if c.topic == topics.PARAMETER_CHANGES]
+        return _parameter_changes(bag.messages(wanted), store.deserialize_cdr)
+    return _make_run(path, bag.custom, decoded, bag_ts, counts, msgtypes, changes)
+
+
+def _make_run(path: Path, custom, decoded, bag_ts, counts, msgtypes, parameter_changes) -> Run:
+    """The Run of a bag's decoded topics (load_run, load_memory)."""
     if topics.JOINT_STATES not in decoded:
         raise Robot2RError(f'{path}: no {topics.JOINT_STATES} messages: not a robot_2r run')
     config, source = config_from_custom(custom)
@@ -429,7 +462,7 @@ def load_run(path: str | Path) -> Run:
               config=config, config_source=source, nodes=nodes_from_custom(custom),
               topics=dict(sorted(info.items())), clock_ns=clock_ns)
     if topics.PARAMETER_CHANGES in msgtypes:
-        run.parameter_changes = read_parameter_changes(folder)
+        run.parameter_changes = parameter_changes()
     if run.contact_state is None and run.contact_force is not None and run.shape is not None:
         # a lean run (robot-2r-sim --no-diagnostics) did not record /contact/state
         run.contact_state = contact_state_from_q(run.q, run.arm, run.shape)
@@ -491,6 +524,6 @@ def seconds(ns: int) -> float:
     return sec + nsec * 1e-9
 
 
-__all__ = ['Run', 'TopicInfo', 'load_run', 'default_config', 'seconds', 'contact_state_from_q',
+__all__ = ['Run', 'TopicInfo', 'load_run', 'load_memory', 'default_config', 'seconds', 'contact_state_from_q',
            'bag_folder', 'custom_data', 'config_from_custom', 'first_error_line', 'lenient_deserializer',
            'nodes_from_custom', 'unreadable']

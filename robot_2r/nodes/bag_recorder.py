@@ -98,7 +98,7 @@ class BagRecorder(SuiteNode):
         self.path = path
         store = typestore()
         plugin = StoragePlugin.MCAP if p['storage'] == 'mcap' else StoragePlugin.SQLITE3
-        self._writer = BagWriter(path, version=9, storage_plugin=plugin)
+        self._writer = self.make_writer(path, plugin)
         self._writer.open()
         if p['run_config']:
             self._writer.set_custom_data(topics.BAG_CONFIG_KEY, p['run_config'])
@@ -139,6 +139,11 @@ class BagRecorder(SuiteNode):
         if self.expected == 0 and self._clock_sub is not None:
             # Not told how long the run is: it ends when the plant's /clock writer has gone.
             self.create_timer(0.1, self._check_run_over, clock=RosClock(clock_type=ClockType.STEADY_TIME))
+
+    def make_writer(self, path, plugin):
+        """The bag's writer (rosbags' Writer API): a rosbag2 bag at ``path``. A host may
+        hand it another, such as robot_2r.memory_bag.MemoryBag (the messages kept in memory)."""
+        return BagWriter(path, version=9, storage_plugin=plugin)
 
     def on_ambiguous_topic(self, reason: str) -> None:
         """Jazzy: a topic whose messages cannot be attributed fails the recording, and

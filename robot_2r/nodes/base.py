@@ -83,8 +83,12 @@ class SuiteNode(Node):
     STOP_LIMIT: float | None = 4.0
 
     def __init__(self, *, context=None, parameter_overrides=None):
-        super().__init__(self.NODE_NAME, context=context, parameter_overrides=parameter_overrides,
-                         automatically_declare_parameters_from_overrides=False)
+        from robot_2r.nodes.reset import Endpoints
+        if getattr(self, '_endpoints', None) is None or self._endpoints.replay is None:
+            super().__init__(self.NODE_NAME, context=context, parameter_overrides=parameter_overrides,
+                             automatically_declare_parameters_from_overrides=False)
+            self._endpoints = Endpoints(self, parameter_overrides)
+        # (else: re-initialised for another run, rclpy's part kept: robot_2r.nodes.reset)
         from robot_2r.nodes.local import bus_of
         self._local_bus = bus_of(self.context)  # after rclpy's own endpoints: those stay as they are
         self.finished = False
@@ -94,19 +98,38 @@ class SuiteNode(Node):
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
         """rclpy's, delivering to the Context's other suite nodes through its local bus when
         the runner put one on (robot_2r.nodes.local): a LocalPublisher for a volatile topic."""
+        ends = self.__dict__.get('_endpoints')
+        if ends is not None and ends.replay is not None:   # re-initialised: the first build's
+            return ends.take(('publisher', topic, msg_type))
         make = super().create_publisher
         if self._local_bus is None:
-            return make(msg_type, topic, qos_profile, **kwargs)
-        return self._local_bus.publisher(self, lambda: make(msg_type, topic, qos_profile, **kwargs), topic, qos_profile)
+            pub = make(msg_type, topic, qos_profile, **kwargs)
+        else:
+            pub = self._local_bus.publisher(self, lambda: make(msg_type, topic, qos_profile, **kwargs), topic,
+                                            qos_profile)
+        if ends is not None:
+            ends.add(('publisher', topic, msg_type), pub)
+        return pub
 
     def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
         """rclpy's; a raw subscription of a volatile topic also takes the local bus's
         messages when the runner put one on (robot_2r.nodes.local)."""
+        ends = self.__dict__.get('_endpoints')
+        key = ('subscription', topic, msg_type, bool(kwargs.get('raw')))
+        if ends is not None and ends.replay is not None:   # re-initialised: the first build's
+            from robot_2r.nodes.reset import rebind
+            sub = ends.take(key)
+            rebind(self._local_bus, sub, callback)
+            return sub
         make = super().create_subscription
         if self._local_bus is None or not kwargs.get('raw'):
-            return make(msg_type, topic, callback, qos_profile, **kwargs)
-        return self._local_bus.subscription(self, lambda cb: make(msg_type, topic, cb, qos_profile, **kwargs),
-                                        topic, callback, qos_profile)
+            sub = make(msg_type, topic, callback, qos_profile, **kwargs)
+        else:
+            sub = self._local_bus.subscription(self, lambda cb: make(msg_type, topic, cb, qos_profile, **kwargs),
+                                               topic, callback, qos_profile)
+        if ends is not None:
+            ends.add(key, sub)
+        return sub
 
     def destroy_node(self) -> None:
         if self._local_bus is not None:

@@ -82,8 +82,12 @@ def _matched_status(subscription):
     waits on after the node is removed, and crashed on them when a run's nodes were
     destroyed one after the other), and it is destroyed just before the subscription: it
     holds the subscription, and with it the node and the Context's participant, alive."""
+    handle = getattr(subscription, '_robot_2r_matched', None)
+    if handle is not None:   # a node re-initialised for its next run (robot_2r.nodes.reset)
+        return handle
     with subscription.handle:
         handle = _rclpy.EventHandle(subscription.handle, QoSSubscriptionEventType.RCL_SUBSCRIPTION_MATCHED)
+    subscription._robot_2r_matched = handle
     destroy = subscription.destroy
 
     def destroy_with_status() -> None:

@@ -138,6 +138,7 @@ class LocalBus:
         self._subs: dict[str, list[_Local]] = {}       # topic -> its local subscriptions
         self._pubs: dict[str, list[LocalPublisher]] = {}  # topic -> its local publishers
         self._gids: dict[str, set[bytes]] = {}         # topic -> GIDs of its local publishers
+        self._routes: dict[int, tuple] = {}            # id(subscription) -> (topic, _Local, holder)
         self._timer = self._raiser = None
         self._failure: BaseException | None = None
         self._host = None      # the node holding the timers
@@ -180,11 +181,34 @@ class LocalBus:
         holder.append(sub)
         gid = _own_gid(before, lambda: node.get_subscriptions_info_by_topic(topic), node)
         subs = self._subs.setdefault(topic, [])
-        subs.append(_Local(callback, with_info, gid, node))
+        local = _Local(callback, with_info, gid, node)
+        subs.append(local)
+        self._routes[id(sub)] = (topic, local, holder)
         for pub in self._pubs.get(topic, ()):
             pub._targets = tuple(subs)
             pub.recount()
         return sub
+
+    def rebind(self, sub, callback) -> bool:
+        """A local subscription kept for a node's next run (robot_2r.nodes.reset) delivers to
+        ``callback`` from now on, from the bus and from DDS; False if ``sub`` is not local."""
+        route = self._routes.get(id(sub))
+        if route is None:
+            return False
+        topic, local, holder = route
+        with_info = _takes_info(callback)
+        local.callback, local.with_info = callback, with_info
+        local.bound, local.topic, local.direct = getattr(callback, 'bound_to', None) or (_NONE, None, None)
+        sub.callback = self._dds_filter(topic, callback, with_info, holder)
+        return True
+
+    def clear(self) -> None:
+        """Drop what is queued and a callback's error not raised yet: between two runs of
+        nodes kept on the Context (robot_2r.run.warm), nothing of one reaches the next."""
+        self._queue.clear()
+        self._failure = None
+        if self._raiser is not None:
+            self._raiser.cancel()
 
     def _dds_filter(self, topic: str, callback, with_info: bool, holder: list):
         """The DDS callback of a local subscription: ``callback`` for what is not a copy of a
@@ -217,6 +241,7 @@ class LocalBus:
                 if sub.node is node:
                     sub.alive = False
             subs[:] = [s for s in subs if s.alive]
+        self._routes = {k: r for k, r in self._routes.items() if r[1].alive}
         for topic, pubs in self._pubs.items():
             gone = [p for p in pubs if p.node is node]
             pubs[:] = [p for p in pubs if p.node is not node]

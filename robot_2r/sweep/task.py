@@ -32,7 +32,7 @@ STOP_POLL = 0.2  # s of wall time between looks at the sweep's stop event
 
 def make_task(point: str, *, scenario: str, duration: float, overrides: Mapping[str, Any],
               mode: str = 'in-process', diagnostics: bool = True, bag: str | os.PathLike | None = None,
-              stop: str | None = None) -> dict[str, Any]:
+              stop: str | None = None, cold: bool = False) -> dict[str, Any]:
     """The plain values :func:`run_point` takes for one run.
 
     Args:
@@ -46,6 +46,10 @@ def make_task(point: str, *, scenario: str, duration: float, overrides: Mapping[
         diagnostics: False runs with ``--no-diagnostics``.
         bag: the folder to keep the run's bag in (absolute), or None for none.
         stop: the Dask event that stops the run between steps (set by the runner).
+        cold: True builds the run's nodes, Context and domain anew (and reads its metrics
+            back from the bag file) as ``robot-2r-sim`` does; False (in-process) runs it on
+            the worker's warm suite (robot_2r.run.warm): the same rows, a fraction of the
+            fixed cost.
 
     >>> task = make_task('p0000', scenario='free', duration=0.5, overrides={'trajectory_generator.ax': 0.2})
     >>> task['params'].splitlines()
@@ -57,7 +61,7 @@ def make_task(point: str, *, scenario: str, duration: float, overrides: Mapping[
         raise ValueError(f'point id {point!r}: letters and digits only')
     return {'point': point, 'scenario': scenario, 'duration': float(duration), 'mode': mode,
             'diagnostics': diagnostics, 'params': cfg.to_params_yaml(nest(dict(overrides))),
-            'bag': None if bag is None else str(bag), 'stop': stop}
+            'bag': None if bag is None else str(bag), 'stop': stop, 'cold': bool(cold)}
 
 
 def isolate(env: dict | None = None) -> None:
@@ -79,12 +83,14 @@ def quiet_nodes() -> None:
         rclpy.logging.set_logger_level(name, rclpy.logging.LoggingSeverity.WARN)
 
 
-def metrics_entry(bag: Path) -> dict[str, Any]:
+def metrics_entry(bag) -> dict[str, Any]:
     """The bag's entry in robot-2r-analyze's metrics.json (default settings), exactly as
-    that file holds it: NaN and inf as None, through JSON."""
+    that file holds it: NaN and inf as None, through JSON. ``bag``: the bag's folder, or a
+    recording in memory (robot_2r.memory_bag.MemoryBag: the same decoding, the same bits)."""
     from robot_2r.analysis import metrics
-    from robot_2r.analysis.bag import load_run
-    return json.loads(json.dumps(metrics.json_safe(metrics.compute(load_run(bag)))))
+    from robot_2r.analysis.bag import load_memory, load_run
+    run = load_run(bag) if isinstance(bag, (str, os.PathLike)) else load_memory(bag)
+    return json.loads(json.dumps(metrics.json_safe(metrics.compute(run))))
 
 
 def _worker():
@@ -130,6 +136,7 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
     from robot_2r.errors import Robot2RError
     from robot_2r.run import simulate
     from robot_2r.run.result import StopRequest
+    from robot_2r.run.warm import simulate_warm
     start = time.monotonic()
     isolate()
     quiet_nodes()
@@ -148,10 +155,16 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
         bag = Path(keep) if keep else workdir / 'bag'
         if keep and bag.exists():
             shutil.rmtree(bag)   # a run of this point killed before: its bag is not this run's
+        memory = None
         try:
-            result = simulate(task['scenario'], mode=task['mode'], duration=task['duration'], bag=bag,
-                              params_files=[str(params)], diagnostics=task['diagnostics'],
-                              stop_event=stop, quiet=True)
+            if task['mode'] == 'in-process' and not task.get('cold'):
+                warm = simulate_warm(task['scenario'], duration=task['duration'], bag=bag, keep_bag=bool(keep),
+                                     params_files=[str(params)], diagnostics=task['diagnostics'], stop_event=stop)
+                result, memory = warm.result, warm.memory
+            else:
+                result = simulate(task['scenario'], mode=task['mode'], duration=task['duration'], bag=bag,
+                                  params_files=[str(params)], diagnostics=task['diagnostics'],
+                                  stop_event=stop, quiet=True)
         except Robot2RError as err:
             outcome['failure'] = ' '.join(str(err).split())
             return outcome
@@ -161,7 +174,7 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
             outcome['status'] = 'stopped'
         elif result.ok:
             try:
-                outcome['metrics'] = metrics_entry(bag)
+                outcome['metrics'] = metrics_entry(bag) if memory is None else metrics_entry(memory)
                 outcome['status'] = 'ok'
             except (Robot2RError, OSError, ValueError) as err:
                 outcome['failure'] = f'bag unreadable: {" ".join(str(err).split())}'
