@@ -19,6 +19,7 @@ file is written. True: the bag is written as a single run writes it.
 """
 from __future__ import annotations
 
+import gc
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +38,24 @@ class WarmRecorder(BagRecorder):
     (by :func:`simulate_warm`, before the recorder is built or re-initialised)."""
 
     memory = False
+
+    def _settle(self) -> None:
+        """Every per-step topic is complete. The occasional topics' (parameter changes')
+        publishers are all the suite's, on this Context's bus: what they published before
+        the last step is delivered by now, in order, so there is nothing to wait SETTLE s
+        for. An outside publisher on one of them: the wait, as a single run does."""
+        if all(self._all_local(t) for t in self.topics if t in topics.EVENT_TOPICS):
+            self.mark_finished()
+        else:
+            super()._settle()
+
+    def _all_local(self, topic: str) -> bool:
+        bus = self._local_bus
+        if bus is None:
+            return False
+        name = self.resolve_topic_name(topic)
+        local = len(bus._pubs.get(name, ()))
+        return all(sub.get_publisher_count() <= local for sub in self.subscriptions if sub.topic_name == name)
 
     def make_writer(self, path, plugin):
         """A MemoryBag standing for ``path`` (nothing written) when :attr:`memory`, else the bag."""
@@ -178,6 +197,9 @@ def simulate_warm(scenario: str, *, duration: float, bag: str | Path, keep_bag: 
     if rebuilt:
         forget_suite()
         held = _STATE['suite'] = WarmSuite(config, nodes, domain)
+    # What the suite and the worker hold is out of the collector's sight for the run: the
+    # run's own full collection (lean_garbage_collection) then walks only what is new since.
+    gc.freeze()
     try:
         quiet_logs(held.nodes.values(), True)
         recorder = held.nodes['bag_recorder']
