@@ -16,10 +16,16 @@ point, and a worker's memory over a long sweep.
    (``task_time_s``: the run with its start-up, and the metrics): what Dask, the
    submission and the writing of the rows add, measured in the same sweep (goal < 5 %
    of ``task_time_s``).
-3. Memory: a 200-point sweep on one worker (0.5 s runs by default: the memory test is
-   about the number of runs, not their length), the worker's RSS sampled every 0.5 s
+3. Memory: a 1000-point sweep on one worker (0.2 s runs by default: the memory test is
+   about the number of warm runs, not their length), the worker's RSS sampled every 0.5 s
    with the number of rows done; flat if the mean RSS over the last quarter of the points
    is within 10 % of the first quarter's.
+4. Warm against cold: the same 16 points on 2 workers with ``cold=True`` (each point's
+   graph built anew and its metrics read back from its bag file, as before warm points):
+   the throughput ratio (goal >= 2x), and a warm point's time on its worker over its
+   stepping time (goal <= 1.5x).
+5. ``--long-points N``: a sweep of N 2 s points on two workers, run once and reported
+   (1000: a study's size; goal under 6 minutes).
 """
 from __future__ import annotations
 
@@ -58,20 +64,35 @@ def _cluster(n: int):
     return cluster, client, time.perf_counter() - t0
 
 
-def throughput(spec: dict, workers: int, folder: Path) -> dict:
+def throughput(spec: dict, workers: int, folder: Path, cold: bool = False) -> dict:
     cluster, client, start = _cluster(workers)
     try:
         t0 = time.perf_counter()
-        result = sweep(spec, out=folder / f'w{workers}', client=client, plots=False)
+        result = sweep(spec, out=folder / f'w{workers}{"-cold" if cold else ""}', client=client, plots=False,
+                       cold=cold)
         wall = time.perf_counter() - t0
     finally:
         client.close()
         cluster.close()
     n = len(result.table)
-    return {'workers': workers, 'points': n, 'failed': len(result.failed), 'wall_s': wall,
+    return {'workers': workers, 'cold': cold, 'points': n, 'failed': len(result.failed), 'wall_s': wall,
             'cluster_start_s': start, 'points_per_minute': 60.0 * n / wall,
             'mean_run_wall_s': float(result.table['wall_time_s'].mean()),
-            'mean_task_s': float(result.table['task_time_s'].mean())}
+            'mean_task_s': float(result.table['task_time_s'].mean()),
+            'task_over_stepping': float((result.table['task_time_s'] / result.table['wall_time_s']).mean())}
+
+
+def long_sweep(points: int, duration: float, folder: Path) -> dict:
+    """A ``points``-point sweep of ``duration`` s contact_wall runs on two workers (a study's
+    size: run once and reported)."""
+    spec = {'scenario': 'contact_wall', 'duration': duration,
+            'samples': {'count': points, 'seed': 2, 'uniform': {'contact_emulator.friction': [0.0, 0.6]}}}
+    t0 = time.perf_counter()
+    result = sweep(spec, out=folder / 'long', workers=2, plots=False)
+    wall = time.perf_counter() - t0
+    return {'points': points, 'duration_s': duration, 'failed': len(result.failed), 'wall_s': wall,
+            'mean_task_s': float(result.table['task_time_s'].mean()),
+            'mean_run_wall_s': float(result.table['wall_time_s'].mean())}
 
 
 def memory(points: int, duration: float, folder: Path) -> dict:
@@ -120,8 +141,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--points', type=int, default=16)
     parser.add_argument('--duration', type=float, default=2.0)
-    parser.add_argument('--memory-points', type=int, default=200, help='0: no memory test')
-    parser.add_argument('--memory-duration', type=float, default=0.5)
+    parser.add_argument('--memory-points', type=int, default=1000, help='0: no memory test')
+    parser.add_argument('--memory-duration', type=float, default=0.2)
+    parser.add_argument('--long-points', type=int, default=0,
+                        help='also a sweep of this many 2 s points on two workers (1000: a study\'s size)')
     parser.add_argument('--json', metavar='FILE')
     args = parser.parse_args()
     spec = grid_spec(args.points, args.duration)
@@ -130,24 +153,31 @@ def main() -> int:
         folder = Path(tmp)
         one = throughput(spec, 1, folder)
         two = throughput(spec, 2, folder)
-        report['throughput'] = {'workers_1': one, 'workers_2': two,
-                                'speedup': two['points_per_minute'] / one['points_per_minute']}
+        two_cold = throughput(spec, 2, folder, cold=True)
+        report['throughput'] = {'workers_1': one, 'workers_2': two, 'workers_2_cold': two_cold,
+                                'speedup': two['points_per_minute'] / one['points_per_minute'],
+                                'warm_over_cold': two['points_per_minute'] / two_cold['points_per_minute']}
         per_point = one['wall_s'] / one['points']
         report['overhead'] = {'task_s': one['mean_task_s'], 'sweep_per_point_s': per_point,
                               'overhead_s': per_point - one['mean_task_s'],
                               'overhead_fraction': (per_point - one['mean_task_s']) / one['mean_task_s']}
         if args.memory_points:
             report['memory'] = memory(args.memory_points, args.memory_duration, folder)
+        if args.long_points:
+            report['long'] = long_sweep(args.long_points, args.duration, folder)
     report['load_after'] = os.getloadavg()
     t, o, m = report['throughput'], report['overhead'], report.get('memory')
     print(f'sweep benchmark: {args.points} points of {args.duration:g} s contact_wall, {os.cpu_count()} cpus, '
           f'load {report["load_before"][0]:.1f} -> {report["load_after"][0]:.1f}')
-    for key in ('workers_1', 'workers_2'):
+    for key in ('workers_1', 'workers_2', 'workers_2_cold'):
         r = t[key]
-        print(f'  --workers {r["workers"]}: {r["points_per_minute"]:6.1f} points/min ({r["wall_s"]:.1f} s, '
-              f'cluster start {r["cluster_start_s"]:.1f} s apart, mean run {r["mean_run_wall_s"]:.2f} s stepping, '
+        print(f'  --workers {r["workers"]}{" --cold" if r["cold"] else ""}: {r["points_per_minute"]:6.1f} points/min '
+              f'({r["wall_s"]:.1f} s, cluster start {r["cluster_start_s"]:.1f} s apart, a point {r["mean_task_s"]:.2f} s '
+              f'on its worker, {r["mean_run_wall_s"]:.2f} s of it stepping: {r["task_over_stepping"]:.2f}x, '
               f'{r["failed"]} failed)')
     print(f'  speedup 2 workers / 1: {t["speedup"]:.2f}x (goal >= 1.7x)')
+    print(f'  warm / --cold, 2 workers: {t["warm_over_cold"]:.2f}x (goal >= 2x); a warm point '
+          f'{t["workers_1"]["task_over_stepping"]:.2f}x its stepping time (goal <= 1.5x)')
     print(f'  engine overhead per point: {o["overhead_s"] * 1e3:+.0f} ms = {o["overhead_fraction"] * 100:+.1f} % '
           f'of the point\'s time on its worker ({o["task_s"]:.2f} s; goal < 5 %)')
     if m:
@@ -155,6 +185,11 @@ def main() -> int:
               f'(first quarter) -> {m["rss_last_quarter_MiB"]:.0f} MiB (last), {m["growth"] * 100:+.1f} % '
               f'(goal within 10 %), max {m["rss_max_MiB"]:.0f} MiB, {len(m["workers_seen"])} worker(s), '
               f'{m["failed"]} failed')
+    if report.get('long'):
+        r = report['long']
+        print(f'  {r["points"]} points of {r["duration_s"]:g} s on 2 workers: {r["wall_s"] / 60:.1f} min '
+              f'(a point {r["mean_task_s"]:.2f} s on its worker, {r["mean_run_wall_s"]:.2f} s stepping), '
+              f'{r["failed"]} failed')
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=2) + '\n')
     return 0

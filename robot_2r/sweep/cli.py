@@ -55,6 +55,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--resume', action='store_true', help='run only the points of --out without a row')
     parser.add_argument('--bags', action='store_true', help='keep each run\'s bag as DIR/bags/<point>/')
     parser.add_argument('--no-plots', action='store_true', help='do not write DIR/plots/')
+    parser.add_argument('--cold', action='store_true',
+                        help='build each point\'s nodes anew and read its metrics from its bag file '
+                             '(same rows; by default a worker keeps its nodes between points)')
     parser.add_argument('--quiet', action='store_true', help='no dashboard address, no progress line')
     parser.add_argument('--json', action='store_true', help='print the summary as JSON')
     return parser.parse_args(None if argv is None else list(argv))
@@ -83,7 +86,7 @@ def _main(argv, stop: StopRequest) -> int:
         args = parse_args(argv)
         result = sweep(args.spec, out=args.out, workers=args.workers, scheduler=args.scheduler,
                        resume=args.resume, bags=args.bags, quiet=args.quiet, stop_event=stop,
-                       plots=not args.no_plots)
+                       plots=not args.no_plots, cold=args.cold)
     except Robot2RError as err:
         _line(f'error: {err}')
         return 2

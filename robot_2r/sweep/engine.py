@@ -223,11 +223,11 @@ class _Progress:
             print(file=sys.stderr, flush=True)
 
 
-def _tasks(spec: SweepSpec, points, out: Path, bags: bool) -> list[dict[str, Any]]:
+def _tasks(spec: SweepSpec, points, out: Path, bags: bool, cold: bool = False) -> list[dict[str, Any]]:
     """What run_point takes for each point."""
     return [make_task(p.id, scenario=spec.scenario, duration=spec.duration, mode=spec.mode,
                       diagnostics=spec.diagnostics, overrides={**spec.fixed, **p.values},
-                      bag=(out / 'bags' / p.id).resolve() if bags else None)
+                      bag=(out / 'bags' / p.id).resolve() if bags else None, cold=cold)
             for p in points]
 
 
@@ -243,7 +243,7 @@ def _lost(point: str, err: BaseException) -> dict[str, Any]:
 def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike | None = None,
           workers: int | None = None, scheduler: str | None = None, client=None, resume: bool = False,
           bags: bool = False, quiet: bool = True, stop_event: threading.Event | None = None,
-          plots: bool = True) -> SweepResult:
+          plots: bool = True, cold: bool = False) -> SweepResult:
     """Run every point of a sweep spec on Dask and return the table.
 
     Args:
@@ -259,6 +259,9 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
         quiet: False prints the dashboard's address and a progress line on stderr.
         stop_event: set it (from a signal handler, say) to stop the sweep.
         plots: write ``out/plots/`` at the end.
+        cold: each point on a graph of its own, its metrics read back from its bag file, as
+            ``robot-2r-sim`` + ``robot-2r-analyze`` (the same rows, slower); by default a
+            worker keeps its nodes between in-process points (robot_2r.run.warm).
 
     Raises:
         Robot2RError: a bad spec, argument or scheduler, before any run starts.
@@ -286,7 +289,7 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
             if not quiet and dashboard:
                 print(f'robot-2r-sweep: {len(todo)} of {len(spec.points)} points; Dask dashboard '
                       f'{dashboard}', file=sys.stderr, flush=True)
-            stopped = _run(engine, spec, todo, values, results, out, bags, progress, stop_event)
+            stopped = _run(engine, spec, todo, values, results, out, bags, progress, stop_event, cold)
     finally:
         progress.end()
         if engine is not None:
@@ -374,11 +377,11 @@ class PointRunner:
         self._in_flight.clear()
 
 
-def _run(engine: Engine, spec, todo, values, results, out, bags, progress, stop_event) -> str | None:
+def _run(engine: Engine, spec, todo, values, results, out, bags, progress, stop_event, cold=False) -> str | None:
     """Submit the points, write each row as it arrives; the stop's reason if stopped."""
     from collections import deque
     runner = PointRunner(engine)
-    waiting = deque(_tasks(spec, todo, out, bags))
+    waiting = deque(_tasks(spec, todo, out, bags, cold))
     stopped = None
     deadline = math.inf
 

@@ -20,5 +20,7 @@ def test_bench_sweep_runs_every_stage(tmp_path):
     assert report['throughput']['workers_1']['points'] == report['throughput']['workers_2']['points'] == 2
     assert report['throughput']['workers_1']['failed'] == report['throughput']['workers_2']['failed'] == 0
     assert report['memory']['points'] == 4 and report['memory']['samples'] > 0
+    assert report['throughput']['workers_2_cold']['points'] == 2 and report['throughput']['workers_2_cold']['cold']
     assert 'speedup 2 workers / 1' in proc.stdout and 'engine overhead per point' in proc.stdout
+    assert 'warm / --cold, 2 workers' in proc.stdout
     assert 'worker memory over 4 points' in proc.stdout
