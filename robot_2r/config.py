@@ -11,6 +11,7 @@ scenario file, each ``--params-file``.
 """
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -224,12 +225,25 @@ def _yaml_problem(err: yaml.YAMLError) -> str:
     return f'{problem}{where}'
 
 
+_PARSED: dict[str, Any] = {}   # a parameter file's text -> what YAML made of it (the last few)
+
+
+def _parsed(text: str) -> Any:
+    """``text`` as YAML (the suite's loader), a copy of what it gave before for the same
+    text: a sweep's worker reads the same scenario and defaults for every point."""
+    if text not in _PARSED:
+        if len(_PARSED) >= 32:
+            _PARSED.pop(next(iter(_PARSED)))
+        _PARSED[text] = yaml.load(text, Loader=_Loader) or {}
+    return copy.deepcopy(_PARSED[text])
+
+
 def read_params_file(path: Path, field: str | None = None) -> Config:
     """Read a ROS 2 parameter file into {node: {param: value}}, checking its layout.
     Errors start with ``field`` (default: the file's path)."""
     label = field or str(path)
     try:
-        data = yaml.load(Path(path).read_text(), Loader=_Loader) or {}
+        data = _parsed(Path(path).read_text())
     except OSError as err:
         raise Robot2RError(f'{label}: cannot read {str(path)!r}: {err.strerror}') from err
     except UnicodeDecodeError as err:

@@ -84,7 +84,8 @@ class MemoryBag:
         order, which is all the decoding depends on."""
         for conn in self.connections if connections is None else connections:
             held = self._messages[conn.id - 1]
-            if any(held[i][0] > held[i + 1][0] for i in range(len(held) - 1)):
+            stamps = [m[0] for m in held]
+            if stamps != sorted(stamps):
                 held = sorted(held, key=lambda m: m[0])
             for timestamp, data in held:
                 yield conn, timestamp, data

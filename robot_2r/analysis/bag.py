@@ -422,12 +422,23 @@ def load_run(path: str | Path) -> Run:
     return _make_run(path, custom, decoded, bag_ts, counts, msgtypes, lambda: read_parameter_changes(folder))
 
 
+_STORE: list = []
+
+
+def _memory_store():
+    """The typestore load_memory decodes with, made once a process (its compiled
+    deserialisers with it; a bag's reader gets one of its own)."""
+    if not _STORE:
+        _STORE.append(typestore())
+    return _STORE[0]
+
+
 def load_memory(bag) -> Run:
     """The :class:`Run` of a recording kept in memory (a :class:`robot_2r.memory_bag.MemoryBag`):
     what :func:`load_run` gives for the bag file the same recording writes, through the same
     decoding and placing (``Run.path`` is the bag folder the recording stands for)."""
     path = Path(bag.path)
-    store = typestore()
+    store = _memory_store()
     conns = bag.connections
     decoded, bag_ts, counts, msgtypes = _decode(path, conns, bag.messages, lenient_deserializer(store))
 

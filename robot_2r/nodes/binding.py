@@ -101,8 +101,13 @@ def message_info_names_publisher() -> bool:
     """Whether this rclpy's MessageInfo names the message's publisher (its GID): Kilted's
     does, Jazzy's (rclpy 7.1) does not, and a node there attributes a message by what is
     matched (module doc)."""
-    from robot_2r.environment import ros_distro
-    return ros_distro() != 'jazzy'
+    if not _NAMES_PUBLISHER:   # asked for every input a node makes: the wheels' metadata read once
+        from robot_2r.environment import ros_distro
+        _NAMES_PUBLISHER.append(ros_distro() != 'jazzy')
+    return _NAMES_PUBLISHER[0]
+
+
+_NAMES_PUBLISHER: list[bool] = []
 
 
 def publisher_role(topic: str) -> str | None:
