@@ -19,6 +19,7 @@ file is written. True: the bag is written as a single run writes it.
 """
 from __future__ import annotations
 
+import atexit
 import gc
 import os
 from dataclasses import dataclass
@@ -150,6 +151,7 @@ def _domain() -> int:
     """The domain this process's warm runs hold for its life: a free one of its own."""
     from robot_2r.domain import DomainLock, RunLock
     if _STATE['locks'] is None:
+        atexit.register(forget)   # the suite's participant goes before the interpreter does
         lock = DomainLock(use_env=False)
         try:
             _STATE['locks'] = (lock, RunLock(lock.domain_id))
