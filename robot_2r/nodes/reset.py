@@ -13,7 +13,8 @@ the node were built anew, except that
 * every parameter the node declared is undeclared first and declared again from the new
   overrides, read-only ones too (they are fixed for a run, not for the node's life);
 * the parameter-set callbacks are those rclpy's own ``__init__`` left, the node's timers are
-  destroyed (``__init__`` makes its own again; the local bus's timers are kept);
+  destroyed (``__init__`` makes its own again; the local bus's timers are kept) and their
+  callback group forgets them;
 * a ``create_publisher`` / ``create_subscription`` of ``__init__`` gets the endpoint made
   by the same call of the first build back (same topic, type and kind, in order), a
   subscription with the new callback; the DDS endpoints, their matches and the local
@@ -29,7 +30,7 @@ from __future__ import annotations
 from collections import deque
 from typing import Any
 
-__all__ = ['Endpoints', 'NotResettable', 'rebind', 'reinit']
+__all__ = ['Endpoints', 'NotResettable', 'forget_destroyed', 'rebind', 'reinit']
 
 
 class NotResettable(Exception):
@@ -76,6 +77,7 @@ def reinit(node, parameter_overrides: list) -> None:
     for timer in list(node.timers):
         if id(timer) not in keep:
             node.destroy_timer(timer)
+    forget_destroyed(node)
     for name in [k for k in node.__dict__ if k not in ends.keys]:
         del node.__dict__[name]
     pre, on, post = ends.callbacks
@@ -95,6 +97,15 @@ def reinit(node, parameter_overrides: list) -> None:
     finally:
         ends.replay = None
     _clock_to_zero(node)
+
+
+def forget_destroyed(node) -> None:
+    """Drop the dead weak references of the node's callback groups: rclpy keeps one to each
+    entity a group has had, and the timers a run makes and destroys would pile up."""
+    for group in {node.default_callback_group, *(t.callback_group for t in node.timers)}:
+        entities = getattr(group, 'entities', None)
+        if isinstance(entities, set):
+            group.entities = {ref for ref in entities if ref() is not None}
 
 
 def _clock_to_zero(node) -> None:
