@@ -31,7 +31,7 @@ from robot_2r import topics
 from robot_2r.nodes.bag_recorder import BagRecorder
 from robot_2r.run.result import RunResult, StopRequest, stop_reason
 
-__all__ = ['WarmRecorder', 'WarmResult', 'WarmSuite', 'forget', 'simulate_warm', 'suite']
+__all__ = ['FULL_COLLECTION_EVERY', 'WarmRecorder', 'WarmResult', 'WarmSuite', 'forget', 'simulate_warm', 'suite']
 
 
 class WarmRecorder(BagRecorder):
@@ -126,6 +126,7 @@ class WarmSuite:
 
 
 _STATE: dict[str, Any] = {'suite': None, 'locks': None}
+FULL_COLLECTION_EVERY = 16   # warm runs between two full garbage collections
 
 
 def suite() -> WarmSuite | None:
@@ -201,6 +202,11 @@ def simulate_warm(scenario: str, *, duration: float, bag: str | Path, keep_bag: 
         held = _STATE['suite'] = WarmSuite(config, nodes, domain)
     # What the suite and the worker hold is out of the collector's sight for the run: the
     # run's own full collection (lean_garbage_collection) then walks only what is new since.
+    # That would also hide the cycles the last runs left: every FULL_COLLECTION_EVERY runs
+    # one full collection (~0.1 s in a Dask worker) takes them first.
+    _STATE['runs'] = _STATE.get('runs', 0) + 1
+    if _STATE['runs'] % FULL_COLLECTION_EVERY == 0:
+        gc.collect()
     gc.freeze()
     try:
         quiet_logs(held.nodes.values(), True)

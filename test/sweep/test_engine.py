@@ -141,16 +141,17 @@ def test_a_signal_keeps_the_rows_and_resume_runs_the_rest(local_sweep, tmp_path,
 
 
 def _workdirs(scratch: Path, point: str) -> set[Path]:
-    """The scratch folders of the point's runs that have opened their bag so far."""
+    """The scratch folders of the point's runs that have started so far (each holds the
+    run's parameter file; a warm run writes no bag file to look for)."""
     try:
-        return {p.parent.parent for p in scratch.glob(f'**/robot_2r-sweep-{point}-*/bag/*.mcap')}
+        return {p.parent for p in scratch.glob(f'**/robot_2r-sweep-{point}-*/params.yaml')}
     except FileNotFoundError:   # a folder deleted while globbing (a worker closing)
         return set()
 
 
 def _killer(client, scratch: Path, plan: list[tuple[str, int]], killed: list[str]) -> None:
     """SIGKILL the worker running each point of ``plan`` that many times, each time once
-    its run has opened its bag."""
+    its run has started."""
     seen: set[Path] = set()
     for point, times in plan:
         for _ in range(times):
@@ -168,8 +169,9 @@ def _killer(client, scratch: Path, plan: list[tuple[str, int]], killed: list[str
 def test_a_killed_worker_is_replaced_and_its_point_retried_once(tmp_path):
     from distributed import Client, LocalCluster
     scratch = tmp_path / 'scratch'
-    # 4 s: a run steps for about 0.6 s after its bag opens (in one process, 7x real time), so
-    # the kill, 0.2-0.3 s after the bag opened, comes while it runs
+    # 4 s: a run steps for about 0.6 s (in one process, 7x real time) after a start of
+    # 0.1-1 s (warm or a fresh worker's first), so the kill, 0.2-0.3 s after the run's
+    # scratch folder appeared, comes while it runs
     spec = {'scenario': 'contact_wall', 'duration': 4.0, 'zip': {'contact_emulator.friction': [0.1, 0.2]}}
     killed: list[str] = []
     with LocalCluster(n_workers=1, threads_per_worker=1, local_directory=str(scratch),
