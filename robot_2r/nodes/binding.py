@@ -82,8 +82,12 @@ def _matched_status(subscription):
     waits on after the node is removed, and crashed on them when a run's nodes were
     destroyed one after the other), and it is destroyed just before the subscription: it
     holds the subscription, and with it the node and the Context's participant, alive."""
+    handle = getattr(subscription, '_robot_2r_matched', None)
+    if handle is not None:   # a node re-initialised for its next run (robot_2r.nodes.reset)
+        return handle
     with subscription.handle:
         handle = _rclpy.EventHandle(subscription.handle, QoSSubscriptionEventType.RCL_SUBSCRIPTION_MATCHED)
+    subscription._robot_2r_matched = handle
     destroy = subscription.destroy
 
     def destroy_with_status() -> None:
@@ -97,8 +101,13 @@ def message_info_names_publisher() -> bool:
     """Whether this rclpy's MessageInfo names the message's publisher (its GID): Kilted's
     does, Jazzy's (rclpy 7.1) does not, and a node there attributes a message by what is
     matched (module doc)."""
-    from robot_2r.environment import ros_distro
-    return ros_distro() != 'jazzy'
+    if not _NAMES_PUBLISHER:   # asked for every input a node makes: the wheels' metadata read once
+        from robot_2r.environment import ros_distro
+        _NAMES_PUBLISHER.append(ros_distro() != 'jazzy')
+    return _NAMES_PUBLISHER[0]
+
+
+_NAMES_PUBLISHER: list[bool] = []
 
 
 def publisher_role(topic: str) -> str | None:
