@@ -102,11 +102,24 @@ def wait_for_rows(path: Path, n: int, timeout: float) -> int:
     raise AssertionError(f'no {n} rows in {path} within {timeout} s')
 
 
+# Long enough points that the signal, sent once the first row is on disk, finds points
+# left: a warm 0.4 s point takes about 0.1 s, so SPEC's whole sweep would be over by then.
+LONG_SPEC = {**SPEC, 'duration': 4.0}
+
+
+@pytest.fixture(scope='module')
+def long_sweep(tmp_path_factory):
+    """LONG_SPEC swept without a stop, on two workers: what a stopped and resumed sweep must equal."""
+    result = robot_2r.sweep(LONG_SPEC, out=tmp_path_factory.mktemp('sweep') / 'long', workers=2)
+    assert result.failed == [] and len(result.table) == 4
+    return result
+
+
 @pytest.mark.parametrize('signum, group', [(signal.SIGTERM, False), (signal.SIGINT, True)],
                          ids=['SIGTERM to the command', 'Ctrl-C: SIGINT to its process group'])
-def test_a_signal_keeps_the_rows_and_resume_runs_the_rest(local_sweep, tmp_path, signum, group):
+def test_a_signal_keeps_the_rows_and_resume_runs_the_rest(long_sweep, tmp_path, signum, group):
     spec_file = tmp_path / 'spec.yaml'
-    spec_file.write_text(yaml.safe_dump(SPEC, sort_keys=False))
+    spec_file.write_text(yaml.safe_dump(LONG_SPEC, sort_keys=False))
     out = tmp_path / 'out'
     command = [sys.executable, '-m', 'robot_2r.sweep.cli', str(spec_file), '--out', str(out), '--workers', '1',
                '--quiet']
@@ -137,7 +150,7 @@ def test_a_signal_keeps_the_rows_and_resume_runs_the_rest(local_sweep, tmp_path,
     assert resumed.failed == [] and [r['point'] for r in rows] == ['p0000', 'p0001', 'p0002', 'p0003']
     kept = {r['point']: r for r in rows}
     assert all(kept[r['point']] == r for r in first)   # the finished rows were not run again
-    assert not same_rows(rows, rows_of(local_sweep.out))
+    assert not same_rows(rows, rows_of(long_sweep.out))
 
 
 def _workdirs(scratch: Path, point: str) -> set[Path]:
