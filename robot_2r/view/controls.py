@@ -137,11 +137,22 @@ def add_parameter_controls(gui, config: cfg.Config, nodes, client: ParameterClie
                            notice: Callable[[str], None], *, editable: bool) -> dict:
     """A folder a node (of ``nodes`` that has parameters of its own), a control a parameter
     with the run's value; a change of an editable one is sent with ``client``, and what the
-    node answered is passed to ``notice`` (one line). Returns {(node, name): control}."""
+    node answered is passed to ``notice`` (one line). Returns {(node, name): control}.
+
+    Not ``editable`` (a view-only page): no inputs at all, each folder a text of the run's
+    values ({(node, None): text}). viser does not check ``disabled`` against what a client
+    sends (it applies a value and shows it to every tab), so a view-only page offers
+    nothing a client could send to."""
     controls = {}
     for node in nodes:
         specs = [s for s in cfg.SCHEMA.get(node, ()) if s.name not in ('use_sim_time',)]
         if not specs:
+            continue
+        if not editable:
+            with gui.add_folder(node, expand_by_default=node == 'impedance_controller'):
+                controls[(node, None)] = gui.add_markdown('  \n'.join(
+                    f'{s.name} = `{json.dumps(config[node].get(s.name, s.default))}`'
+                    + ('' if s.live else ' (read-only)') for s in sorted(specs, key=lambda s: not s.live)))
             continue
         with gui.add_folder(node, expand_by_default=node == 'impedance_controller'):
             for spec in sorted(specs, key=lambda s: not s.live):
@@ -164,6 +175,7 @@ def _sender(client: ParameterClient, node: str, spec: cfg.ParamSpec, control, no
             parsed = parse_value(spec, value)
         except ValueError as err:
             notice(f'❌ {node}.{spec.name} refused: {err}')
+            control.value = state['last']   # every tab shows the value in effect
             return
 
         def done(ok: bool, reason: str) -> None:
@@ -172,19 +184,24 @@ def _sender(client: ParameterClient, node: str, spec: cfg.ParamSpec, control, no
                 notice(f'✅ {node}.{spec.name} = {json.dumps(parsed)} accepted: applied from the next step')
             else:
                 notice(f'❌ {node}.{spec.name} = {json.dumps(parsed)} refused: {reason}')
+                control.value = state['last']
         notice(f'… {node}.{spec.name}: asking /{node}')
         client.set(node, spec.name, parsed, done)
     return on_update
 
 
 def add_run_controls(gui, pacer, *, editable: bool, lockstep: bool) -> dict:
-    """Pause / resume, single step and the pace (lockstep only), driving ``pacer``."""
+    """Pause / resume, single step and the pace (lockstep only), driving ``pacer``; not
+    ``editable`` (a view-only page): none, {} (see :func:`add_parameter_controls`)."""
+    if not editable:
+        return {}
     with gui.add_folder('Run', order=-1):
-        pause = gui.add_button('Resume' if pacer.paused else 'Pause', disabled=not editable)
-        step = gui.add_button('Step', disabled=not editable)
+        pause = gui.add_button('Resume' if pacer.paused else 'Pause')
+        step = gui.add_button('Step')
         initial = '1x' if pacer.pace == 1.0 else 'max' if pacer.pace == 0 else f'{pacer.pace:g}x'
         pace = gui.add_dropdown('Pace', PACES if initial in PACES else PACES + (initial,), initial_value=initial,
-                                disabled=not (editable and lockstep))
+                                disabled=not lockstep)
+    controls = {'pause': pause, 'step': step, 'pace': pace}
 
     @pause.on_click
     def _(_event) -> None:
@@ -200,7 +217,10 @@ def add_run_controls(gui, pacer, *, editable: bool, lockstep: bool) -> dict:
         pacer.step_once()
         pause.label = 'Resume'
 
+    if not lockstep:   # free-running: the run's factor paces it
+        return controls
+
     @pace.on_update
     def _(_event) -> None:
         pacer.set_pace(0.0 if pace.value == 'max' else float(pace.value.rstrip('x')))
-    return {'pause': pause, 'step': step, 'pace': pace}
+    return controls

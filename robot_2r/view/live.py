@@ -58,6 +58,9 @@ class ViewSettings:
         from robot_2r.errors import Robot2RError
         if not isinstance(self.pace, (int, float)) or not 0.0 <= self.pace <= 1000.0 or math.isnan(self.pace):
             raise Robot2RError(f'view pace: must be 0 (as fast as it goes) to 1000 x real time, got {self.pace!r}')
+        if self.paused and not self.editable:
+            raise Robot2RError('--view-paused: a view-only page (--view-host beyond 127.0.0.1 without '
+                               '--view-control) could never resume the run')
         check_port(self.host, self.port)
 
 

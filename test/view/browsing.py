@@ -1,6 +1,7 @@
 """Helpers of the view's browser tests (conftest.py puts this folder on sys.path)."""
 from __future__ import annotations
 
+import re
 import signal
 import socket
 import subprocess
@@ -9,6 +10,7 @@ import time
 from pathlib import Path
 
 BIN = Path(sys.executable).parent
+STATUS = re.compile(r't = ([0-9.]+) s · step (\d+)')
 
 
 def free_port() -> int:
@@ -87,3 +89,52 @@ class SceneReader:
             for key in ('position', 'wxyz'):
                 if key in message:
                     node[key] = message[key]
+
+
+def status(page) -> tuple[float, int, str]:
+    """The page's status line: (simulation time s, step, the page's whole text)."""
+    text = page.inner_text('body')
+    m = STATUS.search(text)
+    assert m, text[:400]
+    return float(m.group(1)), int(m.group(2)), text
+
+
+def wait_status(page, predicate, timeout: float):
+    """Poll the page's status until ``predicate(t, k, text)``; AssertionError after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while True:
+        t, k, text = status(page) if STATUS.search(page.inner_text('body')) else (-1.0, -1, '')
+        if t >= 0 and predicate(t, k, text):
+            return t, k, text
+        if time.monotonic() > deadline:
+            body = page.inner_text('body')
+            m = STATUS.search(body)
+            raise AssertionError(f'page status never matched: {body[m.start():m.start() + 120] if m else body[:400]}')
+        time.sleep(0.05)
+
+
+def input_values(page) -> list[str]:
+    """What every input of the page holds now (the DOM's values, not the attributes)."""
+    return page.eval_on_selector_all('input', 'els => els.map(e => e.value)')
+
+
+def bag_messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
+    """Every message of a bag, a topic: [(bag time ns, raw CDR bytes)]."""
+    from rosbags.rosbag2 import Reader
+    out: dict[str, list] = {}
+    with Reader(bag) as reader:
+        for conn, ts, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((ts, bytes(raw)))
+    return out
+
+
+def assert_same_messages(a_bag: Path, b_bag: Path) -> dict[str, list]:
+    """The two bags hold the same topics and messages, byte for byte at the same bag time;
+    returns the first's messages."""
+    a, b = bag_messages(a_bag), bag_messages(b_bag)
+    assert sorted(a) == sorted(b)
+    for topic in a:
+        assert len(a[topic]) == len(b[topic]), topic
+        first = next((i for i, (x, y) in enumerate(zip(a[topic], b[topic])) if x != y), None)
+        assert first is None, f'{topic}: message {first} differs'
+    return a

@@ -18,7 +18,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from browsing import SimProcess  # noqa: E402
+from browsing import SceneReader, SimProcess  # noqa: E402
 
 CHROMIUM = '/usr/bin/chromium'
 ARGS = ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
@@ -72,3 +72,20 @@ def sim(tmp_path):
         if p.proc.poll() is None:
             p.proc.kill()
             p.proc.wait()
+
+
+@pytest.fixture
+def open_page(browser):
+    """Open a URL in a new tab (page, its SceneReader); closed after the test."""
+    pages = []
+
+    def open_(url: str):
+        page = browser.new_page(viewport={'width': 1280, 'height': 1000})
+        pages.append(page)
+        scene = SceneReader(page)
+        page.goto(url)
+        return page, scene
+    yield open_
+    for page in pages:
+        if not page.is_closed():
+            page.close()

@@ -3,58 +3,19 @@ robot-2r-sim --view as a process, the page's scene read back from what its WebSo
 carried, its status and notices from the page's text, the bag read back afterwards."""
 from __future__ import annotations
 
-import re
 import socket
 import subprocess
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-from browsing import BIN, SceneReader, free_port
+from browsing import BIN, assert_same_messages, free_port, status, wait_status
 
 from robot_2r import topics
 from robot_2r.analysis.bag import load_run
 from robot_2r.model.arm import ArmParameters, elbow_position, forward_kinematics
 
-STATUS = re.compile(r't = ([0-9.]+) s · step (\d+)')
 DT = 0.001
-
-
-def _status(page) -> tuple[float, int, str]:
-    text = page.inner_text('body')
-    m = STATUS.search(text)
-    assert m, text[:400]
-    return float(m.group(1)), int(m.group(2)), text
-
-
-def _wait_status(page, predicate, timeout: float):
-    deadline = time.monotonic() + timeout
-    while True:
-        t, k, text = _status(page) if STATUS.search(page.inner_text('body')) else (-1.0, -1, '')
-        if t >= 0 and predicate(t, k, text):
-            return t, k, text
-        if time.monotonic() > deadline:
-            body = page.inner_text('body')
-            m = STATUS.search(body)
-            raise AssertionError(f'page status never matched: {body[m.start():m.start() + 120] if m else body[:400]}')
-        time.sleep(0.05)
-
-
-@pytest.fixture
-def open_page(browser):
-    """Open a URL in a new tab (page, its SceneReader); closed after the test."""
-    pages = []
-
-    def open_(url: str):
-        page = browser.new_page(viewport={'width': 1280, 'height': 1000})
-        pages.append(page)
-        scene = SceneReader(page)
-        page.goto(url)
-        return page, scene
-    yield open_
-    for page in pages:
-        page.close()
 
 
 def _assert_arm_is_fk(nodes: dict, q, arm: ArmParameters) -> None:
@@ -65,15 +26,6 @@ def _assert_arm_is_fk(nodes: dict, q, arm: ArmParameters) -> None:
     np.testing.assert_allclose(b, elbow_position(q, arm), atol=1e-9)
     links = np.asarray(nodes['/arm/links']['points'], dtype=float).reshape(-1, 3)
     np.testing.assert_allclose(links[-1, :2], forward_kinematics(q, arm), atol=1e-6)  # float32 on the wire
-
-
-def _messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
-    from rosbags.rosbag2 import Reader
-    out: dict[str, list] = {}
-    with Reader(bag) as reader:
-        for conn, ts, raw in reader.messages():
-            out.setdefault(conn.topic, []).append((ts, bytes(raw)))
-    return out
 
 
 def test_page_pauses_steps_and_draws_the_bag_state_and_changes_no_message(open_page, sim, tmp_path, artefacts):
@@ -87,25 +39,25 @@ def test_page_pauses_steps_and_draws_the_bag_state_and_changes_no_message(open_p
               '--view-paused')
     run.wait_for(f'view on http://127.0.0.1:{port}/', 60)
     page, scene = open_page(f'http://127.0.0.1:{port}/')
-    _wait_status(page, lambda t, k, text: 'paused' in text, 60)
+    wait_status(page, lambda t, k, text: 'paused' in text, 60)
     page.get_by_role('button', name='Resume').click(force=True)
-    _wait_status(page, lambda t, k, text: t > 0.2, 30)
+    wait_status(page, lambda t, k, text: t > 0.2, 30)
     page.get_by_role('button', name='Pause').click(force=True)
-    _wait_status(page, lambda t, k, text: 'paused' in text, 60)
+    wait_status(page, lambda t, k, text: 'paused' in text, 60)
     time.sleep(0.3)   # the last frame before the pause has reached the page
-    t0, k0, _ = _status(page)
+    t0, k0, _ = status(page)
     time.sleep(2.0)
-    t1, k1, _ = _status(page)
+    t1, k1, _ = status(page)
     assert (t1, k1) == (t0, k0), 'simulation time moved while paused'
     shown = {name: dict(props) for name, props in scene.nodes.items()}
     page.screenshot(path=str(artefacts / 'view-live.png'), timeout=120_000)
     page.get_by_role('button', name='Step').click(force=True)
-    t2, k2, _ = _wait_status(page, lambda t, k, text: k != k0, 60)
+    t2, k2, _ = wait_status(page, lambda t, k, text: k != k0, 60)
     assert k2 == k0 + 1 and t2 == pytest.approx(t0 + DT, abs=1e-9)
     time.sleep(0.3)
     stepped = {name: dict(props) for name, props in scene.nodes.items()}
     page.get_by_role('button', name='Resume').click(force=True)
-    _wait_status(page, lambda t, k, text: 'finished' in text, 60)
+    wait_status(page, lambda t, k, text: 'finished' in text, 60)
     code, out = run.stop()
     assert code == 0, run.stderr()
     bag = load_run(viewed)
@@ -119,12 +71,7 @@ def test_page_pauses_steps_and_draws_the_bag_state_and_changes_no_message(open_p
     done = subprocess.run([str(BIN / 'robot-2r-sim'), '--scenario', 'contact_wall', '--duration', '6', '--quiet',
                            '--bag', str(reference)], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    a, b = _messages(viewed), _messages(reference)
-    assert sorted(a) == sorted(b)
-    for topic in a:
-        assert len(a[topic]) == len(b[topic]), topic
-        first = next((i for i, (x, y) in enumerate(zip(a[topic], b[topic])) if x != y), None)
-        assert first is None, f'{topic}: message {first} differs'
+    a = assert_same_messages(viewed, reference)
     assert len(a[topics.JOINT_STATES]) == 6000
 
 
@@ -138,9 +85,9 @@ def test_stiffness_set_from_the_page_applies_from_a_recorded_step(open_page, sim
               '--view-paused')
     run.wait_for('view on', 60)
     page, _ = open_page(f'http://127.0.0.1:{port}/')
-    _wait_status(page, lambda t, k, text: 'paused' in text, 60)
+    wait_status(page, lambda t, k, text: 'paused' in text, 60)
     page.get_by_role('button', name='Step').click(force=True)
-    _wait_status(page, lambda t, k, text: k == 1, 30)
+    wait_status(page, lambda t, k, text: k == 1, 30)
     field = page.locator('input[value="[600.0, 0.0, 0.0, 600.0]"]').element_handle(timeout=60_000)
     field.fill('[-100.0, 0.0, 0.0, 600.0]')
     field.press('Enter')
@@ -156,7 +103,7 @@ def test_stiffness_set_from_the_page_applies_from_a_recorded_step(open_page, sim
         assert time.monotonic() < deadline, page.inner_text('body')[:600]
         time.sleep(0.05)
     page.get_by_role('button', name='Resume').click(force=True)
-    _wait_status(page, lambda t, k, text: 'finished' in text, 60)
+    wait_status(page, lambda t, k, text: 'finished' in text, 60)
     assert run.stop()[0] == 0, run.stderr()
     bag = load_run(bag_path)
     changes = [c for c in bag.parameter_changes if c['name'] == 'stiffness']
