@@ -7,7 +7,11 @@ first step, less the time a pause held it) and its ratio to the run without the 
 no browser <= 1.03, one browser <= 1.10. The machine is shared: compare the ratios of one
 run, not figures across runs.
 
-    .venv/bin/python benchmarks/bench_view.py [--duration 5] [--rounds 3]
+    .venv/bin/python benchmarks/bench_view.py [--duration 5] [--rounds 3] [--pin]
+
+``--pin`` (2 cores or more): the run on CPU 0, the browser (or socket client) and its
+processes on CPU 1, so that Chromium's software rendering does not take the run's core:
+what the view costs the run apart from the browser sharing its machine.
 """
 from __future__ import annotations
 
@@ -33,10 +37,20 @@ def _port() -> int:
         return s.getsockname()[1]
 
 
+PIN: dict[str, set[int]] = {}   # --pin: {'run': {0}, 'client': {1}}
+
+
+def _pin_client() -> None:
+    """--pin: this thread (and the processes it starts) on the client's CPU."""
+    if PIN:
+        os.sched_setaffinity(0, PIN['client'])
+
+
 def _browse(port: int, ready: threading.Event, stop: threading.Event) -> None:
     """A Chromium tab on the page until ``stop``; resumes the run (started paused) once the
     page shows it, so that the browser is connected from the first step."""
     from playwright.sync_api import sync_playwright
+    _pin_client()
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         page = browser.new_page(viewport={'width': 1280, 'height': 800})
@@ -63,13 +77,16 @@ def _listen(port: int, ready: threading.Event, stop: threading.Event) -> None:
     view itself costs to serve one browser, without the browser's rendering."""
     import asyncio
 
+    import viser
     import websockets
+    _pin_client()
 
     async def main() -> None:
         deadline = time.monotonic() + 60
         while True:
-            try:
-                ws = await websockets.connect(f'ws://127.0.0.1:{port}', max_size=None)
+            try:   # viser closes a connection that does not name its version
+                ws = await websockets.connect(f'ws://127.0.0.1:{port}', max_size=None,
+                                              subprotocols=[f'viser-v{viser.__version__}'])
                 break
             except OSError:
                 if time.monotonic() > deadline:
@@ -114,7 +131,14 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--duration', type=float, default=5.0)
     parser.add_argument('--rounds', type=int, default=3)
+    parser.add_argument('--pin', action='store_true', help='the run on CPU 0, the browser on CPU 1')
     args = parser.parse_args(argv)
+    if args.pin:
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) < 2:
+            parser.error('--pin: needs 2 CPUs or more')
+        PIN.update(run={cpus[0]}, client={cpus[1]})
+        os.sched_setaffinity(0, PIN['run'])   # before any thread: the run's threads inherit it
     kinds = ['without', 'view', 'socket']
     try:
         import playwright.sync_api  # noqa: F401
@@ -128,11 +152,11 @@ def main(argv=None) -> int:
         for kind in kinds:
             times[kind].append(_one(kind, args.duration))
     base = statistics.median(times['without'])
-    out = {'duration_s': args.duration, 'rounds': args.rounds,
+    out = {'duration_s': args.duration, 'rounds': args.rounds, 'pinned': bool(PIN),
            'median_wall_s': {k: statistics.median(v) for k, v in times.items()},
            'ratio': {k: statistics.median(v) / base for k, v in times.items()}, 'runs_s': times}
     print(f'bench_view: contact_wall {args.duration:g} s lockstep in-process, as fast as it goes, '
-          f'{args.rounds} interleaved rounds')
+          f'{args.rounds} interleaved rounds' + (', the run on CPU 0, the browser on CPU 1' if PIN else ''))
     for kind in kinds:
         label = {'without': 'without the view', 'view': 'view, no browser', 'socket': 'view, one socket',
                  'browser': 'view, one browser'}[kind]
@@ -141,7 +165,7 @@ def main(argv=None) -> int:
     if 'browser' not in kinds:
         print('  (no Chromium or Playwright here: the browser case was left out)')
     RESULTS.parent.mkdir(exist_ok=True)
-    RESULTS.write_text(json.dumps(out, indent=1))
+    (RESULTS.with_name('bench_view_pinned.json') if PIN else RESULTS).write_text(json.dumps(out, indent=1))
     return 0
 
 

@@ -29,7 +29,7 @@ __all__ = ['DEFAULT_HOST', 'DEFAULT_PORT', 'PLOT_WINDOW', 'Page', 'check_port']
 DEFAULT_HOST = '127.0.0.1'
 DEFAULT_PORT = 8080
 PLOT_WINDOW = 10.0    # s of simulation time the scrolling plots show
-PLOT_EVERY = 3        # frames between two plot updates (10 a second at 30 frames a second)
+PLOT_EVERY = 6        # frames between two plot updates (5 a second at 30 frames a second)
 _NAN2 = (math.nan, math.nan)
 
 
@@ -85,6 +85,8 @@ class Page:
         self._history: deque = deque()
         self._frames = 0
         self._ellipse = self._shape = None
+        self._force_shown = False
+        self._trace_coloured = 0   # segments the trace's colours are sent for
         self._make_scene()
         gui = self.server.gui
         gui.add_markdown(f'**{title}**')
@@ -140,10 +142,19 @@ class Page:
         """Forget the trace and the plots' history (the player after a jump)."""
         self._trace.clear()
         self._history.clear()
+        self._trace_coloured = 0
 
     def show(self, frame: Frame, status: str, *, history: bool = True) -> None:
         """Draw ``frame`` (in place), the status line, and, every PLOT_EVERY frames, the
-        plots. ``history`` False: the frame is drawn but not added to trace and plots."""
+        plots. ``history`` False: the frame is drawn but not added to trace and plots.
+
+        One frame is one atomic group of viser messages (one window on the wire, applied at
+        once by each browser); what did not change (the trace's colours, the ellipse, the
+        object, a hidden force arrow) is not sent again."""
+        with self.server.atomic():
+            self._show(frame, status, history)
+
+    def _show(self, frame: Frame, status: str, history: bool) -> None:
         arm = self.arm
         pts = scene.arm_points(frame.q, arm)
         self.links.points = _segments(pts)
@@ -153,7 +164,9 @@ class Page:
             self._trace.append(pts[2])
         if len(self._trace) > 1:
             self.trace.points = _segments(np.array(self._trace))
-            self.trace.colors = _colour('trace', len(self._trace) - 1)
+            if self._trace_coloured != len(self._trace) - 1:
+                self._trace_coloured = len(self._trace) - 1
+                self.trace.colors = _colour('trace', self._trace_coloured)
         if not math.isnan(frame.target[0]):
             self.target.position = (frame.target[0], frame.target[1], 0.0)
         if frame.ellipse is not None and frame.ellipse != self._ellipse:
@@ -180,12 +193,14 @@ class Page:
 
     def _show_force(self, c, force) -> None:
         if force is None or math.isnan(force[0]) or math.hypot(force[0], force[1]) < 1e-9:
-            self.force.visible = self.force_head.visible = False
+            if self._force_shown:
+                self.force.visible = self.force_head.visible = self._force_shown = False
             return
         arrow = scene.force_arrow(c, force)
         self.force.points = arrow.reshape(1, 2, 3).astype(np.float32)
         self.force_head.position = tuple(arrow[1])
-        self.force.visible = self.force_head.visible = True
+        if not self._force_shown:
+            self.force.visible = self.force_head.visible = self._force_shown = True
 
     def draw_plots(self) -> None:
         """The plots from the frames' history (the last PLOT_WINDOW s)."""

@@ -40,6 +40,8 @@ def test_two_tabs_see_and_steer_the_same_run(open_page, sim, tmp_path):
     for page in (a, b):
         wait_status(page, lambda t, k, text: k == 1, 30)
     a.get_by_role('button', name='Resume').click(force=True)
+    for page in (a, b):   # the button's label follows the run in both tabs
+        page.get_by_role('button', name='Pause', exact=True).wait_for(timeout=60_000)
     seen = {id(a): [], id(b): []}
     deadline = time.monotonic() + 60
     while min(len(set(v)) for v in seen.values()) < 3:   # both tabs see three steps or more go by
