@@ -38,7 +38,8 @@ class ViewSettings:
             on this machine alone (127.0.0.1), since anyone who reaches the port could steer.
         pace: lockstep pace, x real time (0: as fast as it goes).
         linger: keep the page up after the last step until Ctrl-C (the stop event).
-        paused: start paused: the first step waits for Resume or Step on the page.
+        paused: start paused: the first step waits for Resume or Step on the page (refused
+            by :meth:`check` for a view-only page, which has neither).
     """
 
     host: str = DEFAULT_HOST
@@ -54,7 +55,8 @@ class ViewSettings:
         return self.host in LOCAL_HOSTS if self.control is None else bool(self.control)
 
     def check(self) -> None:
-        """Robot2RError (one line) for a port that cannot be served or a bad pace."""
+        """Robot2RError (one line) for a port that cannot be served, a bad pace, or a
+        view-only page started paused."""
         from robot_2r.errors import Robot2RError
         if not isinstance(self.pace, (int, float)) or not 0.0 <= self.pace <= 1000.0 or math.isnan(self.pace):
             raise Robot2RError(f'view pace: must be 0 (as fast as it goes) to 1000 x real time, got {self.pace!r}')
