@@ -110,7 +110,9 @@ def _finished(db: Path) -> int:
 
 def test_a_signal_keeps_the_finished_trials_and_resume_ends_with_the_count(one_worker, tmp_path):
     path = tmp_path / 'spec.yaml'
-    path.write_text(yaml.safe_dump(spec(trials=4, sampler='random'), sort_keys=False))
+    # 4 s trials: warm runs take a 0.3 s trial in about 0.1 s, and the signal, sent once the
+    # first trial is in the database, must find trials left
+    path.write_text(yaml.safe_dump(spec(trials=4, sampler='random', duration=4.0), sort_keys=False))
     out = tmp_path / 'out'
     proc = subprocess.Popen([sys.executable, '-m', 'robot_2r.tune.cli', str(path), '--out', str(out),
                              '--workers', '1', '--quiet'], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
