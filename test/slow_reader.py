@@ -8,8 +8,8 @@ until a sample is taken, so the run's writers hold the rest for it, up to their 
     python slow_reader.py DOMAIN_ID [--per-sample S]
 
 It prints ``ready`` once its readers exist, reads until its standard input ends (the test
-closes it once the run is over and the reader has gone quiet), then prints a JSON report:
-the stamps (ns) it took on each topic. Set ``CYCLONEDDS_URI`` to keep discovery on this
+closes it once the run is over) and then until it has taken nothing for QUIET s (what its
+history still holds), then prints a JSON report: the stamps (ns) it took on each topic. Set ``CYCLONEDDS_URI`` to keep discovery on this
 host (the test does). (No ``from __future__ import annotations``: cyclonedds reads the
 field types of a struct from its annotations.)
 """
@@ -30,6 +30,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from cyclone_controller import JointState  # noqa: E402  (the contract's type, as the controller has it)
 
 HELD = 20  # samples a topic's history holds
+QUIET = 1.0  # s without a sample, once the input has ended, before the report
 TOPICS = ('rt/joint_states', 'rt/effort_command')
 
 
@@ -44,7 +45,10 @@ def main() -> None:
     readers = {name: DataReader(participant, Topic(participant, name, JointState), qos=qos) for name in TOPICS}
     print('ready', flush=True)
     taken: dict[str, list[int]] = {name: [] for name in TOPICS}
-    while not (select.select([sys.stdin], [], [], 0)[0] and not os.read(sys.stdin.fileno(), 4096)):
+    quiet_since = None   # once the input has ended: the wall time since which nothing came
+    while quiet_since is None or time.monotonic() - quiet_since < QUIET:
+        if quiet_since is None and select.select([sys.stdin], [], [], 0)[0] and not os.read(sys.stdin.fileno(), 4096):
+            quiet_since = time.monotonic()   # the run is over: take what the history still holds
         idle = True
         for name, reader in readers.items():
             for sample in reader.take(N=1):
@@ -55,6 +59,8 @@ def main() -> None:
                     time.sleep(args.per_sample)
         if idle:
             time.sleep(0.001)
+        elif quiet_since is not None:
+            quiet_since = time.monotonic()
     print(json.dumps({name.removeprefix('rt'): stamps for name, stamps in taken.items()}), flush=True)
 
 

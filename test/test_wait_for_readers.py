@@ -33,8 +33,14 @@ DT_NS = 1_000_000
 STEPS = 1500  # 1.5 s at dt 1 ms: the slow reader needs 6 s for them
 
 
+# The reader announces itself every 50 ms (Cyclone's default: a burst, then every 30 s), so
+# that the run's participants know it before the run's first step: matched late, a reader
+# is waited for only from then on (the premise of a paced run that loses nothing).
+ANNOUNCING = CYCLONE_LOCALHOST.replace('<Discovery>', '<Discovery><SPDPInterval>50ms</SPDPInterval>')
+
+
 def start_slow_reader(domain_id: int) -> subprocess.Popen:
-    env = dict(os.environ, CYCLONEDDS_URI=CYCLONE_LOCALHOST)
+    env = dict(os.environ, CYCLONEDDS_URI=ANNOUNCING)
     proc = subprocess.Popen([sys.executable, str(SLOW_READER), str(domain_id)], env=env, text=True,
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     line = proc.stdout.readline() if select.select([proc.stdout], [], [], 60)[0] else ''
@@ -54,7 +60,7 @@ def taken_beside_a_run(tmp_path, name: str, **options) -> tuple[robot_2r.RunResu
             result = robot_2r.simulate('free', duration=STEPS * DT_NS / 1e9, bag=tmp_path / name,
                                        domain_id=lock.domain_id, **options)
             # The run's writers are gone: what the reader holds is what it will ever take (20
-            # samples a topic, 2 ms each), so 1 s of quiet is more than enough to take them.
+            # samples a topic, 2 ms each); it takes them, then reports after 1 s of quiet.
             out, err = proc.communicate(input='', timeout=60)
         finally:
             stop(proc)
