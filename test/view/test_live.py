@@ -40,9 +40,9 @@ def test_page_pauses_steps_and_draws_the_bag_state_and_changes_no_message(open_p
     run.wait_for(f'view on http://127.0.0.1:{port}/', 60)
     page, scene = open_page(f'http://127.0.0.1:{port}/')
     wait_status(page, lambda t, k, text: 'paused' in text, 60)
-    page.get_by_role('button', name='Resume').click(force=True)
+    page.get_by_role('button', name='Resume').click()
     wait_status(page, lambda t, k, text: t > 0.2, 30)
-    page.get_by_role('button', name='Pause').click(force=True)
+    page.get_by_role('button', name='Pause').click()
     wait_status(page, lambda t, k, text: 'paused' in text, 60)
     time.sleep(0.3)   # the last frame before the pause has reached the page
     t0, k0, _ = status(page)
@@ -51,12 +51,12 @@ def test_page_pauses_steps_and_draws_the_bag_state_and_changes_no_message(open_p
     assert (t1, k1) == (t0, k0), 'simulation time moved while paused'
     shown = {name: dict(props) for name, props in scene.nodes.items()}
     page.screenshot(path=str(artefacts / 'view-live.png'), timeout=120_000)
-    page.get_by_role('button', name='Step').click(force=True)
+    page.get_by_role('button', name='Step').click()
     t2, k2, _ = wait_status(page, lambda t, k, text: k != k0, 60)
     assert k2 == k0 + 1 and t2 == pytest.approx(t0 + DT, abs=1e-9)
     time.sleep(0.3)
     stepped = {name: dict(props) for name, props in scene.nodes.items()}
-    page.get_by_role('button', name='Resume').click(force=True)
+    page.get_by_role('button', name='Resume').click()
     wait_status(page, lambda t, k, text: 'finished' in text, 60)
     code, out = run.stop()
     assert code == 0, run.stderr()
@@ -86,7 +86,7 @@ def test_stiffness_set_from_the_page_applies_from_a_recorded_step(open_page, sim
     run.wait_for('view on', 60)
     page, _ = open_page(f'http://127.0.0.1:{port}/')
     wait_status(page, lambda t, k, text: 'paused' in text, 60)
-    page.get_by_role('button', name='Step').click(force=True)
+    page.get_by_role('button', name='Step').click()
     wait_status(page, lambda t, k, text: k == 1, 30)
     field = page.locator('input[value="[600.0, 0.0, 0.0, 600.0]"]').element_handle(timeout=60_000)
     field.fill('[-100.0, 0.0, 0.0, 600.0]')
@@ -102,7 +102,7 @@ def test_stiffness_set_from_the_page_applies_from_a_recorded_step(open_page, sim
     while 'accepted' not in page.inner_text('body'):
         assert time.monotonic() < deadline, page.inner_text('body')[:600]
         time.sleep(0.05)
-    page.get_by_role('button', name='Resume').click(force=True)
+    page.get_by_role('button', name='Resume').click()
     wait_status(page, lambda t, k, text: 'finished' in text, 60)
     assert run.stop()[0] == 0, run.stderr()
     bag = load_run(bag_path)

@@ -36,10 +36,10 @@ def test_two_tabs_see_and_steer_the_same_run(open_page, sim, tmp_path):
     b, _ = open_page(f'http://127.0.0.1:{port}/')
     for page in (a, b):
         wait_status(page, lambda t, k, text: 'paused' in text, 60)
-    b.get_by_role('button', name='Step').click(force=True)
+    b.get_by_role('button', name='Step').click()
     for page in (a, b):
         wait_status(page, lambda t, k, text: k == 1, 30)
-    a.get_by_role('button', name='Resume').click(force=True)
+    a.get_by_role('button', name='Resume').click()
     for page in (a, b):   # the button's label follows the run in both tabs
         page.get_by_role('button', name='Pause', exact=True).wait_for(timeout=60_000)
     seen = {id(a): [], id(b): []}
@@ -50,7 +50,7 @@ def test_two_tabs_see_and_steer_the_same_run(open_page, sim, tmp_path):
             seen[id(page)].append(status(page)[1])
         time.sleep(0.1)
     assert all(v == sorted(v) for v in seen.values()), seen
-    b.get_by_role('button', name='Pause').click(force=True)
+    b.get_by_role('button', name='Pause').click()
     ka = wait_status(a, lambda t, k, text: 'paused' in text, 60)[1]
     time.sleep(0.5)   # the frame of the step the pause holds has reached both
     assert status(a)[1] == status(b)[1] == max(ka, status(a)[1]), (status(a)[:2], status(b)[:2])
@@ -64,7 +64,7 @@ def test_two_tabs_see_and_steer_the_same_run(open_page, sim, tmp_path):
         assert time.monotonic() < deadline, (a.inner_text('body')[:600], input_values(a))
         time.sleep(0.05)
     assert STIFF_0 not in input_values(a)
-    a.get_by_role('button', name='Resume').click(force=True)
+    a.get_by_role('button', name='Resume').click()
     for page in (a, b):
         wait_status(page, lambda t, k, text: 'finished' in text, 60)
     assert run.stop()[0] == 0, run.stderr()
@@ -132,7 +132,7 @@ def test_served_beyond_127_0_0_1_the_page_is_view_only_unless_view_control(open_
         field = _stiffness_field(page)
         pause = page.get_by_role('button', name='Resume')
         assert field.is_enabled() and pause.is_enabled() and 'view only' not in page.inner_text('body')
-        pause.click(force=True)   # started paused: Resume
+        pause.click()   # started paused: Resume
         field.fill(STIFF_1)
         field.press('Enter')
         deadline = time.monotonic() + 30
@@ -166,7 +166,7 @@ def test_a_tab_closed_reopened_or_stalled_changes_nothing_in_the_bag(open_page, 
     run.wait_for('view on', 60)
     first, _ = open_page(f'http://127.0.0.1:{port}/')
     wait_status(first, lambda t, k, text: 'paused' in text, 60)
-    first.get_by_role('button', name='Resume').click(force=True)
+    first.get_by_role('button', name='Resume').click()
     wait_status(first, lambda t, k, text: t > 0.3, 60)
     first.close()
     second, scene = open_page(f'http://127.0.0.1:{port}/')

@@ -69,7 +69,7 @@ def test_player_scrubbed_to_t_shows_the_state_at_t(browser, changed_bag, tmp_pat
         np.testing.assert_allclose(nodes['/arm/effector']['position'][:2], forward_kinematics(run.q[row], run.arm),
                                    atol=1e-9)
         np.testing.assert_allclose(nodes['/arm/elbow']['position'][:2], elbow_position(run.q[row], run.arm), atol=1e-9)
-        page.get_by_role('button', name='Play').click(force=True)
+        page.get_by_role('button', name='Play').click()
         _status(page, lambda t2, k2: k2 > k)
         page.close()
     finally:
