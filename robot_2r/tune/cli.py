@@ -53,6 +53,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--trials', type=int, metavar='N', help='finished trials to end with (default: the spec\'s)')
     parser.add_argument('--workers', type=int, metavar='N',
                         help='worker processes of the embedded LocalCluster (default: one per core)')
+    parser.add_argument('--oversubscribe', action='store_true',
+                        help='allow more --workers than the machine has cores (as robot-2r-sweep)')
     parser.add_argument('--scheduler', metavar='ADDRESS', help='run on an existing Dask cluster (tcp://HOST:8786)')
     parser.add_argument('--storage', metavar='URL',
                         help='the study\'s SQLAlchemy URL (default: sqlite:///DIR/study.db)')
@@ -105,7 +107,7 @@ def _main(argv, stop: StopRequest) -> int:
         args = parse_args(argv)
         result = tune(args.spec, out=args.out, trials=args.trials, workers=args.workers, scheduler=args.scheduler,
                       storage=args.storage, resume=args.resume, quiet=args.quiet, stop_event=stop,
-                      plots=not args.no_plots)
+                      plots=not args.no_plots, oversubscribe=args.oversubscribe)
     except Robot2RError as err:
         _line(f'error: {err}')
         return 2

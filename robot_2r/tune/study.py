@@ -397,7 +397,7 @@ def _prepare_out(spec: TuneSpec, out, storage: str | None) -> tuple[Path, str]:
 def tune(spec: TuneSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike | None = None,
          trials: int | None = None, workers: int | None = None, scheduler: str | None = None, client=None,
          storage: str | None = None, resume: bool = False, quiet: bool = True,
-         stop_event: threading.Event | None = None, plots: bool = True) -> TuneResult:
+         stop_event: threading.Event | None = None, plots: bool = True, oversubscribe: bool = False) -> TuneResult:
     """Run a study: trials of a spec's search on Dask until it has ``trials`` finished ones.
 
     Args:
@@ -412,6 +412,7 @@ def tune(spec: TuneSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike
         quiet: False prints the dashboard's address and a progress line on stderr.
         stop_event: set it (from a signal handler, say) to stop the study.
         plots: write ``out/plots/`` at the end.
+        oversubscribe: allow more ``workers`` than the machine has cores (as :func:`robot_2r.sweep`).
 
     Raises:
         Robot2RError: a bad spec, argument, storage or scheduler, before any trial.
@@ -419,7 +420,7 @@ def tune(spec: TuneSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike
     import pandas  # noqa: F401 - the trials' table: imported now, not in the seconds after a stop
     import yaml
     spec = _spec(spec, trials)
-    check_engine_args(workers, scheduler, client)
+    check_engine_args(workers, scheduler, client, oversubscribe)
     created = out is not None and not Path(out).exists()
     out, url = _prepare_out(spec, out, storage)
     try:
@@ -436,7 +437,7 @@ def tune(spec: TuneSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike
     stopped = getattr(stop_event, 'name', None) or 'a stop request' if stop_event is not None and stop_event.is_set() \
         else None
     if len(counted(study)) < spec.trials and not (stop_event is not None and stop_event.is_set()):
-        engine = Engine(workers=workers, scheduler=scheduler, client=client)
+        engine = Engine(workers=workers, scheduler=scheduler, client=client, oversubscribe=oversubscribe)
         try:
             if not quiet and engine.dashboard:
                 print(f'robot-2r-tune: {spec.trials - progress.done} trials to run; Dask dashboard '

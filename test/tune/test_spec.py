@@ -94,6 +94,7 @@ def test_the_command_refuses_bad_arguments_in_one_line(tmp_path, capsys):
     path.write_text(yaml.safe_dump(SPEC, sort_keys=False))
     for argv, message in (([str(path), '--trials', '0'], '--trials: must be a whole number >= 1'),
                           ([str(path), '--workers', '0'], '--workers: must be a whole number >= 1'),
+                          ([str(path), '--workers', '1000'], 'add --oversubscribe'),   # as a sweep
                           ([str(path), '--scheduler', 'nowhere'], '--scheduler: expected an address'),
                           ([str(tmp_path / 'none.yaml')], 'cannot read the spec'),
                           ([str(path), '--storage', 'nosuchdb://x'], '--storage: cannot open')):
