@@ -298,7 +298,9 @@ class BagRecorder(SuiteNode):
         """The run's step ``ns`` on /clock: the recorder's clock follows it; the first one
         (t_0), in lockstep, freezes the binding, and the next (t_1: the plant has taken its
         first step) ends the readiness reports."""
-        if self.last_clock_ns < 0 and self.expected > 0:  # lockstep: every writer of the run is matched by now
+        if self.expected > 0 and (self.last_clock_ns < 0 or ns == 0):
+            # lockstep: every writer of the run is matched by now; a topic the graph did not
+            # show yet is frozen at a re-announcement of t_0, before a stranger can answer
             self.binding.freeze()
         if ns > 0 and self._reporting:
             self._reporting = False

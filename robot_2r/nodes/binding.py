@@ -274,9 +274,9 @@ class Binding:
         starts a lockstep run, having seen every input's writer matched, and the recorder
         at the run's first /clock, so a publisher that appears after the start can never
         be bound. A topic whose matched writers the graph does not show yet is left open
-        (its first answer binds it)."""
+        (its first answer binds it); a later call freezes only the topics left open."""
         for topic, sub in self._subscriptions.items():
-            if topic not in self.bound:
+            if topic not in self.bound and topic not in self._frozen:   # a later call: the ones left open
                 graph = self._graph(topic)
                 if len(graph) < sub.get_publisher_count():
                     continue  # the graph has not caught up with what matched: left open
