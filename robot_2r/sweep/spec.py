@@ -50,7 +50,7 @@ from robot_2r.errors import Robot2RError
 from robot_2r.sweep import space
 
 __all__ = ['MODES', 'Point', 'SweepSpec', 'check_overrides', 'load_spec', 'nest', 'params_yaml', 'parse_key',
-           'parse_spec']
+           'parse_spec', 'run_settings']
 
 MODES = ('in-process', 'processes')
 TOP_KEYS = ('scenario', 'duration', 'mode', 'diagnostics', 'fixed', 'grid', 'zip', 'samples')
@@ -240,17 +240,10 @@ def _sections(source: dict) -> tuple[list[str], list[tuple], tuple[str, ...]]:
     return keys, rows, grid_keys
 
 
-def parse_spec(source: Any, *, label: str = 'spec') -> SweepSpec:
-    """Expand and validate a sweep spec (a mapping, as read from YAML): every key, every
-    value, and every point's whole configuration as robot-2r-sim would check it.
-
-    Raises:
-        Robot2RError: one line naming the key (and the point, for a point's value).
-    """
-    _top(source, label)
-    for key in source:
-        if key not in TOP_KEYS:
-            raise Robot2RError(f'{key}: unknown spec key (known: {", ".join(TOP_KEYS)})')
+def run_settings(source: dict) -> tuple[str, float, str, bool]:
+    """The run settings a sweep spec and a study spec share, checked: ``scenario`` (a name
+    or file; the error names the spec's key), ``duration`` (s, > 0), ``mode`` and
+    ``diagnostics``; Robot2RError naming the key."""
     scenario = source.get('scenario')
     if not isinstance(scenario, str) or not scenario:
         raise Robot2RError(f'scenario: expected a scenario name or file, got {scenario!r}')
@@ -268,6 +261,21 @@ def parse_spec(source: Any, *, label: str = 'spec') -> SweepSpec:
     diagnostics = source.get('diagnostics', True)
     if not isinstance(diagnostics, bool):
         raise Robot2RError(f'diagnostics: expected true or false, got {diagnostics!r}')
+    return scenario, float(duration), mode, diagnostics
+
+
+def parse_spec(source: Any, *, label: str = 'spec') -> SweepSpec:
+    """Expand and validate a sweep spec (a mapping, as read from YAML): every key, every
+    value, and every point's whole configuration as robot-2r-sim would check it.
+
+    Raises:
+        Robot2RError: one line naming the key (and the point, for a point's value).
+    """
+    _top(source, label)
+    for key in source:
+        if key not in TOP_KEYS:
+            raise Robot2RError(f'{key}: unknown spec key (known: {", ".join(TOP_KEYS)})')
+    scenario, duration, mode, diagnostics = run_settings(source)
     fixed = dict(_mapping('fixed', source['fixed'])) if 'fixed' in source else {}
     for key in fixed:
         parse_key(key)
@@ -277,7 +285,7 @@ def parse_spec(source: Any, *, label: str = 'spec') -> SweepSpec:
             raise Robot2RError(f'{key}: both fixed and swept; give it once')
     width = max(4, len(str(len(rows) - 1)))
     points = tuple(Point(f'p{i:0{width}d}', dict(zip(keys, row))) for i, row in enumerate(rows))
-    spec = SweepSpec(scenario=scenario, duration=float(duration), mode=mode, diagnostics=diagnostics,
+    spec = SweepSpec(scenario=scenario, duration=duration, mode=mode, diagnostics=diagnostics,
                      fixed=fixed, parameters=tuple(keys), points=points, source=dict(source),
                      grid_keys=grid_keys)
     _check_points(spec)

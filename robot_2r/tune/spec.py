@@ -33,7 +33,6 @@ a run, docs/design.md section 5); the arm, ``dt`` and the run's structure go und
 """
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,7 +43,7 @@ import yaml
 from robot_2r import config as cfg
 from robot_2r.errors import Robot2RError
 from robot_2r.sweep import space
-from robot_2r.sweep.spec import MODES, check_overrides, nest
+from robot_2r.sweep.spec import check_overrides, nest, run_settings
 
 __all__ = ['DIRECTIONS', 'SAMPLERS', 'Constraint', 'Objective', 'TuneSpec', 'load_spec', 'metric_keys',
            'metric_value', 'parse_spec']
@@ -262,23 +261,7 @@ def parse_spec(source: Any, *, label: str = 'spec', trials: int | None = None) -
     for key in source:
         if key not in TOP_KEYS:
             raise Robot2RError(f'{key}: unknown spec key (known: {", ".join(TOP_KEYS)})')
-    scenario = source.get('scenario')
-    if not isinstance(scenario, str) or not scenario:
-        raise Robot2RError(f'scenario: expected a scenario name or file, got {scenario!r}')
-    try:
-        cfg.scenario_path(scenario)
-    except Robot2RError as err:
-        raise Robot2RError(f'scenario: {str(err).removeprefix("--scenario: ")}') from None
-    duration = source.get('duration')
-    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not math.isfinite(duration) \
-            or duration <= 0:
-        raise Robot2RError(f'duration: must be a positive number of seconds, got {duration!r}')
-    mode = source.get('mode', 'in-process')
-    if mode not in MODES:
-        raise Robot2RError(f'mode: must be one of {", ".join(MODES)}, got {mode!r}')
-    diagnostics = source.get('diagnostics', True)
-    if not isinstance(diagnostics, bool):
-        raise Robot2RError(f'diagnostics: expected true or false, got {diagnostics!r}')
+    scenario, duration, mode, diagnostics = run_settings(source)
     fixed = source.get('fixed') or {}
     if not isinstance(fixed, dict):
         raise Robot2RError(f'fixed: expected a mapping of parameter keys, got {fixed!r}')
