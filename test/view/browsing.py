@@ -113,6 +113,13 @@ def wait_status(page, predicate, timeout: float):
         time.sleep(0.05)
 
 
+def choose_pace(page, current: str, pace: str) -> None:
+    """Pick ``pace`` in the page's Pace dropdown (which shows ``current``), as a user does:
+    open it, click the option."""
+    page.locator(f'input[role="combobox"][value="{current}"]').click()
+    page.get_by_role('option', name=pace, exact=True).click()
+
+
 def input_values(page) -> list[str]:
     """What every input of the page holds now (the DOM's values, not the attributes)."""
     return page.eval_on_selector_all('input', 'els => els.map(e => e.value)')

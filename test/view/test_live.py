@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 import pytest
-from browsing import BIN, assert_same_messages, free_port, status, wait_status
+from browsing import BIN, assert_same_messages, choose_pace, free_port, status, wait_status
 
 from robot_2r import topics
 from robot_2r.analysis.bag import load_run
@@ -29,10 +29,11 @@ def _assert_arm_is_fk(nodes: dict, q, arm: ArmParameters) -> None:
 
 
 def test_page_pauses_steps_and_draws_the_bag_state_and_changes_no_message(open_page, sim, tmp_path, artefacts):
-    """Page loads and connects; paused, simulation time holds for 2 s of wall time; one
-    step advances it by one dt; the arm the page holds (elbow, effector, links) is FK(q)
-    of the bag's state at the step it shows (a screenshot kept); and the run's bag, browser attached, paused, stepped, equals a run's
-    without the view message for message, byte for byte at the same bag time."""
+    """Page loads and connects; the pace picked on the page paces the run; paused,
+    simulation time holds for 2 s of wall time; one step advances it by one dt; the arm the
+    page holds (elbow, effector, links) is FK(q) of the bag's state at the step it shows (a
+    screenshot kept); and the run's bag, browser attached, paced, paused, stepped, equals a
+    run's without the view message for message, byte for byte at the same bag time."""
     port = free_port()
     viewed = tmp_path / 'viewed'
     run = sim('--scenario', 'contact_wall', '--duration', '6', '--bag', str(viewed), '--view', '--view-port', str(port),
@@ -40,8 +41,11 @@ def test_page_pauses_steps_and_draws_the_bag_state_and_changes_no_message(open_p
     run.wait_for(f'view on http://127.0.0.1:{port}/', 60)
     page, scene = open_page(f'http://127.0.0.1:{port}/')
     wait_status(page, lambda t, k, text: 'paused' in text, 60)
+    # at 0.1x the 6 s run lasts a minute: a Pause that a slow browser delivers late still
+    # lands before the end
+    choose_pace(page, '1x', '0.1x')
     page.get_by_role('button', name='Resume').click()
-    wait_status(page, lambda t, k, text: t > 0.2, 30)
+    wait_status(page, lambda t, k, text: t > 0.2 and 'running at 0.1x' in text, 30)
     page.get_by_role('button', name='Pause').click()
     wait_status(page, lambda t, k, text: 'paused' in text, 60)
     time.sleep(0.3)   # the last frame before the pause has reached the page
@@ -56,6 +60,7 @@ def test_page_pauses_steps_and_draws_the_bag_state_and_changes_no_message(open_p
     assert k2 == k0 + 1 and t2 == pytest.approx(t0 + DT, abs=1e-9)
     time.sleep(0.3)
     stepped = {name: dict(props) for name, props in scene.nodes.items()}
+    choose_pace(page, '0.1x', 'max')
     page.get_by_role('button', name='Resume').click()
     wait_status(page, lambda t, k, text: 'finished' in text, 60)
     code, out = run.stop()
