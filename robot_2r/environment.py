@@ -19,13 +19,14 @@ which one this process uses: the wheels' own, or a sourced system ROS 2's); on a
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from pathlib import Path
 
 from robot_2r.errors import Robot2RError
 
 __all__ = ['COMMANDS', 'SUPPORTED', 'check_distro', 'check_rmw', 'installed_rmws', 'mended_environment',
-           'check_ros', 'prepare', 'prepare_command', 'ros_distro']
+           'check_ros', 'prepare', 'prepare_command', 'quiet_start', 'ros_distro']
 
 # The distributions the suite runs on, with the end of their support.
 SUPPORTED = {'jazzy': 'LTS, to May 2029', 'kilted': 'to December 2026'}
@@ -34,8 +35,10 @@ RCLPY_MAJOR = {3: 'humble', 5: 'iron', 7: 'jazzy', 9: 'kilted'}
 _GUARD = '_ROS_WHEELS_BOOTSTRAP_COMPLETE'
 _REEXEC = '_ROBOT_2R_ENVIRONMENT_MENDED'  # set on the re-executed process: never twice
 # The suite's console commands (setup.py): robot_2r/__init__.py mends their environment.
-COMMANDS = ('robot-2r-sim', 'robot-2r-analyze', 'robot-2r-replay', 'robot-2r-ros', 'robot-2r-sweep', 'plant',
-            'trajectory_generator', 'impedance_controller', 'contact_emulator', 'bag_recorder')
+COMMANDS = ('robot-2r-sim', 'robot-2r-analyze', 'robot-2r-replay', 'robot-2r-ros', 'robot-2r-sweep', 'robot-2r-tune',
+            'robot-2r-view', 'robot-2r-recover', 'plant', 'trajectory_generator', 'impedance_controller',
+            'contact_emulator', 'arm_display', 'bag_recorder')
+_NO_ROS = ('robot-2r-analyze', 'robot-2r-recover')  # they load no ROS middleware
 
 
 def _site_packages() -> Path:
@@ -144,16 +147,36 @@ def prepare(prog: str, *, reexec: bool = True) -> None:
         raise Robot2RError(f'cannot restart {prog} with this environment\'s ROS libraries: {err}') from err
 
 
+def quiet_start(prog: str) -> None:
+    """Until the command's ``main()`` is called, a Ctrl-C (SIGINT) ends it with one line,
+    ``PROG: stopped by a signal (SIGINT) while starting``, and exit code 130 (as a Ctrl-C
+    during its run), instead of the traceback of whatever module Python was importing.
+    From ``main()`` on (a frame named ``main`` on the stack) SIGINT is Python's
+    KeyboardInterrupt again, which the commands handle."""
+    def interrupted(signum, frame) -> None:
+        f = frame
+        while f is not None:
+            if f.f_code.co_name == 'main':
+                signal.default_int_handler(signum, frame)
+            f = f.f_back
+        print(f'{prog}: stopped by a signal (SIGINT) while starting', file=sys.stderr)
+        raise SystemExit(130)
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not where SIGINT is ignored
+        signal.signal(signal.SIGINT, interrupted)
+
+
 def prepare_command() -> None:
-    """When this process is one of the suite's console commands (``sys.argv[0]``), run
-    :func:`prepare` and :func:`check_ros` for it; a line and exit 2
-    if its environment cannot be mended or its distribution is not supported."""
+    """When this process is one of the suite's console commands (``sys.argv[0]``), make a
+    Ctrl-C while it starts quiet (:func:`quiet_start`), run :func:`prepare` and
+    :func:`check_ros` for it; a line and exit 2 if its environment cannot be mended or its
+    distribution is not supported."""
     prog = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else ''
     if prog not in COMMANDS:
         return
+    quiet_start(prog)
     try:
         prepare(prog)
-        if prog != 'robot-2r-analyze':  # the analysis loads no ROS middleware
+        if prog not in _NO_ROS:
             check_ros()
     except Robot2RError as err:
         print(f'{prog}: error: {err}', file=sys.stderr)

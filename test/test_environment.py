@@ -179,3 +179,37 @@ def test_the_bootstrap_says_what_it_installs_and_stops_when_pip_fails(tmp_path):
     assert 'No matching distribution found for ros-jazzy-rclpy' in done.stderr
     assert done.stderr.strip().splitlines()[-1].startswith('bootstrap: pip failed installing the ROS 2 jazzy wheels')
     assert not (venv / '.installed').exists()
+
+
+# A Ctrl-C that lands while a command is still importing its code: a sitecustomize (on
+# PYTHONPATH) sends the process a real SIGINT the moment `module` starts to import.
+_INTERRUPT_AT_IMPORT = '''
+import os
+import signal
+import sys
+
+class _Interrupt:
+    def find_spec(self, name, path=None, target=None):
+        if name == {module!r}:
+            sys.meta_path.remove(self)
+            os.kill(os.getpid(), signal.SIGINT)
+        return None
+
+sys.meta_path.insert(0, _Interrupt())
+'''
+
+
+@pytest.mark.parametrize('command, module', [
+    ('robot-2r-sim', 'robot_2r.config'), ('robot-2r-sim', 'robot_2r.sim'), ('robot-2r-sim', 'numpy'),
+    ('plant', 'robot_2r.nodes.plant'), ('robot-2r-analyze', 'robot_2r.analysis.cli'),
+    ('robot-2r-tune', 'robot_2r.tune.cli'), ('robot-2r-view', 'robot_2r.view.cli')])
+def test_a_ctrl_c_while_a_command_starts_is_one_line(tmp_path, command, module):
+    """SIGINT while the command imports (before its main()): exit 130 and one line, as a
+    Ctrl-C during its run, never a traceback of the module being imported."""
+    (tmp_path / 'sitecustomize.py').write_text(_INTERRUPT_AT_IMPORT.format(module=module))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), os.environ.get('PYTHONPATH', '')]))
+    done = subprocess.run([str(Path(sys.executable).parent / command), '--help'], capture_output=True, text=True,
+                          env=env, timeout=60, stdin=subprocess.DEVNULL)
+    assert (done.returncode, done.stderr.splitlines()) == (130, [
+        f'{command}: stopped by a signal (SIGINT) while starting']), done.stderr
+
