@@ -1,5 +1,6 @@
-"""What the command-line tools share: path arguments checked before any work is done, and
-help text without reStructuredText markup.
+"""What the command-line tools share: path arguments checked before any work is done, help
+text without reStructuredText markup, a parser whose refusals are one line, the one-line
+messages on stderr, and the stop signals turned into a :class:`~robot_2r.run.result.StopRequest`.
 
 Every path a command or node will write is tried here first, at the place it names: a
 folder is created and removed again, a file opened (and removed, when it was not there), so
@@ -13,13 +14,52 @@ says yes to root for a folder nobody can write in.
 """
 from __future__ import annotations
 
+import argparse
 import os
 import re
+import signal
+import sys
+import threading
+from collections.abc import Callable
 from pathlib import Path
 
 from robot_2r.errors import Robot2RError
 
-__all__ = ['plain_help', 'readable_file', 'readable_params_files', 'writable_file', 'writable_folder']
+__all__ = ['STOP_SIGNALS', 'Parser', 'plain_help', 'readable_file', 'readable_params_files', 'say', 'stoppable',
+           'writable_file', 'writable_folder']
+
+# The signals that stop a command's work between steps (and keep what it finished).
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, but a bad argument is one Robot2RError line (the command's exit 2), not
+    usage text and exit."""
+
+    def error(self, message: str):
+        """Raise the refusal as a Robot2RError (argparse would print usage and exit 2)."""
+        raise Robot2RError(message)
+
+
+def say(prog: str, text) -> None:
+    """One line on stderr, ``PROG: text``, whatever line breaks the text holds."""
+    print(f'{prog}: ' + ' '.join(str(text).split()), file=sys.stderr, flush=True)
+
+
+def stoppable(body: Callable, argv) -> int:
+    """``body(argv, stop)`` with ``stop`` a StopRequest that :data:`STOP_SIGNALS` set (in
+    the main thread; acted on by the work's loop, never in the handler); the previous
+    handlers are restored after. Returns what ``body`` returns (the exit code)."""
+    from robot_2r.run.result import StopRequest
+    stop = StopRequest()
+    old = {}
+    if threading.current_thread() is threading.main_thread():
+        old = {s: signal.signal(s, lambda signum, _frame: stop.request(signum)) for s in STOP_SIGNALS}
+    try:
+        return body(argv, stop)
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
 
 
 def _reason(err: OSError) -> str:

@@ -59,12 +59,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import sys
-import threading
 
 from robot_2r import topics
-from robot_2r.arguments import plain_help
+from robot_2r.arguments import Parser, plain_help, say, stoppable
 from robot_2r.errors import Robot2RError
 from robot_2r.run import MODES, simulate
 from robot_2r.run.plan import OPTIONAL_NODES
@@ -73,14 +71,6 @@ from robot_2r.run.runfile import RUN_FILE_ENV, finish_run_file
 
 __all__ = ['main', 'parse_args', 'report']
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse, but a bad argument is one Robot2RError line, not usage text and exit."""
-
-    def error(self, message: str):
-        raise Robot2RError(message)
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -88,9 +78,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return _parser().parse_args(argv)
 
 
-def _parser() -> _Parser:
+def _parser() -> Parser:
     paragraphs = __doc__.split('\n\n')
-    parser = _Parser(prog='robot-2r-sim', description=plain_help(paragraphs[0]),
+    parser = Parser(prog='robot-2r-sim', description=plain_help(paragraphs[0]),
                      epilog=plain_help('\n\n'.join(p for p in paragraphs
                                                    if p.startswith(('Exit codes', 'Run file', 'Pace')))),
                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -143,24 +133,12 @@ def _parser() -> _Parser:
 
 def _line(text: str) -> None:
     """One line on stderr, whatever the message holds."""
-    print('robot-2r-sim: ' + ' '.join(str(text).splitlines()), file=sys.stderr, flush=True)
+    say('robot-2r-sim', text)
 
 
 def main(argv: list[str] | None = None) -> int:
     """robot-2r-sim: run the suite once; returns the exit code (see the module docstring)."""
-    stop_event = StopRequest()
-
-    def on_signal(signum, _frame):
-        stop_event.request(signum)  # acted on by the runner's loop, never here
-
-    old = {}
-    if threading.current_thread() is threading.main_thread():
-        old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS}
-    try:
-        return _main(argv, stop_event)
-    finally:
-        for s, handler in old.items():
-            signal.signal(s, handler)
+    return stoppable(_main, argv)
 
 
 def _main(argv: list[str] | None, stop_event: StopRequest) -> int:

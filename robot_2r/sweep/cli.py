@@ -26,28 +26,22 @@ import argparse
 import json
 import signal
 import sys
-import threading
 from collections.abc import Sequence
 from pathlib import Path
 
+from robot_2r.arguments import Parser, say, stoppable
 from robot_2r.errors import Robot2RError
 from robot_2r.run.result import StopRequest
 
 __all__ = ['main', 'parse_args']
 
 PROG = 'robot-2r-sweep'
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        raise Robot2RError(message)
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     """The command line; a bad argument raises Robot2RError (one line)."""
     paragraphs = __doc__.split('\n\n')
-    parser = _Parser(prog=PROG, description=paragraphs[0], epilog=paragraphs[-1],
+    parser = Parser(prog=PROG, description=paragraphs[0], epilog=paragraphs[-1],
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('spec', metavar='SPEC.yaml', help='the sweep spec')
     parser.add_argument('--out', metavar='DIR', help='the sweep folder (default: sweeps/<scenario>-<time>)')
@@ -71,20 +65,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def _line(text: str) -> None:
-    print(f'{PROG}: ' + ' '.join(str(text).split()), file=sys.stderr, flush=True)
+    say(PROG, text)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script entry point; returns the exit code (see the module docstring)."""
-    stop = StopRequest()
-    old = {}
-    if threading.current_thread() is threading.main_thread():
-        old = {s: signal.signal(s, lambda signum, _frame: stop.request(signum)) for s in STOP_SIGNALS}
-    try:
-        return _main(argv, stop)
-    finally:
-        for s, handler in old.items():
-            signal.signal(s, handler)
+    return stoppable(_main, argv)
 
 
 def _files(out: Path) -> str:

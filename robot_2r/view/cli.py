@@ -20,24 +20,18 @@ import argparse
 import math
 import os
 import signal
-import sys
 import threading
 
-from robot_2r.arguments import plain_help
+from robot_2r.arguments import Parser, plain_help, say
 from robot_2r.errors import Robot2RError
 from robot_2r.view.page import DEFAULT_HOST, DEFAULT_PORT
 
 __all__ = ['main']
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        raise Robot2RError(message)
-
-
-def _parser() -> _Parser:
+def _parser() -> Parser:
     paragraphs = __doc__.split('\n\n')
-    parser = _Parser(prog='robot-2r-view', description=plain_help(paragraphs[0]),
+    parser = Parser(prog='robot-2r-view', description=plain_help(paragraphs[0]),
                      epilog=plain_help('\n\n'.join(paragraphs[1:])), formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('bag', nargs='?', help='the bag folder (or its .mcap) to play; none: watch ROS_DOMAIN_ID')
     parser.add_argument('--port', type=int, default=DEFAULT_PORT, help=f'the page\'s port (default {DEFAULT_PORT})')
@@ -46,7 +40,7 @@ def _parser() -> _Parser:
 
 
 def _line(text: str) -> None:
-    print('robot-2r-view: ' + ' '.join(str(text).splitlines()), file=sys.stderr, flush=True)
+    say('robot-2r-view', text)
 
 
 def main(argv: list[str] | None = None) -> int:
