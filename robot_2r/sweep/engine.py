@@ -35,6 +35,7 @@ from typing import Any
 from robot_2r.arguments import writable_folder
 from robot_2r.errors import Robot2RError
 from robot_2r.sweep import table as tbl
+from robot_2r.sweep.progress import ProgressLine
 from robot_2r.sweep.spec import SweepSpec, load_spec, parse_spec
 from robot_2r.sweep.task import make_task
 
@@ -271,39 +272,22 @@ def _local_cluster(n: int):
                             silence_logs=logging.ERROR)
 
 
-class _Progress:
-    """One line on stderr: points done, failed, running and the time left (rewritten in
-    place on a terminal, a line every 10 s otherwise)."""
+class _Progress(ProgressLine):
+    """Points done, failed, running and the time left."""
 
     def __init__(self, total: int, enabled: bool):
-        self.total, self.enabled = total, enabled
-        self.tty = enabled and sys.stderr.isatty()
-        self.start = time.monotonic()
-        self.last = 0.0
+        super().__init__(enabled)
+        self.total = total
         self.done = self.failed = self.running = 0
 
-    def show(self, *, force: bool = False) -> None:
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if not force and now - self.last < (0.5 if self.tty else 10.0):
-            return
-        self.last = now
+    def text(self) -> str:
         left = self.total - self.done
         if self.done:
-            eta = (now - self.start) / self.done * left
+            eta = (time.monotonic() - self.start) / self.done * left
             left_text = f'{int(eta // 60)}:{int(eta % 60):02d} left'
         else:
             left_text = 'time left unknown'
-        line = (f'robot-2r-sweep: {self.done}/{self.total} done, {self.failed} failed, '
-                f'{self.running} running, {left_text}')
-        print(('\r' + line + '\033[K') if self.tty else line, end='' if self.tty else '\n',
-              file=sys.stderr, flush=True)
-
-    def end(self) -> None:
-        if self.tty:
-            self.show(force=True)
-            print(file=sys.stderr, flush=True)
+        return f'robot-2r-sweep: {self.done}/{self.total} done, {self.failed} failed, {self.running} running, {left_text}'
 
 
 def _tasks(spec: SweepSpec, points, out: Path, bags: bool, cold: bool = False) -> list[dict[str, Any]]:

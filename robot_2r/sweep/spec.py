@@ -50,7 +50,7 @@ from robot_2r.errors import Robot2RError
 from robot_2r.sweep import space
 
 __all__ = ['MODES', 'Point', 'SweepSpec', 'check_overrides', 'load_spec', 'nest', 'params_yaml', 'parse_key',
-           'parse_spec', 'run_settings']
+           'parse_spec', 'read_spec', 'run_settings']
 
 MODES = ('in-process', 'processes')
 TOP_KEYS = ('scenario', 'duration', 'mode', 'diagnostics', 'fixed', 'grid', 'zip', 'samples')
@@ -341,17 +341,23 @@ def params_yaml(spec: SweepSpec, point: Point) -> str:
     return cfg.to_params_yaml(spec.overrides(point))
 
 
-def load_spec(path: str | Path) -> SweepSpec:
-    """Read and validate a sweep spec file (:func:`parse_spec`); errors name the file."""
+def read_spec(path: str | Path) -> Any:
+    """The YAML document of a spec file (a sweep's or a study's), as read; Robot2RError,
+    ``'<path>: <reason>'``, when it cannot be read or is not valid YAML."""
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as err:
         raise Robot2RError(f'{path}: cannot read the spec: {err.strerror}') from err
     try:
-        source = yaml.load(text, Loader=cfg._Loader)
+        return yaml.load(text, Loader=cfg._Loader)
     except yaml.YAMLError as err:
         raise Robot2RError(f'{path}: not valid YAML: {cfg._yaml_problem(err)}') from err
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Read and validate a sweep spec file (:func:`parse_spec`); errors name the file."""
+    source = read_spec(path)
     _top(source, str(path))
     try:
         return parse_spec(source)

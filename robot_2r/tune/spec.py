@@ -38,12 +38,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from robot_2r import config as cfg
 from robot_2r.errors import Robot2RError
 from robot_2r.sweep import space
-from robot_2r.sweep.spec import check_overrides, nest, run_settings
+from robot_2r.sweep.spec import check_overrides, nest, read_spec, run_settings
 
 __all__ = ['DIRECTIONS', 'SAMPLERS', 'Constraint', 'Objective', 'TuneSpec', 'load_spec', 'metric_keys',
            'metric_value', 'parse_spec']
@@ -295,15 +293,7 @@ def parse_spec(source: Any, *, label: str = 'spec', trials: int | None = None) -
 
 def load_spec(path: str | Path, *, trials: int | None = None) -> TuneSpec:
     """Read and validate a study spec file (:func:`parse_spec`); errors name the file once."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise Robot2RError(f'{path}: cannot read the spec: {err.strerror}') from err
-    try:
-        source = yaml.load(text, Loader=cfg._Loader)
-    except yaml.YAMLError as err:
-        raise Robot2RError(f'{path}: not valid YAML: {cfg._yaml_problem(err)}') from err
+    source = read_spec(path)
     try:
         return parse_spec(source, label='the spec', trials=trials)
     except Robot2RError as err:

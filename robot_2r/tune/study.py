@@ -33,6 +33,7 @@ from typing import Any
 from robot_2r.errors import Robot2RError
 from robot_2r.sweep import table as tbl
 from robot_2r.sweep.engine import STOP_GRACE, Engine, PointRunner, check_engine_args
+from robot_2r.sweep.progress import ProgressLine
 from robot_2r.sweep.task import make_task
 from robot_2r.tune.spec import TuneSpec, load_spec, metric_value, parse_spec
 
@@ -205,14 +206,12 @@ def _tell(study, trial, spec: TuneSpec, values: dict, outcome: dict):
     return study.tell(trial, objective)
 
 
-class _Progress:
-    """One line on stderr: trials done, feasible, running, best so far (rewritten in place on
-    a terminal, a line every 10 s otherwise)."""
+class _Progress(ProgressLine):
+    """Trials done, feasible, running, best so far."""
 
     def __init__(self, spec: TuneSpec, enabled: bool):
-        self.spec, self.enabled = spec, enabled
-        self.tty = enabled and sys.stderr.isatty()
-        self.last = 0.0
+        super().__init__(enabled)
+        self.spec = spec
         self.done = self.feasible = self.running = 0
         self.best: tuple[str, list[float]] | None = None
 
@@ -226,25 +225,13 @@ class _Progress:
             if self.best is None or sign * trial.values[0] < sign * self.best[1][0]:
                 self.best = (trial_id(trial.number), list(trial.values))
 
-    def show(self, *, force: bool = False) -> None:
-        now = time.monotonic()
-        if not self.enabled or (not force and now - self.last < (0.5 if self.tty else 10.0)):
-            return
-        self.last = now
+    def text(self) -> str:
         best = ''
         if self.best is not None:
             best = f', best {self.spec.objectives[0].key} {self.best[1][0]:.6g} ({self.best[0]})'
         elif len(self.spec.objectives) == 1:
             best = ', no feasible trial yet'
-        line = (f'robot-2r-tune: {self.done}/{self.spec.trials} done, {self.feasible} feasible, '
-                f'{self.running} running{best}')
-        print(('\r' + line + '\033[K') if self.tty else line, end='' if self.tty else '\n',
-              file=sys.stderr, flush=True)
-
-    def end(self) -> None:
-        if self.tty:
-            self.show(force=True)
-            print(file=sys.stderr, flush=True)
+        return f'robot-2r-tune: {self.done}/{self.spec.trials} done, {self.feasible} feasible, {self.running} running{best}'
 
 
 def _run(study, spec: TuneSpec, runner: PointRunner, progress: _Progress, stop_event) -> str | None:
