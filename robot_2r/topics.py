@@ -88,6 +88,10 @@ PUBLISHES = {
 
 # Readiness reports of the suite's own nodes (std_msgs/String, JSON), latched.
 READY_TOPIC = '/robot_2r/ready'
+# The plant's word on the publisher each of its inputs is bound to (std_msgs/String, JSON
+# {"bound": {topic: GID hex}}), latched: in lockstep the recorder binds those topics to the
+# same publishers, so the bag holds what the plant applied (robot_2r.nodes.binding).
+BINDINGS_TOPIC = '/robot_2r/bindings'
 # The recorder's progress (rosgraph_msgs/Clock: the latest step every recorded topic has
 # reached), so that in lockstep the plant keeps within a few steps of it (its
 # RECORDER_WINDOW): a writer of WRITER_DEPTH then never drops a sample the recorder has yet

@@ -18,8 +18,10 @@ import time
 
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
+from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import StoragePlugin
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
 
 from robot_2r import topics, wire
 from robot_2r.arguments import writable_folder
@@ -130,7 +132,12 @@ class BagRecorder(SuiteNode):
         self._dt_ns = step_ns(p['dt'])
         # each per-step topic from the run's publisher only; on Jazzy, a topic whose messages
         # cannot be attributed fails the recording (the bag would miss them unsaid)
-        self.binding = Binding(self, self.rejections, on_ambiguous=self.on_ambiguous_topic)
+        # In lockstep the plant's inputs are bound as the plant bound them (its word on
+        # topics.BINDINGS_TOPIC): the bag holds the commands the plant applied, whoever else
+        # answered the same step first here.
+        followed = [t for t in (topics.EFFORT_COMMAND, topics.CONTACT_WRENCH) if t in self.topics] \
+            if self.expected > 0 else []
+        self.binding = Binding(self, self.rejections, on_ambiguous=self.on_ambiguous_topic, follow=followed)
         self.repeats = 0
         self.last_clock_ns = -1
         self._closed = False
@@ -160,6 +167,8 @@ class BagRecorder(SuiteNode):
                 sub = self.create_subscription(self._classes[topic], topic, callback, qos, raw=True)
             if topic == topics.CLOCK:
                 self._clock_sub = sub
+        if followed:
+            self.binding.subscribe(String, topics.BINDINGS_TOPIC, self._on_bindings_word, LATCHED_QOS)
         # The plant's first step also waits for this reader to match the writers the graph
         # shows on each extra topic (a writer matched late loses its first messages). Its
         # report goes on until the run's t_1, saying which topics' t_0 the bag holds
@@ -288,6 +297,19 @@ class BagRecorder(SuiteNode):
         if not self._write(connection, ns, data):
             return None
         self.others += 1  # (not in ``recent``: the run's own step may come with its bytes)
+        return True
+
+    def _on_bindings_word(self, data: bytes) -> bool:
+        """The plant's word (JSON ``{"bound": {topic: GID hex}}``): bind those topics to the
+        same publishers (robot_2r.nodes.binding: Binding.follow)."""
+        try:
+            bound = json.loads(deserialize_message(data, String).data)['bound']
+            pairs = [(str(topic), bytes.fromhex(gid)) for topic, gid in bound.items()]
+        except (ValueError, KeyError, TypeError, AttributeError) as err:
+            self.rejections.reject(topics.BINDINGS_TOPIC, f'not a word on bindings: {err}')
+            return False
+        for topic, gid in pairs:
+            self.binding.follow(topic, gid)
         return True
 
     def _first_steps(self) -> dict:

@@ -17,6 +17,15 @@ time), even one that sends nothing.
 The callbacks see raw CDR bytes; a callback returns true when it took the message as the
 run's (that binds an unbound topic).
 
+A topic can instead be bound by another node's word (``follow``): the recorder, in
+lockstep, binds the plant's inputs to the publishers the plant bound them to, which the
+plant announces on ``topics.BINDINGS_TOPIC`` as it binds each (``on_bind``). Until the word
+comes, the topic's messages are held (the last HELD of each publisher); then the bound
+publisher's are delivered in the order they came and the others' dropped and counted. Were
+each node to bind by the first answer it sees, two publishers answering the same step
+(a replacement controller and a stranger) could win at the plant and at the recorder
+differently, and the lockstep would wait for the recorder forever.
+
 On Jazzy (rclpy 7.1) MessageInfo names no publisher. There a message is taken as from the
 one publisher matched on its topic, read at each message from the subscription's matched
 status (how many are matched now, how many have ever matched): its GID from the graph,
@@ -35,7 +44,8 @@ from __future__ import annotations
 
 import inspect
 import time
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Iterable
 
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import QoSSubscriptionEventType
@@ -111,7 +121,10 @@ _NAMES_PUBLISHER: list[bool] = []
 
 
 def publisher_role(topic: str) -> str | None:
-    """The suite node that publishes ``topic`` (``topics.PUBLISHES``), or None."""
+    """The suite node that publishes ``topic`` (``topics.PUBLISHES``; the plant's word on
+    its bindings, ``topics.BINDINGS_TOPIC``, the plant's too), or None."""
+    if topic == topics.BINDINGS_TOPIC:
+        return 'plant'
     for node, published in topics.PUBLISHES.items():
         if topic in published:
             return node
@@ -135,11 +148,19 @@ class Binding:
 
     PERIOD = 0.5        # s of wall time between looks at the graph for new publishers
     RELOOK = 0.005      # s of wall time before an unbound topic's graph is looked at again
+    HELD = 256          # messages of each publisher held on a topic that awaits a word
 
-    def __init__(self, node: Node, rejections, on_ambiguous: Callable[[str], None] | None = None):
+    def __init__(self, node: Node, rejections, on_ambiguous: Callable[[str], None] | None = None, *,
+                 on_bind: Callable[[str, bytes], None] | None = None, follow: Iterable[str] = ()):
+        """``on_bind(topic, gid)``: told each binding as it is made; ``follow``: topics bound
+        only by :meth:`follow` (another node's word), their messages held until then."""
         self._node = node
         self._rejections = rejections
         self._on_ambiguous = on_ambiguous
+        self._on_bind = on_bind
+        self._follow = frozenset(follow)
+        self._held: dict[str, dict[bytes, deque]] = {}   # followed topic -> publisher -> its data
+        self._callbacks: dict[str, Callable] = {}
         self._own = node.get_fully_qualified_name()
         self.bound: dict[str, bytes] = {}        # topic -> the GID it is bound to
         self._role: dict[str, set[bytes]] = {}   # unbound topic -> GIDs of its suite node
@@ -161,7 +182,9 @@ class Binding:
         """A raw subscription of ``node`` on ``topic``: ``callback(data)`` for the messages
         of the topic's publisher only; its true return binds the topic to that publisher."""
         self._known.setdefault(topic, set())
+        self._callbacks[topic] = callback
         bound = self.bound
+        followed = topic in self._follow
 
         def on_message(data, info=_PAIR) -> None:  # with_message_info's, in one frame: the hot path
             if info is _PAIR:
@@ -181,7 +204,10 @@ class Binding:
             if gid == own:
                 callback(data)
             elif own is None:
-                if self._admits_unbound(topic, gid) and callback(data):
+                if followed:
+                    held = self._held.setdefault(topic, {})
+                    (held.get(gid) or held.setdefault(gid, deque(maxlen=self.HELD))).append(data)
+                elif self._admits_unbound(topic, gid) and callback(data):
                     self._bind(topic, gid)
             else:
                 self._stray(topic, gid, 'not the publisher this input is bound to for the run')
@@ -301,6 +327,28 @@ class Binding:
         self._stray(topic, gid, f'not from {publisher_role(topic)}, which publishes this input')
         return False
 
+    def follow(self, topic: str, gid: bytes) -> None:
+        """Bind ``topic`` (one of ``follow``) to publisher ``gid``, as another node's word
+        says: its held messages are delivered now, in the order they came, the other
+        publishers' dropped and counted. A word for a topic bound already, to the same
+        publisher, changes nothing; to another, it is refused (logged)."""
+        if topic not in self._follow:
+            return
+        own = self.bound.get(topic)
+        if own is not None:
+            if own != gid:
+                self._node.get_logger().error(f'{topic}: bound to publisher {own.hex()[:32]}, a word for '
+                                              f'{gid.hex()[:32]} refused')
+            return
+        self._bind(topic, gid)
+        held = self._held.pop(topic, {})
+        callback = self._callbacks[topic]
+        for data in held.pop(gid, ()):
+            callback(data)
+        for other, messages in held.items():
+            for _ in messages:
+                self._stray(topic, other, 'not the publisher the plant bound this input to')
+
     def _bind(self, topic: str, gid: bytes) -> None:
         self.bound[topic] = gid
         self._strays.discard(gid)  # seen in the graph before it sent its first step
@@ -310,6 +358,8 @@ class Binding:
                 self._known[t].update(self._graph(t))
             self._timer = self._node.create_timer(self.PERIOD, self.look,
                                                   clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if self._on_bind is not None:
+            self._on_bind(topic, gid)
 
     def _stray(self, topic: str, gid: bytes, reason: str) -> None:
         self._rejections.reject(topic, f'from publisher {gid.hex()[:32]}: {reason}')

@@ -41,7 +41,7 @@ from robot_2r.nodes.common import Rejections, StepClock, declare_parameters
 from robot_2r.nodes.first_step import FirstDelivery
 from robot_2r.nodes.live import LiveParameters
 from robot_2r.nodes.readiness import Readiness
-from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, READY_QOS, READY_TOPIC
+from robot_2r.topics import DATA_QOS, DATA_WRITER_QOS, LATCHED_QOS, READY_QOS, READY_TOPIC
 
 NODE_NAME = 'plant'
 PROGRESS_PERIOD = 2.0  # s of wall time between progress files (robot-2r-sim shows them)
@@ -126,7 +126,11 @@ class Plant(SuiteNode):
                         if self.use_contact and self.params['publish_diagnostics'] else None)
         # Hot-path topics travel as raw CDR (see conversions): decoded and checked here,
         # from the one publisher each input is bound to (robot_2r.nodes.binding).
-        self.binding = Binding(self, self.rejections, on_ambiguous=self.on_ambiguous_input)
+        # each binding announced as it is made: the recorder, in lockstep, follows it
+        self.pub_bindings = self.create_publisher(String, topics.BINDINGS_TOPIC, LATCHED_QOS)
+        self._bindings_word: dict[str, str] = {}
+        self.binding = Binding(self, self.rejections, on_ambiguous=self.on_ambiguous_input,
+                               on_bind=self._announce_binding)
         self._inputs = [self.binding.subscribe(JointState, topics.EFFORT_COMMAND, self.on_command, DATA_QOS)]
         if self.use_contact:
             self._inputs.append(self.binding.subscribe(WrenchStamped, topics.CONTACT_WRENCH, self.on_wrench,
@@ -248,6 +252,12 @@ class Plant(SuiteNode):
             with open(tmp, 'w') as f:
                 json.dump(self.summary(), f)
             os.replace(tmp, self.params['summary_path'])
+
+    def _announce_binding(self, topic: str, gid: bytes) -> None:
+        """Say on topics.BINDINGS_TOPIC (latched, every binding so far) which publisher
+        ``topic`` is bound to: the recorder binds it to the same one."""
+        self._bindings_word[topic] = gid.hex()
+        self.pub_bindings.publish(String(data=json.dumps({'bound': self._bindings_word})))
 
     def start(self) -> None:
         self.started = True

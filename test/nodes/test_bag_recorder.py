@@ -23,6 +23,7 @@ from robot_2r.msgtypes import typestore  # noqa: E402
 from robot_2r.nodes.bag_recorder import BagRecorder  # noqa: E402
 from robot_2r.topics import LATCHED_QOS  # noqa: E402
 from robot_2r.wire import stamp_from_cdr  # noqa: E402
+from test.markers import per_message  # noqa: E402
 
 RECORDED = [topics.CLOCK, topics.JOINT_STATES, topics.TARGET_POSE, topics.CONTACT_MARKERS]
 # The recorder's step grid: dt = 0.5 s, so that the stamps have non-zero seconds and
@@ -339,3 +340,52 @@ def test_a_topic_left_out_in_processes_is_not_recorded_and_not_awaited(tmp_path)
     assert sorted(counts) == sorted([*listed[:4], topics.READY_TOPIC])
     assert all(counts[t] == 200 for t in listed[:4]) and counts[topics.READY_TOPIC] >= 1
     assert types[topics.READY_TOPIC] == 'std_msgs/msg/String'
+
+
+def _effort(ns, values):
+    msg = JointState()
+    set_stamp(msg.header.stamp, ns)
+    msg.name = ['joint1', 'joint2']
+    msg.effort = list(values)
+    return msg
+
+
+def _gid(node, topic: str, name: str) -> bytes:
+    return next(bytes(i.endpoint_gid) for i in node.get_publishers_info_by_topic(topic) if i.node_name == name)
+
+
+@per_message
+def test_in_lockstep_the_plants_inputs_are_bound_as_the_plant_says(tmp_path, make_node, probe, matched, spin):
+    """Two outside publishers answer t_0 on /effort_command, the stranger first: the
+    recorder writes neither until the plant's word (topics.BINDINGS_TOPIC) names one, then
+    the one named (its held t_0 first), never the other's, which is counted; a word from a
+    node that is not the plant binds nothing."""
+    from std_msgs.msg import String
+    bag = tmp_path / 'bag'
+    rec = make_node(BagRecorder, bag_path=str(bag), topics=[topics.CLOCK, topics.EFFORT_COMMAND],
+                    expected_steps=2, dt=DT)
+    plant, fake, pd, stranger = probe('plant'), probe('not_the_plant'), probe('pd_controller'), probe('stranger')
+    pubs = {n: p.pub(topics.EFFORT_COMMAND, JointState) for n, p in (('pd', pd), ('stranger', stranger))}
+    clock_pub = plant.pub(topics.CLOCK, Clock)
+    word = plant.pub(topics.BINDINGS_TOPIC, String, LATCHED_QOS)
+    fake_word = fake.pub(topics.BINDINGS_TOPIC, String, LATCHED_QOS)
+    matched(clock_pub, word, fake_word, *pubs.values())
+    clock_pub.publish(clock(0))
+    pubs['stranger'].publish(_effort(0, (5.0, -5.0)))
+    pubs['pd'].publish(_effort(0, (1.0, 2.0)))
+    spin(lambda: rec.counts[topics.CLOCK] == 1, what='t_0 on /clock')
+    pd_gid, stranger_gid = (_gid(rec, topics.EFFORT_COMMAND, n) for n in ('pd_controller', 'stranger'))
+    fake_word.publish(String(data=json.dumps({'bound': {topics.EFFORT_COMMAND: stranger_gid.hex()}})))
+    spin(lambda: rec.rejections.counts.get(topics.BINDINGS_TOPIC) == 1, what="the other node's word, refused")
+    assert rec.counts[topics.EFFORT_COMMAND] == 0 and topics.EFFORT_COMMAND not in rec.binding.bound
+    word.publish(String(data=json.dumps({'bound': {topics.EFFORT_COMMAND: pd_gid.hex()}})))
+    spin(lambda: rec.counts[topics.EFFORT_COMMAND] == 1, what="the pd's t_0, once the plant's word came")
+    assert rec.binding.bound[topics.EFFORT_COMMAND] == pd_gid
+    clock_pub.publish(clock(DT_NS))
+    pubs['stranger'].publish(_effort(DT_NS, (5.0, -5.0)))
+    pubs['pd'].publish(_effort(DT_NS, (3.0, 4.0)))
+    spin(lambda: rec.finished, what='both steps of both topics')
+    assert rec.rejections.counts[topics.EFFORT_COMMAND] == 2   # the stranger's t_0 (held) and t_1
+    rec.close()
+    _, got = read_bag(bag)
+    assert [(t, list(m.effort)) for t, _, m in got[topics.EFFORT_COMMAND]] == [(0, [1.0, 2.0]), (DT_NS, [3.0, 4.0])]
