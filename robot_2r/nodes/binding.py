@@ -19,8 +19,9 @@ run's (that binds an unbound topic).
 
 A topic can instead be bound by another node's word (``follow``): the recorder, in
 lockstep, binds the plant's inputs to the publishers the plant bound them to, which the
-plant announces on ``topics.BINDINGS_TOPIC`` as it binds each (``on_bind``). Until the word
-comes, the topic's messages are held (the last HELD of each publisher); then the bound
+plant announces on ``topics.BINDINGS_TOPIC`` as it binds each (``on_bind``). While more
+than one publisher could be the topic's (:meth:`Binding._contested`) and the word has not
+come, the topic's messages are held (the last HELD of each publisher); then the bound
 publisher's are delivered in the order they came and the others' dropped and counted. Were
 each node to bind by the first answer it sees, two publishers answering the same step
 (a replacement controller and a stranger) could win at the plant and at the recorder
@@ -204,7 +205,7 @@ class Binding:
             if gid == own:
                 callback(data)
             elif own is None:
-                if followed:
+                if followed and self._contested(topic):
                     held = self._held.setdefault(topic, {})
                     (held.get(gid) or held.setdefault(gid, deque(maxlen=self.HELD))).append(data)
                 elif self._admits_unbound(topic, gid) and callback(data):
@@ -326,6 +327,18 @@ class Binding:
             return True
         self._stray(topic, gid, f'not from {publisher_role(topic)}, which publishes this input')
         return False
+
+    def _contested(self, topic: str) -> bool:
+        """Whether more than one publisher could be the run's on ``topic`` (unbound): more
+        than one of its suite node's in the graph, or, with none, more than one publisher
+        matched or in the graph. A followed topic's message is held for the word only
+        then; from a sole candidate it binds as any input's does (the bag's order at t_0
+        stays that of arrival, the same in every mode)."""
+        graph = self._graph(topic)
+        role = self._of_role(topic, graph)
+        if role:
+            return len(role) > 1
+        return max(len(graph), self._subscriptions[topic].get_publisher_count()) > 1
 
     def follow(self, topic: str, gid: bytes) -> None:
         """Bind ``topic`` (one of ``follow``) to publisher ``gid``, as another node's word
