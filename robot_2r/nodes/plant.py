@@ -52,6 +52,10 @@ RECORDER_WINDOW = 8    # steps the plant may run ahead of the recorder's reporte
 # Started on its own, told of no node to expect, the plant gives discovery longer to show
 # every reader (two announcement periods of the Fast DDS profile, robot_2r/fastdds.py).
 READY_HOLD_ALONE = 1.0
+# The saturation warning's throttle clock, one for every plant: rclpy keeps a log call's
+# filter arguments per call site and refuses other ones later, so a plant re-initialised in
+# place (a warm run, robot_2r.run.warm) must pass the same clock, not a new one of its own.
+_THROTTLE_CLOCK = RosClock(clock_type=ClockType.STEADY_TIME)
 
 
 def plant_settings(p: dict) -> PlantSettings:
@@ -427,7 +431,7 @@ class Plant(SuiteNode):
             self.get_logger().warning(
                 f'command saturated to the torque limit {self.params["torque_limit"]} N m '
                 f'({self.saturated_steps} steps so far)', throttle_duration_sec=1.0,
-                throttle_time_source_type=self._steady)
+                throttle_time_source_type=_THROTTLE_CLOCK)
         if not (isfinite(q1) and isfinite(q2) and isfinite(qd1) and isfinite(qd2)):
             self.fail(f'state not finite at t = {(self.k + 1) * self.settings.dt:.3f} s')
             return

@@ -145,3 +145,12 @@ def test_a_kept_bag_is_the_single_runs_byte_for_byte(tmp_path):
     first = point('near', bag=two)
     assert digest(one) == digest(two) == digest(three)
     assert not same(after['metrics'], cold['metrics']) and not same(first['metrics'], cold['metrics'])
+
+
+def test_a_saturating_point_after_another_one_runs(cold):
+    """The plant's throttled saturation warning on a plant re-initialised in place: rclpy
+    refuses another throttle clock at the same call site, which failed every saturating
+    point after the first on a worker."""
+    for _ in range(2):
+        outcome = point('far', **{'plant.torque_limit': [2.0, 2.0]})
+        assert outcome['metrics']['torques']['peak_applied_Nm'] == [2.0, 2.0]
