@@ -6,6 +6,15 @@ threads, each is submitted as one run, and each is told as its run ends, then th
 asked (TPE with ``constant_liar``, so trials asked while others run spread out). With one
 worker the study is sequential, so a seeded one gives the same trials every time.
 
+A range's bounds are in reach: each range dimension is asked of Optuna over the range widened
+by ``EDGE`` (15 %) of its width on each side, in its own scale (log(value) for a log range),
+and the number drawn is clipped back into the box (:func:`drawn_range`, :func:`clip`). A
+sampler drawing inside a box only nears its bounds; clipped, a bound has positive
+probability (EDGE / (1 + 2 EDGE), 11.5 % a bound under a uniform draw) and TPE learns
+to put its mass there when the best trials sit on it, as a grid holds its bounds exactly.
+Optuna's ``params`` keep the number drawn (outside the box, for a clipped one); the
+trial's ``values``, its run, its row and best.yaml hold the clipped number actually run.
+
 The study is Optuna's RDB storage: ``DIR/study.db`` (SQLite) by default, any SQLAlchemy URL
 with ``storage``. A trial is written when it is told; its user attributes hold its row
 (``row``: the sweep's columns, :func:`robot_2r.sweep.table.row`), its constraint values
@@ -36,9 +45,13 @@ from robot_2r.sweep.engine import STOP_GRACE, Engine, PointRunner, check_engine_
 from robot_2r.sweep.task import make_task
 from robot_2r.tune.spec import TuneSpec, load_spec, metric_value, parse_spec
 
-__all__ = ['TuneResult', 'best_trials', 'counted', 'feasible', 'open_study', 'params_file', 'trial_id', 'trials_frame', 'tune']
+__all__ = ['EDGE', 'TuneResult', 'best_trials', 'clip', 'counted', 'drawn_range', 'feasible', 'open_study', 'params_file', 'trial_id', 'trials_frame', 'tune']
 
 POLL = 0.5   # s at most between looks at the stop request and the progress line
+# A range's bounds reached: Optuna draws from the range widened by EDGE of its width on each
+# side (in its own scale) and the number is clipped back, so a bound has probability
+# EDGE / (1 + 2 EDGE) under a uniform draw, and TPE can learn to put its mass there.
+EDGE = 0.15
 
 
 @dataclass
@@ -148,15 +161,35 @@ def open_study(spec: TuneSpec, storage: str, *, resume: bool):
     return study
 
 
+def drawn_range(d) -> tuple[float, float]:
+    """The range Optuna draws a range dimension ``d`` from: [low, high] widened on each side
+    by ``EDGE`` times its width in the dimension's own scale (of log(value) on a log scale):
+    [low - EDGE w, high + EDGE w], or [low e^-EDGE w, high e^EDGE w] with w = log(high/low)."""
+    if d.log:
+        w = EDGE * (math.log(d.high) - math.log(d.low))
+        return math.exp(math.log(d.low) - w), math.exp(math.log(d.high) + w)
+    w = EDGE * (d.high - d.low)
+    return d.low - w, d.high + w
+
+
+def clip(d, x: float) -> float:
+    """A number drawn from :func:`drawn_range` put back into [low, high]: the bound beyond it."""
+    return min(max(float(x), d.low), d.high)
+
+
 def _suggest(trial, spec: TuneSpec) -> dict[str, Any]:
-    """The trial's numbers, one per dimension of the search, asked of Optuna."""
+    """The trial's numbers, one per dimension of the search, asked of Optuna: a choice as it
+    is; a range drawn from :func:`drawn_range` and clipped to the box (:func:`clip`), so each
+    bound has positive probability (Optuna's ``params`` keep the number drawn; the values
+    run, the row and best.yaml hold the clipped one)."""
     numbers = {}
     for term in spec.terms:
         for d in term.dimensions:
             if d.choices is not None:
                 numbers[d.name] = trial.suggest_categorical(d.name, list(d.choices))
             else:
-                numbers[d.name] = trial.suggest_float(d.name, d.low, d.high, log=d.log)
+                low, high = drawn_range(d)
+                numbers[d.name] = clip(d, trial.suggest_float(d.name, low, high, log=d.log))
     return numbers
 
 

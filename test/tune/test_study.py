@@ -77,15 +77,10 @@ def test_an_infeasible_trial_is_never_the_best(random_study, one_worker, tmp_pat
     assert (tmp_path / 'limited' / 'best.yaml').is_file()
 
 
-def test_best_yaml_runs_the_best_trial_again_bit_for_bit(random_study, tmp_path):
+def rerun(params: Path, tmp_path: Path) -> tuple[dict, dict]:
+    """robot-2r-sim --params-file PARAMS plus robot-2r-analyze: (metrics entry, sim's JSON)."""
     from robot_2r import sim
     from robot_2r.analysis import cli
-    best = random_study.best
-    row = random_study.trials.set_index('point').loc[f't{best.number:04d}'].to_dict()
-    params = random_study.out / 'best.yaml'
-    text = params.read_text()
-    assert text.startswith(f'# trial t{best.number:04d} of study ')
-    assert yaml.safe_load(text)['plant']['ros__parameters']['duration'] == DURATION
     bag, report = tmp_path / 'bag', tmp_path / 'report'
     stdout = io.StringIO()
     with contextlib.redirect_stdout(stdout):
@@ -93,11 +88,71 @@ def test_best_yaml_runs_the_best_trial_again_bit_for_bit(random_study, tmp_path)
                          '--quiet', '--json']) == 0
         assert cli.main([str(bag), '--out', str(report)]) == 0
     entry = flatten(json.loads((report / 'metrics.json').read_text())['runs'][0])
+    return entry, json.loads(stdout.getvalue().splitlines()[0])
+
+
+def differences(row: dict, entry: dict) -> list[str]:
+    return [f'{k}: study {row.get(k)!r} != single run {v!r}' for k, v in entry.items()
+            if k != 'bag' and not k.startswith('figures.') and row.get(k, 'missing') != v]
+
+
+def test_best_yaml_runs_the_best_trial_again_bit_for_bit(random_study, tmp_path):
+    best = random_study.best
+    row = random_study.trials.set_index('point').loc[f't{best.number:04d}'].to_dict()
+    params = random_study.out / 'best.yaml'
+    text = params.read_text()
+    assert text.startswith(f'# trial t{best.number:04d} of study ')
+    assert yaml.safe_load(text)['plant']['ros__parameters']['duration'] == DURATION
+    entry, run = rerun(params, tmp_path)
     assert entry['tracking.rms_m'] == best.values[0] == row['tracking.rms_m']
-    differences = [f'{k}: study {row.get(k)!r} != single run {v!r}' for k, v in entry.items()
-                   if k != 'bag' and not k.startswith('figures.') and row.get(k, 'missing') != v]
-    assert not differences, '\n'.join(differences)
-    assert json.loads(stdout.getvalue().splitlines()[0])['steps'] == row['steps'] == round(DURATION / 0.001)
+    assert not differences(row, entry), '\n'.join(differences(row, entry))
+    assert run['steps'] == row['steps'] == round(DURATION / 0.001)
+
+
+def test_a_bound_is_run_exactly_and_the_row_and_file_carry_it(random_study, tmp_path):
+    """A range is drawn widened by EDGE and clipped: a bound is run exactly (never on the old
+    code, which drew inside the box); Optuna's params keep the number drawn beyond it, while
+    the trial's values, its row and its parameter file hold the bound, and that file runs
+    the trial again bit for bit."""
+    from robot_2r.tune.spec import parse_spec
+    from robot_2r.tune.study import clip, params_file
+    tune_spec = parse_spec(spec(sampler='random', seed=3, trials=6))
+    dims = {d.name: (term.key, i, d) for term in tune_spec.terms for i, d in enumerate(term.dimensions)}
+    rows = random_study.trials.set_index('point')
+    on_bound = []
+    for t in sorted(random_study.study.trials, key=lambda t: t.number):
+        row = rows.loc[f't{t.number:04d}'].to_dict()
+        for name, drawn in t.params.items():
+            key, _, d = dims[name]
+            index = int(name[len(key) + 1:-1])
+            ran = clip(d, drawn)
+            assert t.user_attrs['values'][key][index] == row[key][index] == ran
+            assert d.low <= ran <= d.high
+            if drawn != ran:
+                assert ran in (d.low, d.high) and not d.low <= drawn <= d.high
+                on_bound.append((t, key, index, ran))
+    assert on_bound, 'no bound was run: the range is not widened'
+    t, key, index, bound = on_bound[0]
+    path = tmp_path / 'clipped.yaml'
+    path.write_text(params_file(tune_spec, t.user_attrs['values'], t))
+    node, name = key.split('.')
+    assert yaml.safe_load(path.read_text())[node]['ros__parameters'][name][index] == bound
+    entry, _ = rerun(path, tmp_path)
+    row = rows.loc[f't{t.number:04d}'].to_dict()
+    assert not differences(row, entry), '\n'.join(differences(row, entry))
+
+
+def test_drawn_range_widens_each_side_in_the_dimension_s_own_scale():
+    import math
+
+    from robot_2r.sweep.space import Dimension
+    from robot_2r.tune.study import EDGE, clip, drawn_range
+    low, high = drawn_range(Dimension('k', 100.0, 3000.0, log=True))
+    assert math.log(100.0 / low) == pytest.approx(EDGE * math.log(30.0)) == pytest.approx(math.log(high / 3000.0))
+    assert drawn_range(Dimension('d', 5.0, 200.0)) == pytest.approx((5.0 - EDGE * 195.0, 200.0 + EDGE * 195.0))
+    assert drawn_range(Dimension('x', 2.0, 2.0)) == (2.0, 2.0)
+    d = Dimension('d', 5.0, 200.0)
+    assert (clip(d, -3.0), clip(d, 5.0), clip(d, 42.0), clip(d, 230.0)) == (5.0, 5.0, 42.0, 200.0)
 
 
 def _finished(db: Path) -> int:
