@@ -25,8 +25,8 @@ from pathlib import Path
 
 from robot_2r.errors import Robot2RError
 
-__all__ = ['STOP_SIGNALS', 'Parser', 'plain_help', 'readable_file', 'readable_params_files', 'say', 'stoppable',
-           'writable_file', 'writable_folder']
+__all__ = ['STOP_SIGNALS', 'Parser', 'plain_help', 'readable_file', 'readable_params_files', 'refused', 'say',
+           'stoppable', 'writable_file', 'writable_folder']
 
 # The signals that stop a command's work between steps (and keep what it finished).
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -44,6 +44,18 @@ class Parser(argparse.ArgumentParser):
 def say(prog: str, text) -> None:
     """One line on stderr, ``PROG: text``, whatever line breaks the text holds."""
     print(f'{prog}: ' + ' '.join(str(text).split()), file=sys.stderr, flush=True)
+
+
+def refused(prog: str, err: Robot2RError, stop, work: str) -> int:
+    """Say why a command's work could not start and return its exit code: 2 and
+    ``PROG: error: <err>``; but when a stop signal came first (the refusal is what the stop
+    caused, such as a cluster's start cut short), the stop is the news:
+    ``PROG: stopped by a signal (SIGINT) before any <work> ran`` and 128 + the signal."""
+    if stop.is_set():
+        say(prog, f'stopped by a signal ({stop.name}) before any {work} ran')
+        return 128 + (stop.signum or signal.SIGINT)
+    say(prog, f'error: {err}')
+    return 2
 
 
 def stoppable(body: Callable, argv) -> int:

@@ -132,7 +132,6 @@ class Plant(SuiteNode):
         # from the one publisher each input is bound to (robot_2r.nodes.binding).
         # each binding announced as it is made: the recorder, in lockstep, follows it
         self.pub_bindings = self.create_publisher(String, topics.BINDINGS_TOPIC, LATCHED_QOS)
-        self._bindings_word: dict[str, str] = {}
         self.binding = Binding(self, self.rejections, on_ambiguous=self.on_ambiguous_input,
                                on_bind=self._announce_binding)
         self._inputs = [self.binding.subscribe(JointState, topics.EFFORT_COMMAND, self.on_command, DATA_QOS)]
@@ -260,8 +259,8 @@ class Plant(SuiteNode):
     def _announce_binding(self, topic: str, gid: bytes) -> None:
         """Say on topics.BINDINGS_TOPIC (latched, every binding so far) which publisher
         ``topic`` is bound to: the recorder binds it to the same one."""
-        self._bindings_word[topic] = gid.hex()
-        self.pub_bindings.publish(String(data=json.dumps({'bound': self._bindings_word})))
+        bound = {t: g.hex() for t, g in self.binding.bound.items()}
+        self.pub_bindings.publish(String(data=json.dumps({'bound': bound})))
 
     def start(self) -> None:
         self.started = True

@@ -28,7 +28,7 @@ import signal
 import sys
 from collections.abc import Sequence
 
-from robot_2r.arguments import Parser, say, stoppable
+from robot_2r.arguments import Parser, refused, say, stoppable
 from robot_2r.errors import Robot2RError
 from robot_2r.run.result import StopRequest
 
@@ -95,11 +95,7 @@ def _main(argv, stop: StopRequest) -> int:
                       storage=args.storage, resume=args.resume, quiet=args.quiet, stop_event=stop,
                       plots=not args.no_plots, oversubscribe=args.oversubscribe)
     except Robot2RError as err:
-        if stop.is_set():   # a failure the stop caused (the cluster's start cut short): the stop is the news
-            _line(f'stopped by a signal ({stop.name}) before any trial ran')
-            return 128 + (stop.signum or signal.SIGINT)
-        _line(f'error: {err}')
-        return 2
+        return refused(PROG, err, stop, 'trial')
     summary = result.summary()
     if args.json:
         print(json.dumps(summary), flush=True)
