@@ -10,7 +10,7 @@ import time
 
 import msgspec
 import pytest
-from browsing import BIN, assert_same_messages, free_port, input_values, status, wait_status
+from browsing import BIN, assert_same_messages, choose_pace, free_port, input_values, status, wait_status
 
 from robot_2r import topics
 from robot_2r.analysis.bag import load_run
@@ -39,6 +39,10 @@ def test_two_tabs_see_and_steer_the_same_run(open_page, sim, tmp_path):
     b.get_by_role('button', name='Step').click()
     for page in (a, b):
         wait_status(page, lambda t, k, text: k == 1, 30)
+    # at 0.1x the 4 s run lasts 40 s: a Pause that a slow browser delivers late still lands
+    # before the end; the pace chosen in A shows in B
+    choose_pace(a, '1x', '0.1x')
+    b.locator('input[role="combobox"][value="0.1x"]').wait_for(timeout=60_000)
     a.get_by_role('button', name='Resume').click()
     for page in (a, b):   # the button's label follows the run in both tabs
         page.get_by_role('button', name='Pause', exact=True).wait_for(timeout=60_000)
@@ -64,6 +68,7 @@ def test_two_tabs_see_and_steer_the_same_run(open_page, sim, tmp_path):
         assert time.monotonic() < deadline, (a.inner_text('body')[:600], input_values(a))
         time.sleep(0.05)
     assert STIFF_0 not in input_values(a)
+    choose_pace(a, '0.1x', 'max')
     a.get_by_role('button', name='Resume').click()
     for page in (a, b):
         wait_status(page, lambda t, k, text: 'finished' in text, 60)
@@ -132,13 +137,15 @@ def test_served_beyond_127_0_0_1_the_page_is_view_only_unless_view_control(open_
         field = _stiffness_field(page)
         pause = page.get_by_role('button', name='Resume')
         assert field.is_enabled() and pause.is_enabled() and 'view only' not in page.inner_text('body')
-        pause.click()   # started paused: Resume
+        # set while paused (applied from the next step), so a slow browser's late fill
+        # cannot land after the 4 s run's end
         field.fill(STIFF_1)
         field.press('Enter')
         deadline = time.monotonic() + 30
         while 'accepted' not in page.inner_text('body'):
             assert time.monotonic() < deadline, page.inner_text('body')[:600]
             time.sleep(0.05)
+        pause.click()   # started paused: Resume
     else:
         text = page.inner_text('body')
         assert 'view only' in text and f'stiffness = {STIFF_0}' in text, text[:1500]
