@@ -362,6 +362,7 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
                       f'{dashboard}', file=sys.stderr, flush=True)
             stopped = _run(engine, spec, todo, values, results, out, bags, progress, stop_event, cold)
     finally:
+        results.flush()   # every row in results.parquet and .csv, however the sweep ended
         progress.end()
         if engine is not None:
             engine.close()
@@ -472,6 +473,7 @@ def _run(engine: Engine, spec, todo, values, results, out, bags, progress, stop_
             top_up()
             ended = runner.collect(POLL)
             if not ended:
+                results.flush_due()
                 progress.show()
                 continue
             top_up()   # the freed workers start their next points before the rows are written
