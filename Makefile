@@ -28,6 +28,7 @@ bench: $(VENV)/.installed
 	$(PY) benchmarks/bench_graph.py
 	$(PY) benchmarks/bench_sweep.py
 	$(PY) benchmarks/bench_view.py
+	$(PY) benchmarks/bench_startup.py
 
 # Not part of CI: a 10-minute simulated, recorded run with its memory watched (issue 7).
 soak: $(VENV)/.installed

@@ -200,8 +200,8 @@ def scenario_path(name_or_file: str) -> Path:
     return path
 
 
-class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader with two fixes for parameter files: ``1e-3`` is a number (as in
+class _Rules:
+    """Two fixes for parameter files on PyYAML's safe loader: ``1e-3`` is a number (as in
     YAML 1.2 and the ROS parameter parser; YAML 1.1 reads it as a string), and a key given
     twice in one mapping is an error instead of silently keeping the last value."""
 
@@ -217,10 +217,20 @@ class _Loader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
-_Loader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+class _Loader(_Rules, yaml.SafeLoader):
+    """The rules on the pure-Python loader: its error messages are the ones shown."""
+
+
+class _FastLoader(_Rules, getattr(yaml, 'CSafeLoader', yaml.SafeLoader)):
+    """The rules on libyaml's parser (about 10x faster; the same values): a text it
+    refuses is parsed again by :class:`_Loader` for the message."""
+
+
 _FLOAT_1_2 = __import__('re').compile(
     r'^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$')
-_Loader.add_implicit_resolver('tag:yaml.org,2002:float', _FLOAT_1_2, list('-+0123456789'))
+for _cls in (_Loader, _FastLoader):
+    _cls.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+    _cls.add_implicit_resolver('tag:yaml.org,2002:float', _FLOAT_1_2, list('-+0123456789'))
 
 
 def _yaml_problem(err: yaml.YAMLError) -> str:
@@ -240,7 +250,10 @@ def _parsed(text: str) -> Any:
     if text not in _PARSED:
         if len(_PARSED) >= 32:
             _PARSED.pop(next(iter(_PARSED)))
-        _PARSED[text] = yaml.load(text, Loader=_Loader) or {}
+        try:
+            _PARSED[text] = yaml.load(text, Loader=_FastLoader) or {}
+        except yaml.YAMLError:
+            _PARSED[text] = yaml.load(text, Loader=_Loader) or {}   # raises it, in its words
     return copy.deepcopy(_PARSED[text])
 
 

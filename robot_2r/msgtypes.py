@@ -23,14 +23,39 @@ def message_class(type_name: str) -> type:
     return getattr(module, name)
 
 
-def typestore() -> Any:
+def typestore(types: Iterable[str] | None = None) -> Any:
     """The rosbags typestore of ROS 2 Kilted, or of Jazzy with a rosbags that has no Kilted
-    store (the message definitions the suite uses are the same in both)."""
+    store (the message definitions the suite uses are the same in both).
+
+    ``types``: the message types the caller needs; when the suite's own definitions
+    (robot_2r.typedefs, a copy of that store's) hold them all, a store of those alone
+    (~0.01 s to make against ~0.2 s for the whole store, the same definitions, so the same
+    bytes in a bag), else the whole store."""
     from rosbags.typesys import Stores, get_typestore
+    if types is not None:
+        from robot_2r.typedefs import FIELDDEFS
+        if all(t in FIELDDEFS for t in types):
+            store = get_typestore(Stores.EMPTY)
+            store.register({name: _nodetypes(defs) for name, defs in FIELDDEFS.items()})
+            return store
     try:
         return get_typestore(Stores.ROS2_KILTED)
     except (AttributeError, KeyError):
         return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _nodetypes(value: Any) -> Any:
+    """A field definition of robot_2r.typedefs with its Nodetype numbers as Nodetype."""
+    from rosbags.interfaces import Nodetype
+    consts, fields = value
+    return (list(consts), [(name, _ftype(ftype, Nodetype)) for name, ftype in fields])
+
+
+def _ftype(ftype, nodetype):
+    kind, rest = ftype
+    if kind in (3, 4):   # ARRAY, SEQUENCE: (element type, length)
+        return (nodetype(kind), (_ftype(rest[0], nodetype), rest[1]))
+    return (nodetype(kind), rest)
 
 
 def topic_types(connections: Iterable[Any]) -> dict[str, str]:

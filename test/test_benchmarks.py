@@ -50,3 +50,13 @@ def test_bench_analysis_runs(tmp_path):
                            '--keep', str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert 'peak memory' in proc.stdout and 'load contact bag' in proc.stdout
+
+
+def test_bench_startup_times_both_commands(tmp_path):
+    out = tmp_path / 'startup.json'
+    proc = subprocess.run([sys.executable, str(ROOT / 'benchmarks' / 'bench_startup.py'), '--rounds', '1',
+                           '--json', str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    res = json.loads(out.read_text())['median_s']
+    assert {'cluster', 'row', 'exit'} <= set(res['sweep']) and res['sweep']['row'] < res['sweep']['exit']
+    assert res['sim']['stepping'] < res['sim']['exit'] and '1-point sweep' in proc.stdout

@@ -441,15 +441,17 @@ def load_run(path: str | Path) -> Run:
     return _make_run(path, custom, decoded, bag_ts, counts, msgtypes, lambda: read_parameter_changes(folder))
 
 
-_STORE: list = []
+_STORES: dict = {}
 
 
-def _memory_store():
-    """The typestore load_memory decodes with, made once a process (its compiled
-    deserialisers with it; a bag's reader gets one of its own)."""
-    if not _STORE:
-        _STORE.append(typestore())
-    return _STORE[0]
+def _memory_store(types):
+    """The typestore load_memory decodes ``types`` (message type names) with, made once a
+    process for each set of types (its compiled deserialisers with it; a bag's reader gets
+    one of its own)."""
+    key = frozenset(types)
+    if key not in _STORES:
+        _STORES[key] = typestore(key)
+    return _STORES[key]
 
 
 def load_memory(bag) -> Run:
@@ -457,8 +459,8 @@ def load_memory(bag) -> Run:
     what :func:`load_run` gives for the bag file the same recording writes, through the same
     decoding and placing (``Run.path`` is the bag folder the recording stands for)."""
     path = Path(bag.path)
-    store = _memory_store()
     conns = bag.connections
+    store = _memory_store(c.msgtype for c in conns)
     decoded, bag_ts, counts, msgtypes = _decode(path, conns, bag.messages, lenient_deserializer(store))
 
     def changes() -> list[dict[str, Any]]:

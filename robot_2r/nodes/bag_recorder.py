@@ -104,9 +104,9 @@ class BagRecorder(SuiteNode):
     def __init__(self, *, context=None, parameter_overrides=None):
         super().__init__(context=context, parameter_overrides=parameter_overrides)
         p = declare_parameters(self, NODE_NAME)
-        store = typestore()
         # topic -> message type: the suite's topics by name, any other as NAME:TYPE
         self.types = dict(topics.recorded_topic(t) for t in p['topics']) or dict(topics.TYPES)
+        store = typestore(self.types.values())
         self.topics = list(self.types)
         # Others' topics (a controller of the user's diagnostics): written as they come
         # (from any publisher), at their header's stamp or else at the latest /clock.
