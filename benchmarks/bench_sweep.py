@@ -41,7 +41,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from robot_2r.sweep import engine, sweep  # noqa: E402
+from robot_2r.sweep import sweep  # noqa: E402
+from robot_2r.sweep.cluster import local_cluster  # noqa: E402
 
 STIFFNESS = [[k, 0.0, 0.0, k] for k in (300.0, 600.0, 900.0, 1200.0)]
 WALL = [1000.0, 3000.0, 10000.0, 30000.0]
@@ -58,7 +59,7 @@ def grid_spec(points: int, duration: float) -> dict:
 def _cluster(n: int):
     from distributed import Client
     t0 = time.perf_counter()
-    cluster = engine._local_cluster(n)
+    cluster = local_cluster(n)
     client = Client(cluster)
     client.wait_for_workers(n)
     return cluster, client, time.perf_counter() - t0

@@ -18,15 +18,12 @@ then runs only the points without a row.
 """
 from __future__ import annotations
 
-import contextlib
 import math
 import os
-import signal
 import sys
 import threading
 import time
 import uuid
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +32,7 @@ from typing import Any
 from robot_2r.arguments import writable_folder
 from robot_2r.errors import Robot2RError
 from robot_2r.sweep import table as tbl
+from robot_2r.sweep.cluster import local_cluster, start_forkserver
 from robot_2r.sweep.progress import ProgressLine
 from robot_2r.sweep.spec import SweepSpec, load_spec, parse_spec
 from robot_2r.sweep.task import make_task
@@ -161,10 +159,11 @@ class Engine:
     """The Dask client of a sweep or a study, and the cluster it made (closed by :meth:`close`).
 
     ``workers``: processes of an embedded LocalCluster (default one per core; more than
-    :func:`cores` only with ``oversubscribe``); ``scheduler``: an existing cluster's address;
-    ``client``: the caller's (not closed here)."""
+    :func:`cores` only with ``oversubscribe``; no more than ``at_most``, the runs to do);
+    ``scheduler``: an existing cluster's address; ``client``: the caller's (not closed here)."""
 
-    def __init__(self, *, workers: int | None, scheduler: str | None, client, oversubscribe: bool = False):
+    def __init__(self, *, workers: int | None, scheduler: str | None, client, oversubscribe: bool = False,
+                 at_most: int | None = None):
         from distributed import Client
         self._asked, self._threads = 0.0, 1
         self.cluster = None
@@ -179,9 +178,9 @@ class Engine:
                 raise Robot2RError(f'--scheduler: cannot reach the Dask scheduler at {address}: '
                                    f'{" ".join(str(err).split())}') from err
         else:
-            n = workers or cores()
+            n = max(1, min(workers or cores(), at_most or math.inf))   # no worker without a run to do
             try:
-                self.cluster = _local_cluster(n)
+                self.cluster = local_cluster(n)
             except (OSError, RuntimeError, TimeoutError) as err:
                 raise Robot2RError(f'--workers: cannot start a LocalCluster of {n} workers: '
                                    f'{" ".join(str(err).split())}') from err
@@ -224,52 +223,6 @@ class Engine:
                 self.cluster.close(timeout=10)
         finally:
             logger.setLevel(level)
-
-
-@contextlib.contextmanager
-def _interrupt_blocked():
-    """SIGINT blocked in this thread for the block, and so in every thread started in it
-    and every process those threads start (a signal mask is inherited by threads and kept
-    across fork and exec); a SIGINT that comes meanwhile waits, and is handled as the block
-    ends. The mask is this thread's only: the process's other threads still take signals."""
-    if not hasattr(signal, 'pthread_sigmask'):
-        yield
-        return
-    # multiprocessing starts its resource tracker with the first process, and unblocks
-    # SIGINT in the starting thread after it (resource_tracker.ensure_running): started
-    # here first, it leaves the mask alone.
-    from multiprocessing import resource_tracker
-    resource_tracker.ensure_running()
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
-def _local_cluster(n: int):
-    """Worker processes (n) with one thread each (a run is single-threaded Python), the
-    dashboard on :8787 (or a free port), no statistical profiler.
-
-    A Ctrl-C at the terminal reaches the worker processes too: one while they import would
-    end them with a traceback each and fail the start. So the cluster is made with SIGINT
-    blocked (:func:`_interrupt_blocked`): its event loop's thread, and so every worker
-    process it starts (a replacement after a death too), begins with SIGINT blocked, until
-    :class:`~robot_2r.sweep.plugin.IgnoreInterrupt` ignores it there and unblocks it. The
-    sweep's own Ctrl-C, if one came during the start, is handled once the cluster stands
-    (1-3 s for two workers), and the sweep then stops as at any other moment."""
-    import logging
-
-    import dask
-    from distributed import LocalCluster
-    # Dask's statistical profiler keeps an hour of each worker's call stacks: ~1 MB a run of
-    # the suite's, for nothing a sweep reads (docs/performance.md, Sweeps).
-    with dask.config.set({'distributed.worker.profile.enabled': False}), _interrupt_blocked(), \
-            warnings.catch_warnings():
-        # 8787 taken (another sweep, another Dask): a free port, which the dashboard line names
-        warnings.filterwarnings('ignore', message='Port 8787 is already in use', category=UserWarning)
-        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=':8787',
-                            silence_logs=logging.ERROR)
 
 
 class _Progress(ProgressLine):
@@ -337,13 +290,16 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
     """
     spec = _spec(spec)
     # a bad argument stops the sweep before anything is written or started
-    check_engine_args(workers, scheduler, client, oversubscribe)
+    address = check_engine_args(workers, scheduler, client, oversubscribe)
     out = Path(out) if out is not None else _default_out(spec)
     results = tbl.ResultsTable(out, spec, resume=resume)
     writable_folder('--out', out)
     todo = [p for p in spec.points if p.id not in results.done]
     values = {p.id: p.values for p in spec.points}
-    engine = Engine(workers=workers, scheduler=scheduler, client=client, oversubscribe=oversubscribe) if todo else None
+    if todo and address is None and client is None:
+        start_forkserver()   # the workers' imports, on another core while Dask is imported here
+    engine = Engine(workers=workers, scheduler=scheduler, client=client, oversubscribe=oversubscribe,
+                    at_most=len(todo)) if todo else None
     try:
         results.begin()
     except BaseException:
@@ -355,24 +311,50 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
     progress.failed = sum(r['status'] != 'ok' for r in results.rows)
     stopped = None
     dashboard = engine.dashboard if engine is not None else None
+    closing = None
     try:
         if engine is not None:
             if not quiet and dashboard:
                 print(f'robot-2r-sweep: {len(todo)} of {len(spec.points)} points; Dask dashboard '
                       f'{dashboard}', file=sys.stderr, flush=True)
+            preimport(plots)
             stopped = _run(engine, spec, todo, values, results, out, bags, progress, stop_event, cold)
+    except BaseException:
+        if engine is not None:
+            engine.close()
+        raise
     finally:
         results.flush()   # every row in results.parquet and .csv, however the sweep ended
         progress.end()
-        if engine is not None:
-            engine.close()
-    if plots and results.rows and stopped is None:   # a stopped sweep draws once resumed to its end
-        from robot_2r.sweep import plots as plotting
-        plotting.write_plots(out / 'plots', spec, results.ordered())
+    try:
+        if engine is not None:   # the cluster closes while the plots are drawn
+            closing = threading.Thread(target=engine.close, name='robot_2r-sweep-close')
+            closing.start()
+        if plots and results.rows and stopped is None:   # a stopped sweep draws once resumed to its end
+            from robot_2r.sweep import plots as plotting
+            plotting.write_plots(out / 'plots', spec, results.ordered())
+    finally:
+        if closing is not None:
+            closing.join()
     frame = results.frame()
     failed = [r['point'] for r in results.ordered() if r['status'] != 'ok']
     return SweepResult(table=frame, out=out, failed=failed, points=len(spec.points), stopped=stopped,
                        dashboard=dashboard)
+
+
+def preimport(plots: bool) -> None:
+    """Import what writing the rows (pyarrow, pandas) and the plots (matplotlib) takes, in a
+    thread of its own, while the first points run: not on the way from the last row to the
+    exit, nor before the first row (Python's import lock makes a use wait for its import)."""
+    def run() -> None:
+        import importlib
+        for name in ('pyarrow.parquet', 'pandas'):   # the first row's first
+            importlib.import_module(name)
+        if plots:
+            import matplotlib
+            matplotlib.use('Agg')
+            import matplotlib.pyplot  # noqa: F401
+    threading.Thread(target=run, name='robot_2r-sweep-imports', daemon=True).start()
 
 
 class PointRunner:

@@ -41,6 +41,7 @@ from typing import Any
 
 from robot_2r.errors import Robot2RError
 from robot_2r.sweep import table as tbl
+from robot_2r.sweep.cluster import start_forkserver
 from robot_2r.sweep.engine import STOP_GRACE, Engine, PointRunner, check_engine_args
 from robot_2r.sweep.progress import ProgressLine
 from robot_2r.sweep.task import make_task
@@ -440,7 +441,7 @@ def tune(spec: TuneSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike
     import pandas  # noqa: F401 - the trials' table: imported now, not in the seconds after a stop
     import yaml
     spec = _spec(spec, trials)
-    check_engine_args(workers, scheduler, client, oversubscribe)
+    address = check_engine_args(workers, scheduler, client, oversubscribe)
     created = out is not None and not Path(out).exists()
     out, url = _prepare_out(spec, out, storage)
     try:
@@ -457,7 +458,10 @@ def tune(spec: TuneSpec | Mapping | str | os.PathLike, *, out: str | os.PathLike
     stopped = getattr(stop_event, 'name', None) or 'a stop request' if stop_event is not None and stop_event.is_set() \
         else None
     if len(counted(study)) < spec.trials and not (stop_event is not None and stop_event.is_set()):
-        engine = Engine(workers=workers, scheduler=scheduler, client=client, oversubscribe=oversubscribe)
+        if address is None and client is None:
+            start_forkserver()   # the workers' imports, on another core (robot_2r.sweep.cluster)
+        engine = Engine(workers=workers, scheduler=scheduler, client=client, oversubscribe=oversubscribe,
+                        at_most=spec.trials - len(counted(study)))
         try:
             if not quiet and engine.dashboard:
                 print(f'robot-2r-tune: {spec.trials - progress.done} trials to run; Dask dashboard '

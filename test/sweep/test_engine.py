@@ -162,29 +162,41 @@ def _workdirs(scratch: Path, point: str) -> set[Path]:
         return set()
 
 
+def _worker_pid(client, not_in: set[int]) -> tuple[str, int]:
+    """The one worker's address and pid, once it is one not in ``not_in`` (a replacement)."""
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline:
+        pids = {a: p for a, p in client.run(os.getpid).items() if p not in not_in}
+        if pids:
+            return next(iter(pids.items()))
+        time.sleep(0.05)
+    raise AssertionError('no worker came back')
+
+
 def _killer(client, scratch: Path, plan: list[tuple[str, int]], killed: list[str]) -> None:
-    """SIGKILL the worker running each point of ``plan`` that many times, each time once
-    its run has started."""
+    """SIGKILL the worker running each point of ``plan`` that many times, each time the
+    moment its run has started (its pid asked before, so that no round trip to the workers
+    lets a short run end first, under load)."""
     seen: set[Path] = set()
+    dead: set[int] = set()
     for point, times in plan:
         for _ in range(times):
+            address, pid = _worker_pid(client, dead)
             deadline = time.monotonic() + 180
             while time.monotonic() < deadline and not _workdirs(scratch, point) - seen:
-                time.sleep(0.05)
+                time.sleep(0.02)
             seen |= _workdirs(scratch, point)
-            time.sleep(0.2)
-            pids = client.run(os.getpid)
-            for address, pid in pids.items():
-                os.kill(pid, signal.SIGKILL)
-                killed.append(address)
+            os.kill(pid, signal.SIGKILL)
+            dead.add(pid)
+            killed.append(address)
 
 
 def test_a_killed_worker_is_replaced_and_its_point_retried_once(tmp_path):
     from distributed import Client, LocalCluster
     scratch = tmp_path / 'scratch'
     # 4 s: a run steps for about 0.6 s (in one process, 7x real time) after a start of
-    # 0.1-1 s (warm or a fresh worker's first), so the kill, 0.2-0.3 s after the run's
-    # scratch folder appeared, comes while it runs
+    # 0.1-1 s (warm or a fresh worker's first), so the kill, within 20 ms of the run's
+    # scratch folder appearing, comes while it runs
     spec = {'scenario': 'contact_wall', 'duration': 4.0, 'zip': {'contact_emulator.friction': [0.1, 0.2]}}
     killed: list[str] = []
     with LocalCluster(n_workers=1, threads_per_worker=1, local_directory=str(scratch),
