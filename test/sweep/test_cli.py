@@ -102,6 +102,27 @@ def test_out_is_checked_before_the_cluster_starts(tmp_path, out):
     assert not seen, f'processes started before --out was refused: {seen}'
 
 
+def _cmdline(pid: int) -> bytes:
+    try:
+        with open(f'/proc/{pid}/cmdline', 'rb') as f:
+            return f.read()
+    except FileNotFoundError:
+        return b''
+
+
+def _workers(pid: int) -> list[int]:
+    """The Dask worker processes of the sweep ``pid``: those its forkserver forked, or
+    spawned ones (a replacement)."""
+    found = []
+    for child in children(pid):
+        line = _cmdline(child)
+        if b'spawn_main' in line:
+            found.append(child)
+        elif b'multiprocessing.forkserver' in line:
+            found.extend(children(child))
+    return found
+
+
 def _stop_during_start(tmp_path: Path, signum: int, group: bool):
     """Start the command, send ``signum`` as soon as its first worker process exists (the
     cluster is starting: the workers import Dask for a second or more); (return code,
@@ -112,15 +133,7 @@ def _stop_during_start(tmp_path: Path, signum: int, group: bool):
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
-            pids = children(proc.pid)
-            workers = []
-            for pid in pids:
-                try:
-                    with open(f'/proc/{pid}/cmdline', 'rb') as f:
-                        if b'spawn_main' in f.read():
-                            workers.append(pid)
-                except FileNotFoundError:
-                    pass
+            workers = _workers(proc.pid)
             if workers:
                 break
             time.sleep(0.005)

@@ -166,7 +166,10 @@ def _worker_pid(client, not_in: set[int]) -> tuple[str, int]:
     """The one worker's address and pid, once it is one not in ``not_in`` (a replacement)."""
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline:
-        pids = {a: p for a, p in client.run(os.getpid).items() if p not in not_in}
+        try:
+            pids = {a: p for a, p in client.run(os.getpid).items() if p not in not_in}
+        except Exception:  # noqa: BLE001 - asked while the killed one was still listed
+            pids = {}
         if pids:
             return next(iter(pids.items()))
         time.sleep(0.05)
