@@ -58,20 +58,46 @@ def refused(prog: str, err: Robot2RError, stop, work: str) -> int:
     return 2
 
 
-def stoppable(body: Callable, argv) -> int:
+def stoppable(body: Callable, argv, command: str | None = None) -> int:
     """``body(argv, stop)`` with ``stop`` a StopRequest that :data:`STOP_SIGNALS` set (in
     the main thread; acted on by the work's loop, never in the handler); the previous
-    handlers are restored after. Returns what ``body`` returns (the exit code)."""
+    handlers are restored after. Returns what ``body`` returns (the exit code).
+
+    ``command``: the console command this is (``robot-2r-sim``); run as that command (no
+    ``argv`` given, ``sys.argv[0]`` its name), the process ends here once ``body`` has
+    returned (:func:`leave`), without the interpreter's teardown."""
     from robot_2r.run.result import StopRequest
     stop = StopRequest()
     old = {}
     if threading.current_thread() is threading.main_thread():
         old = {s: signal.signal(s, lambda signum, _frame: stop.request(signum)) for s in STOP_SIGNALS}
     try:
-        return body(argv, stop)
+        code = body(argv, stop)
     finally:
         for s, handler in old.items():
             signal.signal(s, handler)
+    if command is not None and argv is None and sys.argv and Path(sys.argv[0]).name == command:
+        leave(code)
+    return code
+
+
+def leave(code: int) -> None:
+    """End this process with ``code`` as a normal exit would, but for the interpreter's
+    teardown of every module and object (0.2-0.7 s with rclpy, Dask, pandas and matplotlib
+    loaded, after the work is done): the other non-daemon threads are joined, the exit
+    handlers run (Dask's and multiprocessing's closing, logging's flush), the standard
+    streams are flushed, then ``os._exit``."""
+    import atexit
+    for thread in threading.enumerate():
+        if thread is not threading.current_thread() and not thread.daemon:
+            thread.join()
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):   # a closed pipe: what was written is all there is
+            pass
+    os._exit(code)
 
 
 def _reason(err: OSError) -> str:

@@ -138,7 +138,7 @@ def _line(text: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """robot-2r-sim: run the suite once; returns the exit code (see the module docstring)."""
-    return stoppable(_main, argv)
+    return stoppable(_main, argv, 'robot-2r-sim')
 
 
 def _main(argv: list[str] | None, stop_event: StopRequest) -> int:

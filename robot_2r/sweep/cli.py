@@ -70,7 +70,7 @@ def _line(text: str) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script entry point; returns the exit code (see the module docstring)."""
-    return stoppable(_main, argv)
+    return stoppable(_main, argv, PROG)
 
 
 def _files(out: Path) -> str:

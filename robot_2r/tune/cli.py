@@ -84,7 +84,7 @@ def _short(value) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script entry point; returns the exit code (see the module docstring)."""
-    return stoppable(_main, argv)
+    return stoppable(_main, argv, PROG)
 
 
 def _main(argv, stop: StopRequest) -> int:
