@@ -26,6 +26,10 @@ point, and a worker's memory over a long sweep.
    stepping time (goal <= 1.5x).
 5. ``--long-points N``: a sweep of N 2 s points on two workers, run once and reported
    (1000: a study's size; goal under 6 minutes).
+6. ``--against PATH``: the same 16-point throughput measure of the code checked out at
+   PATH (the code before warm points, say), its own bench_sweep.py run with
+   ``PYTHONPATH=PATH`` in this run, after the measures above: the 2-worker throughput
+   ratio of this code over that one (goal >= 2x).
 """
 from __future__ import annotations
 
@@ -96,6 +100,22 @@ def long_sweep(points: int, duration: float, folder: Path) -> dict:
             'mean_run_wall_s': float(result.table['wall_time_s'].mean())}
 
 
+def against(path: Path, points: int, duration: float, folder: Path) -> dict:
+    """The 2-worker throughput of the code at ``path``, by its own bench_sweep.py (no
+    memory test), in a process of its own."""
+    import subprocess
+    out = folder / 'against.json'
+    env = {**os.environ, 'PYTHONPATH': str(path)}
+    subprocess.run([sys.executable, str(path / 'benchmarks' / 'bench_sweep.py'), '--points', str(points),
+                    '--duration', str(duration), '--memory-points', '0', '--json', str(out)], env=env, check=True,
+                   stdout=subprocess.DEVNULL)
+    commit = subprocess.run(['git', '-C', str(path), 'rev-parse', '--short', 'HEAD'], capture_output=True,
+                            text=True).stdout.strip()
+    two = json.loads(out.read_text())['throughput']['workers_2']
+    return {'path': str(path), 'commit': commit, 'points_per_minute': two['points_per_minute'],
+            'workers_2': two}
+
+
 def memory(points: int, duration: float, folder: Path) -> dict:
     """One worker's RSS over a sweep of ``points`` runs, against the rows done."""
     import pyarrow.parquet as pq
@@ -146,6 +166,7 @@ def main() -> int:
     parser.add_argument('--memory-duration', type=float, default=0.2)
     parser.add_argument('--long-points', type=int, default=0,
                         help='also a sweep of this many 2 s points on two workers (1000: a study\'s size)')
+    parser.add_argument('--against', metavar='PATH', help='a checkout of other code to measure in this run')
     parser.add_argument('--json', metavar='FILE')
     args = parser.parse_args()
     spec = grid_spec(args.points, args.duration)
@@ -162,6 +183,9 @@ def main() -> int:
         report['overhead'] = {'task_s': one['mean_task_s'], 'sweep_per_point_s': per_point,
                               'overhead_s': per_point - one['mean_task_s'],
                               'overhead_fraction': (per_point - one['mean_task_s']) / one['mean_task_s']}
+        if args.against:
+            report['against'] = against(Path(args.against), args.points, args.duration, folder)
+            report['against']['ratio'] = two['points_per_minute'] / report['against']['points_per_minute']
         if args.memory_points:
             report['memory'] = memory(args.memory_points, args.memory_duration, folder)
         if args.long_points:
@@ -186,6 +210,10 @@ def main() -> int:
               f'(first quarter) -> {m["rss_last_quarter_MiB"]:.0f} MiB (last), {m["growth"] * 100:+.1f} % '
               f'(goal within 10 %), max {m["rss_max_MiB"]:.0f} MiB, {len(m["workers_seen"])} worker(s), '
               f'{m["failed"]} failed')
+    if report.get('against'):
+        r = report['against']
+        print(f'  the code at {r["path"]} ({r["commit"]}), --workers 2: {r["points_per_minute"]:.1f} points/min; '
+              f'this code {r["ratio"]:.2f}x that (goal >= 2x)')
     if report.get('long'):
         r = report['long']
         print(f'  {r["points"]} points of {r["duration_s"]:g} s on 2 workers: {r["wall_s"] / 60:.1f} min '

@@ -8,8 +8,9 @@ imported Dask itself), starts multiprocessing's forkserver with :data:`PRELOAD` 
 there, on another core while the caller goes on; :func:`local_cluster` then has its
 nannies fork each worker from it, with those modules loaded. The forkserver holds no
 thread, no ROS context and no DDS participant: a worker makes its own (robot_2r.run.warm).
-A worker its nanny restarts later (after a death) is spawned as Dask does by default.
-The forkserver lives as long as the process that started it.
+A worker its nanny restarts later (after a death), or a cluster made after this process's
+environment changed, is spawned as Dask does by default. The forkserver lives as long as
+the process that started it.
 
 Ctrl-C: the forkserver and every worker begin with SIGINT blocked (:func:`interrupt_blocked`;
 a mask is inherited across fork and exec), until
@@ -21,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import sys
 import warnings
 
 __all__ = ['PRELOAD', 'interrupt_blocked', 'local_cluster', 'start_forkserver']
@@ -29,7 +31,8 @@ __all__ = ['PRELOAD', 'interrupt_blocked', 'local_cluster', 'start_forkserver']
 PRELOAD = ('distributed', 'distributed.nanny', 'rclpy', 'robot_2r.sweep.task', 'robot_2r.sweep.plugin',
            'robot_2r.run', 'robot_2r.run.warm', 'robot_2r.run.in_process', 'robot_2r.nodes',
            'robot_2r.analysis.bag', 'robot_2r.analysis.metrics', 'robot_2r.memory_bag')
-_STARTED: list[bool] = []
+_STARTED: list[dict] = []   # the environment and folder the forkserver was started with, once started
+_PREFIXES = tuple({sys.prefix, sys.base_prefix, sys.exec_prefix})   # a new interpreter's own sys.path
 # distributed.yaml's distributed.nanny.pre-spawn-environ (2025-2026 releases), for a user
 # configuration that does not set it (Dask's own defaults load only with its import)
 _PRE_SPAWN = {'MALLOC_TRIM_THRESHOLD_': 65536, 'OMP_NUM_THREADS': 1, 'MKL_NUM_THREADS': 1, 'OPENBLAS_NUM_THREADS': 1}
@@ -78,9 +81,30 @@ def start_forkserver() -> None:
     from multiprocessing import forkserver
     os.environ.update(_worker_environment())   # the nanny would set it here too, before its first worker
     multiprocessing.set_forkserver_preload(list(PRELOAD))
-    with interrupt_blocked():
-        forkserver.ensure_running()
-    _STARTED.append(True)
+    # Python 3.11's forkserver ignores the sys.path it is sent: this process's own entries
+    # (a script's folder, a sys.path.insert) reach it as PYTHONPATH, as a spawned worker
+    # gets them
+    kept = os.environ.get('PYTHONPATH')
+    own = [p for p in sys.path if p and not any(p.startswith(prefix) for prefix in _PREFIXES)]
+    os.environ['PYTHONPATH'] = os.pathsep.join(own + ([kept] if kept else []))
+    try:
+        with interrupt_blocked():
+            forkserver.ensure_running()
+    finally:
+        if kept is None:
+            del os.environ['PYTHONPATH']
+        else:
+            os.environ['PYTHONPATH'] = kept
+    _STARTED.append({'env': dict(os.environ), 'cwd': os.getcwd()})
+
+
+def _forkable() -> bool:
+    """Whether workers may be forked from the forkserver: it runs, and this process's
+    environment and working folder are still those it was started with (a worker forked
+    from it has those; after a change, a spawned worker gets the new ones, as without the
+    forkserver)."""
+    return bool(_STARTED) and {**os.environ, **_worker_environment()} == _STARTED[0]['env'] \
+        and os.getcwd() == _STARTED[0]['cwd']
 
 
 def local_cluster(n: int):
@@ -98,7 +122,7 @@ def local_cluster(n: int):
     import dask
     from distributed import LocalCluster
     start_forkserver()
-    method = 'forkserver' if _STARTED else 'spawn'
+    method = 'forkserver' if _forkable() else 'spawn'
     # Dask's statistical profiler keeps an hour of each worker's call stacks: ~1 MB a run of
     # the suite's, for nothing a sweep reads (docs/performance.md, Sweeps).
     with dask.config.set({'distributed.worker.profile.enabled': False,
