@@ -20,12 +20,13 @@ def free_port() -> int:
 
 
 class SimProcess:
-    """robot-2r-sim as a process of its own (stderr to a file), stopped with SIGINT."""
+    """robot-2r-sim (or another of the suite's commands, ``program``) as a process of its
+    own (stderr to a file, ``env`` its environment), stopped with SIGINT."""
 
-    def __init__(self, tmp_path: Path, *args: str):
-        self.err = tmp_path / f'sim-{time.monotonic_ns()}.err'
-        self.proc = subprocess.Popen([str(BIN / 'robot-2r-sim'), *args], stdout=subprocess.PIPE,
-                                     stderr=self.err.open('w'), text=True)
+    def __init__(self, tmp_path: Path, *args: str, env: dict | None = None, program: str = 'robot-2r-sim'):
+        self.err = tmp_path / f'{program}-{time.monotonic_ns()}.err'
+        self.proc = subprocess.Popen([str(BIN / program), *args], stdout=subprocess.PIPE,
+                                     stderr=self.err.open('w'), text=True, env=env)
 
     def stderr(self) -> str:
         return self.err.read_text()

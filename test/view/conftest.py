@@ -60,11 +60,11 @@ def artefacts(tmp_path) -> Path:
 
 @pytest.fixture
 def sim(tmp_path):
-    """Start robot-2r-sim with arguments; every one started is stopped at the end."""
+    """Start robot-2r-sim (or ``program``) with arguments; every one started is stopped at the end."""
     started: list[SimProcess] = []
 
-    def start(*args: str) -> SimProcess:
-        p = SimProcess(tmp_path, *args)
+    def start(*args: str, env: dict | None = None, program: str = 'robot-2r-sim') -> SimProcess:
+        p = SimProcess(tmp_path, *args, env=env, program=program)
         started.append(p)
         return p
     yield start
