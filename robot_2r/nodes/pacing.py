@@ -16,6 +16,12 @@ when the next step is taken, so the messages, and the bag, are the unpaced run's
   held, looks at them every WAKE s and has the plant take the step it held (the events
   executor has no guard conditions, and timers are reset only from its own thread).
   Free-running (``real_time_factor`` > 0) a paused plant skips its timer's steps.
+* Free-running, the pace is the period of the plant's own timer: at the first step after
+  the pace was set (or after a pause) :meth:`hold`, in the executor's thread, has the plant
+  step at ``x`` real time from then on (:meth:`Plant.repace`: the timer made again at
+  dt / x, the lag behind the wall clock counted from there); 0 is the fastest the timer
+  goes (its period that of the factor's highest, 1000 x: each step taken as soon as the
+  executor can). The run's ``real_time_factor`` is the pace it starts at.
 * Sampling: ``on_sample(plant)`` is called in the executor's thread at most ``rate`` times
   a second, and always at the step a pause holds; it must be quick (copy, never block).
 """
@@ -27,8 +33,8 @@ from collections.abc import Callable
 
 __all__ = ['BEHIND', 'WAKE', 'Pacer']
 
-BEHIND = 0.25   # s of wall time behind the pace after which the pace counts from now
-WAKE = 0.01     # s of wall time between two looks at the flags while a step is held
+BEHIND = 0.25     # s of wall time behind the pace after which the pace counts from now
+WAKE = 0.01       # s of wall time between two looks at the flags while a step is held
 
 
 class Pacer:
@@ -61,8 +67,6 @@ class Pacer:
         """Become ``plant``'s pacer (its timer wakes a held step)."""
         from rclpy.clock import Clock, ClockType
         self._plant = plant
-        if plant.rtf > 0.0:   # free-running: the plant's timer paces it
-            self.pace = 0.0
         self._wake = plant.create_timer(WAKE, self._on_wake, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._wake.cancel()
         plant.pacer = self
@@ -123,6 +127,11 @@ class Pacer:
             self._anchor = None
             return False
         pace = self.pace
+        if plant.rtf > 0.0:   # free-running: the plant's timer paces it
+            if self._anchor is None:
+                self._anchor = (now, plant.k)
+                plant.repace(pace)
+            return False
         if pace > 0.0:
             anchor = self._anchor
             if anchor is None:

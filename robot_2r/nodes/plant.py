@@ -52,6 +52,7 @@ RECORDER_WINDOW = 8    # steps the plant may run ahead of the recorder's reporte
 # Started on its own, told of no node to expect, the plant gives discovery longer to show
 # every reader (two announcement periods of the Fast DDS profile, robot_2r/fastdds.py).
 READY_HOLD_ALONE = 1.0
+FASTEST = 1000.0       # x real time of the free-running timer at pace 0, as fast as it goes (the factor's highest)
 # The saturation warning's throttle clock, one for every plant: rclpy keeps a log call's
 # filter arguments per call site and refuses other ones later, so a plant re-initialised in
 # place (a warm run, robot_2r.run.warm) must pass the same clock, not a new one of its own.
@@ -122,6 +123,8 @@ class Plant(SuiteNode):
         self._first_held = False  # t_0 answered, held until the bag holds t_0 (announced every RESEND_FIRST s)
         self.resends = 0
         self.pacer = None   # robot_2r.nodes.pacing.Pacer: pause, step and pace (robot-2r-sim --view)
+        self._retired = None   # free-running: the timer a new pace replaced, destroyed at the next step
+        self._lag_from = (0.0, 0, self.rtf)   # free-running: (wall s, step, x) the lag counts from; None: none
 
         self.rejections = Rejections(self)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, DATA_WRITER_QOS)
@@ -274,6 +277,7 @@ class Plant(SuiteNode):
         self._last_progress = time.monotonic()
         if self.rtf > 0.0:
             self._pace = self.create_timer(self.settings.dt / self.rtf, self.free_step, clock=self._steady)
+            self._lag_from = (self._started_wall, 0, self.rtf)
         self.publish_state()
 
     # --- lockstep ------------------------------------------------------------------------
@@ -452,13 +456,31 @@ class Plant(SuiteNode):
         self.publish_state(clock=False)
 
     # --- free-running --------------------------------------------------------------------
+    def repace(self, factor: float) -> None:
+        """Free-running: step at ``factor`` x real time from now on (the pacer's, in the
+        executor's thread; 0: as fast as it goes, FASTEST x): the timer is made again at
+        dt / factor (the one running is cancelled, and destroyed at the new one's first
+        step), and the lag behind the wall clock is counted from this step at that factor
+        (none at 0)."""
+        period_ns = max(1, round(self.settings.dt_ns / (factor or FASTEST)))
+        if period_ns != self._pace.timer_period_ns:
+            self._pace.cancel()
+            self._retired = self._pace
+            self._pace = self.create_timer(period_ns * 1e-9, self.free_step, clock=self._steady)
+        self._lag_from = (time.monotonic(), self.k, factor) if factor > 0.0 else None
+
     def free_step(self) -> None:
+        if self._retired is not None:
+            self.destroy_timer(self._retired)
+            self._retired = None
         if self.finished or (self.pacer is not None and self.pacer.hold(self)):
             return
         if self.live.armed:
             self._take_live()
         now = time.monotonic()
-        self.worst_lag = max(self.worst_lag, now - self._started_wall - (self.k + 1) * self.settings.dt / self.rtf)
+        if self._lag_from is not None:
+            wall0, k0, factor = self._lag_from
+            self.worst_lag = max(self.worst_lag, now - wall0 - (self.k + 1 - k0) * self.settings.dt / factor)
         first = self._last_command_wall is None   # the watchdog arms at the first command
         stale = not first and now - self._last_command_wall > self.params['watchdog_timeout']
         if stale and not self.watchdog_active:

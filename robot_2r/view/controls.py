@@ -190,17 +190,17 @@ def _sender(client: ParameterClient, node: str, spec: cfg.ParamSpec, control, no
     return on_update
 
 
-def add_run_controls(gui, pacer, *, editable: bool, lockstep: bool) -> dict:
-    """Pause / resume, single step and the pace (lockstep only), driving ``pacer``; not
-    ``editable`` (a view-only page): none, {} (see :func:`add_parameter_controls`)."""
+def add_run_controls(gui, pacer, *, editable: bool) -> dict:
+    """Pause / resume, single step and the pace, driving ``pacer`` (lockstep or
+    free-running alike: robot_2r.nodes.pacing); not ``editable`` (a view-only page): none,
+    {} (see :func:`add_parameter_controls`)."""
     if not editable:
         return {}
     with gui.add_folder('Run', order=-1):
         pause = gui.add_button('Resume' if pacer.paused else 'Pause')
         step = gui.add_button('Step')
         initial = '1x' if pacer.pace == 1.0 else 'max' if pacer.pace == 0 else f'{pacer.pace:g}x'
-        pace = gui.add_dropdown('Pace', PACES if initial in PACES else PACES + (initial,), initial_value=initial,
-                                disabled=not lockstep)
+        pace = gui.add_dropdown('Pace', PACES if initial in PACES else PACES + (initial,), initial_value=initial)
     controls = {'pause': pause, 'step': step, 'pace': pace}
 
     @pause.on_click
@@ -216,9 +216,6 @@ def add_run_controls(gui, pacer, *, editable: bool, lockstep: bool) -> dict:
     def _(_event) -> None:
         pacer.step_once()
         pause.label = 'Resume'
-
-    if not lockstep:   # free-running: the run's factor paces it
-        return controls
 
     @pace.on_update
     def _(_event) -> None:

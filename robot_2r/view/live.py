@@ -36,7 +36,8 @@ class ViewSettings:
         host, port: where (127.0.0.1:8080 by default).
         control: steering from the page (parameters, pause, pace); None: only when served
             on this machine alone (127.0.0.1), since anyone who reaches the port could steer.
-        pace: lockstep pace, x real time (0: as fast as it goes).
+        pace: lockstep pace, x real time (0: as fast as it goes); free-running, the run
+            starts at its real_time_factor instead.
         linger: keep the page up after the last step until Ctrl-C (the stop event).
         paused: start paused: the first step waits for Resume or Step on the page (refused
             by :meth:`check` for a view-only page, which has neither).
@@ -77,7 +78,8 @@ class LiveView:
         self.lockstep = config['plant']['real_time_factor'] == 0.0
         self.page = Page(cfg.arm_parameters(config[cfg.SHARED]), host=settings.host, port=settings.port,
                          title=title)
-        self.pacer = Pacer(pace=settings.pace if self.lockstep else 0.0, rate=RATE, on_sample=self._sample)
+        rtf = config['plant']['real_time_factor']
+        self.pacer = Pacer(pace=settings.pace if self.lockstep else rtf, rate=RATE, on_sample=self._sample)
         self.pacer.paused = settings.paused
         self._latest: Frame | None = None
         self._drawn: Frame | None = None
@@ -87,7 +89,7 @@ class LiveView:
         self.finished = False
         self.client = ParameterClient(domain_id) if settings.editable else None
         gui = self.page.server.gui
-        self.run_controls = add_run_controls(gui, self.pacer, editable=settings.editable, lockstep=self.lockstep)
+        self.run_controls = add_run_controls(gui, self.pacer, editable=settings.editable)
         if not settings.editable:
             self.page.notice.content = ('view only: served beyond this machine without --view-control')
         self.controls = add_parameter_controls(gui, config, [n for n in nodes if n in cfg.SCHEMA], self.client,
@@ -139,7 +141,7 @@ class LiveView:
             return 'finished (Ctrl-C closes the page)'
         if self.pacer.paused:
             return 'paused'
-        return 'running' + (f' at {self.pacer.pace:g}x' if self.lockstep and self.pacer.pace else '')
+        return 'running' + (f' at {self.pacer.pace:g}x' if self.pacer.pace else '')
 
     def _draw_loop(self) -> None:
         period = 1.0 / RATE

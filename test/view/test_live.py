@@ -137,3 +137,38 @@ def test_port_in_use_is_one_line_and_exit_2_before_any_node(tmp_path):
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('robot-2r-sim: error: --view-port:') and str(port) in lines[0], done.stderr
     assert not (tmp_path / 'b').exists()
+
+
+def _pace_achieved(page, seconds: float) -> float:
+    """Simulation time over wall time the page's status shows across ``seconds`` s of wall
+    time (the first and last status read, each timed where it was read)."""
+    t0, _, _ = status(page)
+    w0 = time.monotonic()
+    while time.monotonic() - w0 < seconds:
+        time.sleep(0.1)
+    t1, _, _ = status(page)
+    return (t1 - t0) / (time.monotonic() - w0)
+
+
+def test_free_running_pace_is_set_from_the_page(open_page, sim, tmp_path):
+    """robot-2r-sim --real-time 1 --view: the page's Pace sets a free-running run's pace:
+    simulated time advances at about 0.1x and 0.5x real time when they are picked (never
+    faster; a loaded machine may fall somewhat behind), and faster again at 'max'."""
+    port = free_port()
+    run = sim('--scenario', 'free', '--real-time', '1', '--duration', '0', '--no-bag', '--view', '--view-port',
+              str(port))
+    run.wait_for('view on', 60)
+    page, _ = open_page(f'http://127.0.0.1:{port}/')
+    wait_status(page, lambda t, k, text: t > 0.5 and 'running at 1x' in text, 90)
+    achieved = {}
+    for current, pace in (('1x', '0.1x'), ('0.1x', '0.5x'), ('0.5x', 'max')):
+        choose_pace(page, current, pace)
+        wait_status(page, lambda t, k, text: f'running at {pace}' in text if pace != 'max'
+                    else '· running' in text and 'running at' not in text, 30)
+        _pace_achieved(page, 0.5)   # the new pace settled
+        achieved[pace] = _pace_achieved(page, 4.0)
+    assert 0.06 < achieved['0.1x'] < 0.12, achieved
+    assert 0.3 < achieved['0.5x'] < 0.6, achieved
+    assert achieved['max'] > 1.5 * achieved['0.5x'], achieved
+    code, _ = run.stop()
+    assert code == 130, run.stderr()
