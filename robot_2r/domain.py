@@ -211,16 +211,16 @@ def user_domain_id(env: dict[str, str] | None = None) -> int:
     return int(value)
 
 
-def user_context():
-    """(an initialised rclpy Context on :func:`user_domain_id`, that domain id) for a
-    user's tool (robot-2r-replay, robot-2r-ros): discovery and middleware as
+def user_context(domain_id: int | None = None):
+    """(an initialised rclpy Context on ``domain_id``, default :func:`user_domain_id`, that
+    domain id) for a user's tool (robot-2r-replay, robot-2r-ros, the view): discovery and middleware as
     :func:`ros_environment` sets them for a run's nodes (``os.environ`` updated, the user's
     own settings kept), the suite's Fast DDS profile, and no rclpy signal handlers (the
     tool handles Ctrl-C). Robot2RError (one line) when ROS cannot start."""
     import rclpy
 
     from robot_2r.fastdds import use_suite_profile
-    domain_id = user_domain_id()
+    domain_id = user_domain_id() if domain_id is None else domain_id
     for key, value in ros_environment(domain_id).items():
         if key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION'):
             os.environ[key] = value

@@ -99,7 +99,7 @@ def _parser() -> Parser:
     parser.add_argument('--view', action='store_true',
                         help='serve the run\'s page in the browser (address printed at the start): the arm, '
                         'plots, live parameters, pause, step and pace; lockstep paced at 1x real time; '
-                        'the page stays up after the last step until Ctrl-C (in-process only)')
+                        'the page stays up after the last step until Ctrl-C')
     parser.add_argument('--view-paused', action='store_true',
                         help='with --view: start paused, the first step waits for Resume or Step on the page')
     parser.add_argument('--view-port', type=int, default=8080, metavar='PORT', help='the page\'s port (default 8080)')

@@ -24,14 +24,29 @@ when the next step is taken, so the messages, and the bag, are the unpaced run's
   executor can). The run's ``real_time_factor`` is the pace it starts at.
 * Sampling: ``on_sample(plant)`` is called in the executor's thread at most ``rate`` times
   a second, and always at the step a pause holds; it must be quick (copy, never block).
+
+In a plant process of its own (``robot-2r-sim --view --mode processes``) the view is in
+another process: $ROBOT_2R_PACING (set by robot-2r-sim for the plant's process alone)
+holds ``{"topic", "pace", "paused"}``, and :func:`steered` gives the plant a pacer set from
+``topic``, a hidden (its name has a token starting with ``_``), latched topic on which the
+view publishes ``{"pace", "paused", "steps"}`` (``steps``: single steps asked for so far):
+:class:`Channel`. No topic of the run is touched: the recorder records the run's topics
+only, so the bag is the same.
 """
 from __future__ import annotations
 
+import json
+import math
+import os
 import threading
 import time
 from collections.abc import Callable
 
-__all__ = ['BEHIND', 'WAKE', 'Pacer']
+from robot_2r.errors import Robot2RError
+
+__all__ = ['BEHIND', 'PACING_ENV', 'WAKE', 'Channel', 'Pacer', 'pacing_word', 'steered']
+
+PACING_ENV = 'ROBOT_2R_PACING'
 
 BEHIND = 0.25     # s of wall time behind the pace after which the pace counts from now
 WAKE = 0.01       # s of wall time between two looks at the flags while a step is held
@@ -146,3 +161,71 @@ class Pacer:
     def _sample(self, plant) -> None:
         if self.on_sample is not None:
             self.on_sample(plant)
+
+
+def pacing_word(text: str, keys: tuple[str, ...]) -> dict:
+    """A pacing channel's JSON (``keys`` of pace, paused, steps, topic), checked; Robot2RError
+    (one line) when it is not one."""
+    try:
+        word = json.loads(text)
+        out = {key: word[key] for key in keys}
+    except (ValueError, TypeError, KeyError):
+        raise Robot2RError(f'{PACING_ENV}: not a pacing word with {", ".join(keys)}: {text[:80]!r}') from None
+    pace = out.get('pace', 0.0)
+    if isinstance(pace, bool) or not isinstance(pace, (int, float)) or not 0.0 <= pace <= 1000.0 \
+            or math.isnan(pace):
+        raise Robot2RError(f'{PACING_ENV}: pace must be 0 to 1000 x real time, got {pace!r}')
+    if not isinstance(out.get('paused', False), bool) or not isinstance(out.get('topic', ''), str) \
+            or not isinstance(out.get('steps', 0), int):
+        raise Robot2RError(f'{PACING_ENV}: paused a bool, steps a whole number, topic a name: {text[:80]!r}')
+    return out
+
+
+class Channel:
+    """A plant's pacer set from the view in another process (module doc): made from the
+    start word (``topic``, ``pace``, ``paused``), then each word on ``topic`` applied."""
+
+    def __init__(self, plant, start: dict):
+        from std_msgs.msg import String
+
+        from robot_2r.topics import LATCHED_QOS
+        self.plant = plant
+        self.pacer = Pacer(pace=start['pace'])
+        self.pacer.paused = start['paused']
+        self.pacer.attach(plant)
+        self.steps = 0
+        plant.create_subscription(String, start['topic'], self.on_word, LATCHED_QOS)
+
+    def on_word(self, msg) -> None:
+        """Apply one word: new single steps, the pace, pause or resume (in that order, as
+        the view's own pacer took them)."""
+        try:
+            word = pacing_word(msg.data, ('pace', 'paused', 'steps'))
+        except Robot2RError as err:
+            self.plant.get_logger().warning(f'pacing word dropped: {err}')
+            return
+        pacer = self.pacer
+        for _ in range(min(max(0, word['steps'] - self.steps), 1000)):
+            pacer.step_once()
+        self.steps = max(self.steps, word['steps'])
+        if float(word['pace']) != pacer.pace:
+            pacer.set_pace(word['pace'])
+        if word['paused'] and not pacer.paused:
+            pacer.pause()
+        elif not word['paused'] and pacer.paused:
+            pacer.resume()
+
+
+def steered(plant_class):
+    """``plant_class``, or, with $ROBOT_2R_PACING set, a subclass whose plant is paced by a
+    :class:`Channel` (module doc); a bad word there fails the plant's start in one line."""
+    text = os.environ.get(PACING_ENV)
+    if not text:
+        return plant_class
+
+    class Steered(plant_class):
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.channel = Channel(self, pacing_word(text, ('topic', 'pace', 'paused')))
+    Steered.__name__ = Steered.__qualname__ = plant_class.__name__
+    return Steered

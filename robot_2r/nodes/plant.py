@@ -515,7 +515,8 @@ class Plant(SuiteNode):
 
 
 def main(argv=None) -> int:
-    return run(Plant, argv)
+    from robot_2r.nodes.pacing import steered
+    return run(steered(Plant), argv)
 
 
 if __name__ == '__main__':

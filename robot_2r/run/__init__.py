@@ -65,10 +65,11 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
         parameter_schedule: in-process, scripted live changes ``{t_s: {node: {name: value}}}``,
             each applied from the step whose t_k == t_s (a time off the step grid or outside
             the run, a read-only parameter or a bad value is refused before the run).
-        view: True (or a :class:`robot_2r.view.ViewSettings`), in-process: serve the run's
-            page in the browser (robot_2r.view.live; address on stderr unless quiet), a
-            lockstep run paced at 1x real time by default; with ``linger`` (the default) the
-            page stays up after the last step until ``stop_event`` is set or Ctrl-C.
+        view: True (or a :class:`robot_2r.view.ViewSettings`): serve the run's page in the
+            browser (robot_2r.view.live, in processes robot_2r.view.remote; address on
+            stderr unless quiet), a lockstep run paced at 1x real time by default; with
+            ``linger`` (the default) the page stays up after the last step until
+            ``stop_event`` is set or Ctrl-C.
         wait_for_readers: lockstep paced to the slowest reader: every 500 steps the run's
             writers wait until every matched reader, outside the run too, has acknowledged
             all they wrote, so a slow reliable reader loses nothing (a stopped one fails the
@@ -105,12 +106,12 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
         schedule = check_schedule(config, nodes, parameter_schedule)
     if run_file:
         writable_file('--run-file', run_file)
-    settings = _view_settings(view, mode)
+    settings = _view_settings(view)
     if record:
         prepare_bag(config['bag_recorder']['bag_path'])
     lock = DomainLock() if domain_id is None else None
     domain = lock.domain_id if lock is not None else _checked_domain(domain_id)
-    run_lock = None
+    run_lock = live = None
     try:
         # One run a domain: another run of this machine holds its run lock; on a domain
         # the user chose, the graph also shows a run started elsewhere (docs/design.md 7).
@@ -136,18 +137,20 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
                       f'{" and ".join(without)} on ROS_DOMAIN_ID={domain}', file=sys.stderr, flush=True)
         extra = {'schedule': schedule} if schedule else {}
         if settings is not None:
-            from robot_2r.view.live import LiveView
-            extra['view'] = live = LiveView(settings, config, nodes, domain_id=domain, quiet=quiet,
-                                            title=f'robot_2r: {Path(scenario).stem}')
+            live = _make_view(settings, config, nodes, mode, domain=domain, quiet=quiet,
+                              title=f'robot_2r: {Path(scenario).stem}')
+            extra.update({'view': live} if mode == 'in-process' else {'plant_env': live.plant_environment()})
         if mode == 'processes':  # the nodes inherit the locks: the domain is taken until they have gone
             extra['locks'] = [held for held in (lock, run_lock) if held is not None]
         result = _run(config, nodes, mode, domain=domain, quiet=quiet, stop_event=stop_event,
                       run_file=run_file, node_classes=node_classes, executables=executables,
                       extra_nodes=extra_nodes, **extra)
+        if settings is not None and mode == 'processes':
+            live.finish()
         if settings is not None and settings.linger:
             _linger(stop_event)
     finally:
-        if settings is not None and 'view' in extra:
+        if live is not None:
             live.close()
         if run_lock is not None:
             run_lock.release()
@@ -156,7 +159,7 @@ def simulate(scenario_or_config: str | cfg.Config = 'free', *, mode: str = 'in-p
     return _summarise(result, config)
 
 
-def _view_settings(view, mode: str):
+def _view_settings(view):
     """The view's settings (None: no view), checked, its port tried, before any node."""
     if view is False or view is None:
         return None
@@ -164,10 +167,19 @@ def _view_settings(view, mode: str):
     settings = ViewSettings() if view is True else view
     if not isinstance(settings, ViewSettings):
         raise Robot2RError(f'view: True, False or a robot_2r.view.ViewSettings, got {view!r}')
-    if mode != 'in-process':
-        raise Robot2RError("--view: needs --mode in-process (the plant's pacing runs in the view's process)")
     settings.check()
     return settings
+
+
+def _make_view(settings, config, nodes, mode: str, *, domain: int, quiet: bool, title: str):
+    """The run's page: fed by the plant's pacer in-process (robot_2r.view.live), drawn from
+    the domain and pacing the plant's process over a channel of its own in processes
+    (robot_2r.view.remote)."""
+    if mode == 'in-process':
+        from robot_2r.view.live import LiveView
+        return LiveView(settings, config, nodes, domain_id=domain, quiet=quiet, title=title)
+    from robot_2r.view.remote import RemoteView
+    return RemoteView(settings, config, nodes, domain_id=domain, quiet=quiet, title=title)
 
 
 def _linger(stop_event) -> None:

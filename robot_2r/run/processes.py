@@ -144,10 +144,12 @@ class _Supervisor:
 
 def run_processes(config: cfg.Config, nodes: list[str], *, domain_id: int, quiet: bool = False,
                   stop_event=None, run_file: str | None = None,
-                  executables: Mapping[str, Sequence[str]] | None = None, locks: Sequence = ()) -> RunResult:
+                  executables: Mapping[str, Sequence[str]] | None = None, locks: Sequence = (),
+                  plant_env: Mapping[str, str] | None = None) -> RunResult:
     """Run the planned ``nodes`` as processes on ROS domain ``domain_id`` until the plant
     is done and the recorder has closed its bag, a node dies, or ``stop_event`` is set.
-    ``executables`` replaces a node's command (argv before ``--ros-args``). Every node
+    ``executables`` replaces a node's command (argv before ``--ros-args``); ``plant_env``
+    is added to the plant's environment alone (the view's pacing channel). Every node
     inherits the file of each of ``locks`` (robot_2r.domain: the run's domain and run
     locks), so the domain stays taken until the last node has exited, whatever befalls
     the runner."""
@@ -172,7 +174,7 @@ def run_processes(config: cfg.Config, nodes: list[str], *, domain_id: int, quiet
             procs[name] = subprocess.Popen(
                 commands[name] + ['--ros-args', '--params-file', str(params_file)]
                 + (['--log-level', 'warn'] if quiet else []),
-                env=env, stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=preexec,
+                env={**env, **(plant_env or {})} if name == 'plant' else env, stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=preexec,
                 pass_fds=inherited)
         write_run_file(run_file, mode='processes', domain_id=domain_id, bag=recorder_path,
                        nodes={n: p.pid for n, p in procs.items()}, workdir=str(workdir),

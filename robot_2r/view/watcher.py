@@ -22,6 +22,7 @@ import math
 import os
 import threading
 import time
+from collections.abc import Callable
 
 from robot_2r import config as cfg
 from robot_2r.errors import Robot2RError
@@ -136,17 +137,30 @@ class ConfigReader:
 
 
 class Watcher:
-    """The page of the run on ROS_DOMAIN_ID (module doc): served from construction on,
-    fed by a thread of its own, closed by :meth:`close`."""
+    """The page of the run on a domain (module doc): served from construction on, fed by a
+    thread of its own, closed by :meth:`close`.
 
-    def __init__(self, *, host: str, port: int):
+    Args:
+        host, port: where to serve a page of its own (robot-2r-view).
+        page: a page to draw on instead (the view of a run in processes, robot_2r.view.remote).
+        domain_id: the domain; default ROS_DOMAIN_ID.
+        state: () -> the run's state for the status line (default: 'watching ROS_DOMAIN_ID=N').
+
+    Attributes:
+        context: its rclpy Context, on the run's domain.
+    """
+
+    def __init__(self, *, host: str = '', port: int = 0, page=None, domain_id: int | None = None,
+                 state: Callable[[], str] | None = None):
         from robot_2r.domain import user_context
         from robot_2r.view.page import Page
-        self.domain = os.environ['ROS_DOMAIN_ID']
-        self.page = Page(cfg.arm_parameters(cfg.defaults()[cfg.SHARED]), host=host, port=port,
-                         title=f'robot_2r: ROS_DOMAIN_ID={self.domain}')
+        self.domain = os.environ['ROS_DOMAIN_ID'] if domain_id is None else str(domain_id)
+        self.page = page if page is not None else Page(
+            cfg.arm_parameters(cfg.defaults()[cfg.SHARED]), host=host, port=port,
+            title=f'robot_2r: ROS_DOMAIN_ID={self.domain}')
+        self.state = state or (lambda: f'watching ROS_DOMAIN_ID={self.domain}')
         try:
-            self._context, _ = user_context()   # here: a failure is one line, not a thread's traceback
+            self.context, _ = user_context(domain_id)   # here: a failure is one line, not a thread's traceback
         except Robot2RError:
             self.page.stop()
             raise
@@ -185,23 +199,23 @@ class Watcher:
 
         from robot_2r import topics
         from robot_2r.nodes.base import make_executor
-        context = self._context
-        node = rclpy.create_node(f'_robot_2r_view_{os.getpid()}', context=context, enable_rosout=False,
+        context = self.context
+        node = rclpy.create_node(f'_robot_2r_view_watcher_{os.getpid()}', context=context, enable_rosout=False,
                                  start_parameter_services=False)
         self.reader = ConfigReader(node)
         self._subscribe(node)
         executor = make_executor(context)
         executor.add_node(node)
-        last_state, next_frame = None, 0.0
+        last, next_frame = (None, ''), 0.0
         try:
             while not self._done.is_set():
                 executor.spin_once(timeout_sec=1.0 / RATE)
                 config_changed = self.reader.poll()
-                state = self.latest.get(topics.JOINT_STATES)
+                shown = (self.latest.get(topics.JOINT_STATES), self.state())
                 now = time.monotonic()
-                if (state is not last_state or config_changed) and now >= next_frame and self.page.clients():
-                    if self._show():
-                        last_state, next_frame = state, now + 1.0 / RATE
+                if (shown != last or config_changed) and now >= next_frame and self.page.clients():
+                    if self._show(shown[1], history=shown[0] != last[0]):
+                        last, next_frame = shown, now + 1.0 / RATE
         finally:
             executor.shutdown(timeout_sec=1.0)
             node.destroy_node()
@@ -219,8 +233,10 @@ class Watcher:
             self._first_state = time.monotonic()
         return time.monotonic() - self._first_state > ARM_WAIT
 
-    def _show(self) -> bool:
-        """Draw the latest sample; False when there is none to draw yet."""
+    def _show(self, state: str, *, history: bool = True) -> bool:
+        """Draw the latest sample, ``state`` on the status line (``history`` False: a state
+        drawn before, not added to the trace and plots again); False when there is none to
+        draw yet."""
         from robot_2r import topics, wire
         from robot_2r.model.simtime import step_ns
         from robot_2r.view.scene import Frame
@@ -246,7 +262,7 @@ class Watcher:
                       force=force, target=target, ellipse=self.reader.ellipse(), shape=self.reader.shape())
         note = '' if 'plant' in self.reader.values else ' · link lengths: the defaults (/plant not read)'
         step = f' · step {k}' if k >= 0 else ''
-        self.page.show(frame, f't = {frame.t:.3f} s{step} · watching ROS_DOMAIN_ID={self.domain}{note}')
+        self.page.show(frame, f't = {frame.t:.3f} s{step} · {state}{note}', history=history)
         return True
 
     def close(self) -> None:

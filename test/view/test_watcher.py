@@ -82,13 +82,13 @@ def test_watcher_draws_the_runs_own_ellipse_object_and_links(open_page, sim, tmp
         arm = ArmParameters(l1=0.45, l2=0.35)
         lengths = np.linalg.norm(links[:, 1] - links[:, 0], axis=1)
         np.testing.assert_allclose(lengths, (arm.l1, arm.l2), atol=1e-6)
+        page.wait_for_timeout(1000)   # the page's scene fades in: a screenshot at once shows it faint
         page.screenshot(path=str(artefacts / 'view-watcher.png'), timeout=120_000)
         done = subprocess.run([str(BIN / 'robot-2r-ros'), 'param', 'set', '/trajectory_generator', 'ax', '0.2'],
                               capture_output=True, text=True, timeout=60, env=env)
         assert done.returncode == 0, done.stdout + done.stderr
         changed = cfg.ellipse({**config['trajectory_generator'], 'ax': 0.2})
-        _wait_for(lambda: _ellipse_shown(reader.nodes, changed), 30,
-                  f'the changed ellipse on the page: {_segments(reader.nodes, "/target/ellipse")[:2, 0]} {page.inner_text("body")[:300]}')
+        _wait_for(lambda: _ellipse_shown(reader.nodes, changed), 30, 'the changed ellipse on the page')
         code, _ = view.stop()
         assert code == 0, view.stderr()
         assert run.proc.poll() is None, run.stderr()
