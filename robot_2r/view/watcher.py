@@ -13,7 +13,9 @@ ellipse from /trajectory_generator, the object from /contact_emulator; a node th
 on the graph is not drawn. A node is read again when it appears on the graph (a new run on
 the domain), when /robot_2r/parameter_changes says one of its drawn parameters took
 effect, and every REREAD s in any case. The page shows the latest sample at most RATE
-times a second, and only while a browser is connected.
+times a second, and only while a browser is connected; until a state is heard, its status
+line says so (a best-effort reader that matched the plant after it published t_0 of a run
+paused there hears the first state after the next step).
 """
 from __future__ import annotations
 
@@ -216,6 +218,9 @@ class Watcher:
                 if (shown != last or config_changed) and now >= next_frame and self.page.clients():
                     if self._show(shown[1], history=shown[0] != last[0]):
                         last, next_frame = shown, now + 1.0 / RATE
+                    elif shown[0] is None and shown[1] != last[1]:   # no state heard yet: the run's state alone
+                        self.page.status.content = f'{shown[1]} · no state heard yet'
+                        last = (None, shown[1])
         finally:
             executor.shutdown(timeout_sec=1.0)
             node.destroy_node()

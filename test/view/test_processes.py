@@ -8,6 +8,7 @@ import json
 import subprocess
 import time
 
+import numpy as np
 from browsing import BIN, assert_same_messages, choose_pace, free_port, status, wait_status
 
 from robot_2r import topics
@@ -27,7 +28,11 @@ def test_processes_run_pauses_steps_and_paces_and_changes_no_message(open_page, 
               '--view', '--view-port', str(port), '--view-paused')
     run.wait_for(f'view on http://127.0.0.1:{port}/', 60)
     page, _ = open_page(f'http://127.0.0.1:{port}/')
-    _, k0, _ = wait_status(page, lambda t, k, text: 'paused' in text, 90)
+    # t_0 shows unless the view's best-effort reader matched the plant after it was sent
+    # (the status then says no state was heard): a step shows the next
+    page.get_by_text('paused').first.wait_for(timeout=90_000)
+    page.get_by_role('button', name='Step').click()
+    _, k0, _ = wait_status(page, lambda t, k, text: k >= 1, 60)
     page.get_by_role('button', name='Step').click()
     t1, k1, _ = wait_status(page, lambda t, k, text: k != k0, 60)
     assert k1 == k0 + 1 and abs(t1 - k1 * DT) < 1e-9
@@ -60,13 +65,15 @@ def test_processes_run_pauses_steps_and_paces_and_changes_no_message(open_page, 
 
 def test_processes_run_takes_a_stiffness_set_from_the_page(open_page, sim, tmp_path):
     """In processes, a stiffness typed into the page while paused is accepted by the
-    controller's process and recorded once on /robot_2r/parameter_changes."""
+    controller's process and recorded once on /robot_2r/parameter_changes; the free
+    scenario has no contact emulator, and the page draws the ellipse and no object."""
     port = free_port()
     bag_path = tmp_path / 'bag'
     run = sim('--scenario', 'free', '--mode', 'processes', '--duration', '2', '--bag', str(bag_path), '--view',
               '--view-port', str(port), '--view-paused')
     run.wait_for('view on', 60)
-    page, _ = open_page(f'http://127.0.0.1:{port}/')
+    page, scene = open_page(f'http://127.0.0.1:{port}/')
+    page.get_by_text('paused').first.wait_for(timeout=90_000)
     field = page.locator('input[value="[600.0, 0.0, 0.0, 600.0]"]').element_handle(timeout=60_000)
     field.fill('[250.0, 0.0, 0.0, 250.0]')
     field.press('Enter')
@@ -77,6 +84,11 @@ def test_processes_run_takes_a_stiffness_set_from_the_page(open_page, sim, tmp_p
     choose_pace(page, '1x', 'max')
     page.get_by_role('button', name='Resume').click()
     wait_status(page, lambda t, k, text: 'finished' in text, 90)
+    deadline = time.monotonic() + 30
+    while len(scene.nodes.get('/target/ellipse', {}).get('points', ())) < 120 * 2 * 3:   # 120 segments: not the placeholder
+        assert time.monotonic() < deadline, 'no ellipse on the page'
+        page.wait_for_timeout(50)   # Playwright delivers the page's frames only inside its own calls
+    assert not np.any(np.asarray(scene.nodes['/object']['points'], dtype=float)), 'an object drawn with none in the run'
     assert run.stop()[0] == 0, run.stderr()
     changes = [c for c in load_run(bag_path).parameter_changes if c['name'] == 'stiffness']
     assert len(changes) == 1 and changes[0]['new'] == json.loads('[250.0, 0.0, 0.0, 250.0]'), changes

@@ -37,11 +37,13 @@ def _segments(nodes: dict, name: str) -> np.ndarray:
     return np.asarray(nodes[name]['points'], dtype=float).reshape(-1, 2, 3)
 
 
-def _wait_for(predicate, timeout: float, what: str) -> None:
+def _wait_for(page, predicate, timeout: float, what: str) -> None:
+    """Wait for ``predicate()``, letting Playwright take the page's WebSocket frames
+    meanwhile (its sync API delivers events only inside its own calls, not in a sleep)."""
     deadline = time.monotonic() + timeout
     while not predicate():
         assert time.monotonic() < deadline, what
-        time.sleep(0.05)
+        page.wait_for_timeout(50)
 
 
 def _ellipse_shown(nodes: dict, ellipse) -> bool:
@@ -73,8 +75,8 @@ def test_watcher_draws_the_runs_own_ellipse_object_and_links(open_page, sim, tmp
         view.wait_for('view on', 60)
         page, reader = open_page(f'http://127.0.0.1:{port}/')
         wait_status(page, lambda t, k, text: t > 0.2 and k > 0, 90)
-        _wait_for(lambda: _ellipse_shown(reader.nodes, ellipse), 30, 'the run\'s ellipse on the page')
-        _wait_for(lambda: 'points' in reader.nodes.get('/object', {}), 30, 'the object on the page')
+        _wait_for(page, lambda: _ellipse_shown(reader.nodes, ellipse), 30, 'the run\'s ellipse on the page')
+        _wait_for(page, lambda: 'points' in reader.nodes.get('/object', {}), 30, 'the object on the page')
         want = scene.outline_segments(scene.object_outline(wall), wall)
         np.testing.assert_allclose(_segments(reader.nodes, '/object'), want, atol=1e-6)
         assert reader.nodes['/object'].get('visible', True)
@@ -88,7 +90,7 @@ def test_watcher_draws_the_runs_own_ellipse_object_and_links(open_page, sim, tmp
                               capture_output=True, text=True, timeout=60, env=env)
         assert done.returncode == 0, done.stdout + done.stderr
         changed = cfg.ellipse({**config['trajectory_generator'], 'ax': 0.2})
-        _wait_for(lambda: _ellipse_shown(reader.nodes, changed), 30, 'the changed ellipse on the page')
+        _wait_for(page, lambda: _ellipse_shown(reader.nodes, changed), 30, 'the changed ellipse on the page')
         code, _ = view.stop()
         assert code == 0, view.stderr()
         assert run.proc.poll() is None, run.stderr()
