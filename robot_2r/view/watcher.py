@@ -9,8 +9,8 @@ WRITER_DEPTH records and never wait for a reader: this reader holds nothing eith
 
 The run's configuration is read from the live nodes themselves, over their
 ``get_parameters`` services (:class:`ConfigReader`): the link lengths from /plant, the
-ellipse from /trajectory_generator, the object from /contact_emulator; a node that is not
-on the graph is not drawn. A node is read again when it appears on the graph (a new run on
+ellipse from /trajectory_generator, the object from /contact_emulator; a node never seen
+on the graph is not drawn, one that left it (a finished run) stays drawn as it last was. A node is read again when it appears on the graph (a new run on
 the domain), when /robot_2r/parameter_changes says one of its drawn parameters took
 effect, and every REREAD s in any case. The page shows the latest sample at most RATE
 times a second, and only while a browser is connected; until a state is heard, its status
@@ -48,7 +48,8 @@ class ConfigReader:
     services from ``node`` (an rclpy node spun by the caller's thread).
 
     Attributes:
-        values: {node: {name: value}} of each node read and on the graph.
+        values: {node: {name: value}} of each node read (a node that left the graph keeps
+            its last values).
     """
 
     def __init__(self, node):
@@ -81,9 +82,9 @@ class ConfigReader:
             self._next_graph = now + GRAPH_PERIOD
             names = {n for n, ns in self.node.get_node_names_and_namespaces() if ns == '/'}
             present = names & set(READS)
-            self._stale |= present - self._present           # a node (back) on the graph: read it
-            for gone in self._present - present:
-                changed |= self.values.pop(gone, None) is not None
+            # a node (back) on the graph is read; one that left keeps what it last said (the
+            # page keeps a finished run's last state, and draws it as that run had it)
+            self._stale |= present - self._present
             self._present = present
         if now >= self._next_reread:
             self._next_reread = now + REREAD

@@ -59,7 +59,8 @@ def test_watcher_draws_the_runs_own_ellipse_object_and_links(open_page, sim, tmp
     robot-2r-view on its domain: the page's ellipse and object equal the run's (read from
     /trajectory_generator and /contact_emulator), its links are as long as /plant's l1, l2;
     a live change of the ellipse's ax (robot-2r-ros param set) is drawn once it takes
-    effect; the watcher's Ctrl-C is exit 0 and the run goes on."""
+    effect; the run was never held (it stops on its Ctrl-C, exit 130); the watcher's
+    Ctrl-C is exit 0."""
     params = tmp_path / 'params.yaml'
     params.write_text(PARAMS)
     config = cfg.load(scenario='contact_wall', params_files=[str(params)])
@@ -84,17 +85,19 @@ def test_watcher_draws_the_runs_own_ellipse_object_and_links(open_page, sim, tmp
         arm = ArmParameters(l1=0.45, l2=0.35)
         lengths = np.linalg.norm(links[:, 1] - links[:, 0], axis=1)
         np.testing.assert_allclose(lengths, (arm.l1, arm.l2), atol=1e-6)
-        page.wait_for_timeout(1000)   # the page's scene fades in: a screenshot at once shows it faint
-        page.screenshot(path=str(artefacts / 'view-watcher.png'), timeout=120_000)
         done = subprocess.run([str(BIN / 'robot-2r-ros'), 'param', 'set', '/trajectory_generator', 'ax', '0.2'],
                               capture_output=True, text=True, timeout=60, env=env)
         assert done.returncode == 0, done.stdout + done.stderr
         changed = cfg.ellipse({**config['trajectory_generator'], 'ax': 0.2})
         _wait_for(page, lambda: _ellipse_shown(reader.nodes, changed), 30, 'the changed ellipse on the page')
-        code, _ = view.stop()
-        assert code == 0, view.stderr()
         assert run.proc.poll() is None, run.stderr()
         code, _ = run.stop()
-        assert code == 130 or code == 0, run.stderr()
+        assert code == 130, run.stderr()
+        # the run stopped, its last state stays drawn: a still scene to keep (a moving one,
+        # drawn 30 times a second in software WebGL, came out pale and smeared)
+        page.wait_for_timeout(1500)
+        page.screenshot(path=str(artefacts / 'view-watcher.png'), timeout=120_000)
+        code, _ = view.stop()
+        assert code == 0, view.stderr()
     finally:
         lock.release()
