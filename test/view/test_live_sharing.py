@@ -173,6 +173,9 @@ def test_a_tab_closed_reopened_or_stalled_changes_nothing_in_the_bag(open_page, 
     run.wait_for('view on', 60)
     first, _ = open_page(f'http://127.0.0.1:{port}/')
     wait_status(first, lambda t, k, text: 'paused' in text, 60)
+    # at 0.5x the 20 s run lasts 40 s: the reconnect comes mid-run however slow the
+    # browser (at 1x a loaded machine's took past 17 s); max once it is done
+    choose_pace(first, '1x', '0.5x')
     first.get_by_role('button', name='Resume').click()
     wait_status(first, lambda t, k, text: t > 0.3, 60)
     first.close()
@@ -183,6 +186,7 @@ def test_a_tab_closed_reopened_or_stalled_changes_nothing_in_the_bag(open_page, 
     second.evaluate('() => { const end = Date.now() + 2000; while (Date.now() < end) {} }')
     t_after = wait_status(second, lambda t, k, text: True, 60)[0]
     assert t_after > t_open and scene.messages > before
+    choose_pace(second, '0.5x', 'max')
     wait_status(second, lambda t, k, text: 'finished' in text, 90)
     assert run.stop()[0] == 0, run.stderr()
     reference = tmp_path / 'reference'
