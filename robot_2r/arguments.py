@@ -147,7 +147,9 @@ def writable_folder(field: str, path: str | os.PathLike, *, new: bool = False) -
 
 def writable_file(field: str, path: str | os.PathLike) -> Path:
     """``path`` as a file this process can write, in a folder that exists; tried by opening
-    it (a file created for the try is removed again). Raises Robot2RError naming ``field``."""
+    it if it exists, and by creating (and removing) a probe beside it: never by creating
+    ``path`` itself, which a reader of it (a run file's) would see empty. Raises
+    Robot2RError naming ``field``."""
     path = Path(path)
     if path.is_dir():
         raise Robot2RError(f'{field}: {path} is a folder, not a file')
@@ -155,13 +157,11 @@ def writable_file(field: str, path: str | os.PathLike) -> Path:
     if not folder.is_dir():
         what = f'{folder} is not a folder' if folder.exists() else f'no such folder {folder}'
         raise Robot2RError(f'{field}: {path}: {what}')
-    existed = path.exists()
     try:
-        with open(path, 'a'):
-            pass
-        if not existed:
-            path.unlink()
-        probe = folder / f'.{path.name}.probe{os.getpid()}'   # the file is replaced atomically
+        if path.exists():
+            with open(path, 'a'):
+                pass
+        probe = folder / f'.{path.name}.probe{os.getpid()}'   # a new file there; it is replaced atomically
         probe.touch()
         probe.unlink()
     except OSError as err:

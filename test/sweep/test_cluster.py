@@ -1,68 +1,76 @@
-"""The embedded cluster (robot_2r.sweep.cluster), as a sweep's engine makes it: its workers
-are forked from the forkserver with what a run needs already imported, the environment
-Dask's nanny gives a worker, SIGINT ignored and unblocked once the plugin ran; and no
-more workers than the runs to do."""
+"""The embedded cluster (robot_2r.sweep.cluster), as a sweep's engine makes it, each case
+in a Python process of its own (a forkserver is one a process, started with the
+environment of its time: the test process's has changed by now): its workers are forked
+from the forkserver with what a run needs already imported, the environment Dask's nanny
+gives a worker, SIGINT ignored and unblocked once the plugin ran; after the environment
+changed, workers are spawned with the new one; never more workers than runs to do."""
 from __future__ import annotations
 
-import os
-import signal
+import json
+import subprocess
 import sys
-
-import cloudpickle
+import textwrap
 
 import robot_2r
-from robot_2r.sweep import cluster
-from robot_2r.sweep.engine import Engine
 
-# pytest imports this file under a name no worker can import: its functions go by value
-cloudpickle.register_pickle_by_value(sys.modules[__name__])
-
-
-def _worker_facts(preload=cluster.PRELOAD) -> dict:
-    """In a worker (imports nothing of robot_2r: what it holds, it held before)."""
-    return {'ppid': os.getppid(), 'preloaded': [m for m in preload if m in sys.modules],
-            'omp': os.environ.get('OMP_NUM_THREADS'), 'hashseed': os.environ.get('PYTHONHASHSEED'),
-            'sigint_ignored': signal.getsignal(signal.SIGINT) == signal.SIG_IGN,
-            'sigint_blocked': signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, set())}
-
-
-def test_workers_are_forked_from_the_preloaded_forkserver():
+SCRIPT = textwrap.dedent('''
+    import json, os, signal, sys
     from multiprocessing import forkserver
-    engine = Engine(workers=2, scheduler=None, client=None)
-    try:
-        engine.client.wait_for_workers(2, timeout=120)
-        facts = engine.client.run(_worker_facts)
-        server = forkserver._forkserver._forkserver_pid
-    finally:
-        engine.close()
-    assert len(facts) == 2
-    for f in facts.values():
-        assert f['ppid'] == server, (f, server)   # forked by the forkserver, not spawned
+    from robot_2r.sweep import cluster
+    from robot_2r.sweep.engine import Engine
+
+    def facts(preload=cluster.PRELOAD):   # in a worker: imports nothing of robot_2r
+        return {'ppid': os.getppid(), 'preloaded': [m for m in preload if m in sys.modules],
+                'omp': os.environ.get('OMP_NUM_THREADS'), 'hashseed': os.environ.get('PYTHONHASHSEED'),
+                'mark': os.environ.get('ROBOT_2R_TEST_MARK'),
+                'sigint_ignored': signal.getsignal(signal.SIGINT) == signal.SIG_IGN,
+                'sigint_blocked': signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, set())}
+
+    if __name__ == '__main__':
+        workers, change, at_most = int(sys.argv[1]), sys.argv[2] == 'change', int(sys.argv[3]) or None
+        cluster.start_forkserver()
+        if change:
+            os.environ['ROBOT_2R_TEST_MARK'] = 'changed'
+        engine = Engine(workers=workers, scheduler=None, client=None, at_most=at_most)
+        try:
+            engine.client.wait_for_workers(min(workers, at_most or workers), timeout=120)
+            seen = engine.client.run(facts)
+            print(json.dumps({'server': forkserver._forkserver._forkserver_pid,
+                              'workers': list(seen.values())}))
+        finally:
+            engine.close()
+''')
+
+
+def _cluster_facts(tmp_path, workers: int, change: bool = False, at_most: int = 0) -> dict:
+    script = tmp_path / 'cluster_case.py'
+    script.write_text(SCRIPT)
+    done = subprocess.run([sys.executable, str(script), str(workers), 'change' if change else 'same', str(at_most)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def test_workers_are_forked_from_the_preloaded_forkserver(tmp_path):
+    from robot_2r.sweep import cluster
+    got = _cluster_facts(tmp_path, 2)
+    assert len(got['workers']) == 2
+    for f in got['workers']:
+        assert f['ppid'] == got['server'], got   # forked by the forkserver, not spawned
         assert f['preloaded'] == list(cluster.PRELOAD), f   # before any task imported them
         assert f['omp'] == '1' and f['hashseed'], f   # Dask's pre-spawn environment
         assert f['sigint_ignored'] and not f['sigint_blocked'], f
+
+
+def test_after_an_environment_change_workers_are_spawned_with_it(tmp_path):
+    got = _cluster_facts(tmp_path, 1, change=True)
+    ((f,),) = [got['workers']]
+    assert f['mark'] == 'changed' and f['ppid'] != got['server'], got
+    assert f['sigint_ignored'] and not f['sigint_blocked'], f
 
 
 def test_no_more_workers_than_points(tmp_path):
     spec = {'scenario': 'free', 'duration': 0.05, 'grid': {'trajectory_generator.ax': [0.2]}}
     result = robot_2r.sweep(spec, out=tmp_path / 'out', workers=2, plots=False)
     assert result.failed == [] and len(result.table) == 1
-    engine = Engine(workers=2, scheduler=None, client=None, at_most=1)
-    try:
-        assert len(engine.client.scheduler_info()['workers']) == 1
-    finally:
-        engine.close()
-
-
-def test_after_an_environment_change_workers_are_spawned_with_it(monkeypatch):
-    from multiprocessing import forkserver
-    cluster.start_forkserver()
-    monkeypatch.setenv('ROBOT_2R_TEST_MARK', 'changed')
-    engine = Engine(workers=1, scheduler=None, client=None)
-    try:
-        engine.client.wait_for_workers(1, timeout=120)
-        seen = engine.client.run(lambda: (os.getppid(), os.environ.get('ROBOT_2R_TEST_MARK')))
-    finally:
-        engine.close()
-    ((ppid, mark),) = seen.values()
-    assert mark == 'changed' and ppid != forkserver._forkserver._forkserver_pid
+    assert len(_cluster_facts(tmp_path, 2, at_most=1)['workers']) == 1
