@@ -14,6 +14,7 @@ import json
 import os
 import queue
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -48,9 +49,10 @@ class ParameterClient:
     thread of its own (a hidden node on ``domain_id``, as robot-2r-ros's session).
 
     :meth:`set` queues a request and returns; ``done(ok, reason)`` is called from the
-    client's thread once the node answered (or did not within ``timeout`` s)."""
+    client's thread once the node answered (or did not within ``timeout`` s of the
+    request, the wait for its services included)."""
 
-    def __init__(self, domain_id: int, *, timeout: float = 5.0):
+    def __init__(self, domain_id: int, *, timeout: float = 10.0):
         self.domain_id = domain_id
         self.timeout = timeout
         self._requests: queue.Queue = queue.Queue()
@@ -71,7 +73,6 @@ class ParameterClient:
 
     def _main(self) -> None:
         import rclpy
-        from rclpy.parameter import Parameter
         from rclpy.parameter_client import AsyncParameterClient
 
         from robot_2r.nodes.base import make_executor
@@ -84,7 +85,6 @@ class ParameterClient:
         executor.add_node(node)
         clients: dict[str, AsyncParameterClient] = {}
         pending: list = []
-        import time
         try:
             while not self._stop.is_set():
                 executor.spin_once(timeout_sec=0.02)
@@ -93,28 +93,40 @@ class ParameterClient:
                         name_node, name, value, done = self._requests.get_nowait()
                         client = clients.get(name_node) or clients.setdefault(
                             name_node, AsyncParameterClient(node, '/' + name_node))
-                        future = client.set_parameters([Parameter(name, value=value)])
-                        pending.append((future, done, time.monotonic() + self.timeout, name_node))
+                        pending.append([client, name_node, name, value, done, time.monotonic() + self.timeout, None])
                 except queue.Empty:
                     pass
                 for item in list(pending):
-                    future, done, deadline, name_node = item
-                    if future.done():
+                    if self._serve(item):
                         pending.remove(item)
-                        exc = future.exception()
-                        if exc is not None:
-                            done(False, f'/{name_node}/set_parameters: {exc}')
-                        else:
-                            [result] = future.result().results
-                            done(bool(result.successful), result.reason)
-                    elif time.monotonic() > deadline:
-                        pending.remove(item)
-                        done(False, f'/{name_node}/set_parameters: no answer within {self.timeout:g} s')
         finally:
             executor.shutdown(timeout_sec=1.0)
             node.destroy_node()
             rclpy.try_shutdown(context=context)
             context.destroy()
+
+    def _serve(self, item: list) -> bool:
+        """One pending set, ``[client, node, name, value, done, deadline, future]``: sent once
+        the node's parameter services are matched (a request sent before is lost, and under
+        load a process's services are found late), answered through ``done``; True once it
+        is over."""
+        from rclpy.parameter import Parameter
+        client, name_node, name, value, done, deadline, future = item
+        if future is None and client.services_are_ready():
+            item[6] = future = client.set_parameters([Parameter(name, value=value)])
+        if future is not None and future.done():
+            exc = future.exception()
+            if exc is not None:
+                done(False, f'/{name_node}/set_parameters: {exc}')
+            else:
+                [result] = future.result().results
+                done(bool(result.successful), result.reason)
+            return True
+        if time.monotonic() > deadline:
+            what = 'no answer' if future is not None else 'the service not found'
+            done(False, f'/{name_node}/set_parameters: {what} within {self.timeout:g} s')
+            return True
+        return False
 
 
 def _control(gui, spec: cfg.ParamSpec, value: Any, editable: bool):
