@@ -20,7 +20,7 @@ from typing import Any
 
 from robot_2r import config as cfg
 
-__all__ = ['PACES', 'ParameterClient', 'add_parameter_controls', 'add_run_controls', 'parse_value']
+__all__ = ['PACES', 'ParameterClient', 'add_parameter_controls', 'add_run_controls', 'add_steering', 'parse_value']
 
 PACES = ('0.1x', '0.25x', '0.5x', '1x', '2x', '5x', '10x', 'max')
 
@@ -233,3 +233,25 @@ def add_run_controls(gui, pacer, *, editable: bool) -> dict:
     def _(_event) -> None:
         pacer.set_pace(0.0 if pace.value == 'max' else float(pace.value.rstrip('x')))
     return controls
+
+
+def add_steering(page, pacer, config: cfg.Config, nodes, *, domain_id: int, editable: bool, quiet: bool = True) -> tuple[ParameterClient | None, dict, dict]:
+    """What a run's page (robot_2r.view.live in one process, robot_2r.view.remote in
+    processes) steers with: the parameter client (editable only), the run controls on
+    ``pacer`` and a control a parameter of ``nodes``; a view-only page says so. Unless
+    ``quiet``, the page's address is printed (``robot-2r-sim: view on URL``). Returns
+    (client, run controls, parameter controls)."""
+    client = ParameterClient(domain_id) if editable else None
+    gui = page.server.gui
+    run_controls = add_run_controls(gui, pacer, editable=editable)
+    if not editable:
+        page.notice.content = 'view only: served beyond this machine without --view-control'
+
+    def notice(line: str) -> None:
+        page.notice.content = line
+    controls = add_parameter_controls(gui, config, [n for n in nodes if n in cfg.SCHEMA], client, notice,
+                                      editable=editable)
+    if not quiet:
+        import sys
+        print(f'robot-2r-sim: view on {page.url}' + ('' if editable else ' (view only)'), file=sys.stderr, flush=True)
+    return client, run_controls, controls

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from robot_2r import config as cfg
 from robot_2r.model.trajectory import target_floats
 from robot_2r.nodes.pacing import Pacer
-from robot_2r.view.controls import ParameterClient, add_parameter_controls, add_run_controls
+from robot_2r.view.controls import add_steering
 from robot_2r.view.page import DEFAULT_HOST, DEFAULT_PORT, Page, check_port, status_line
 from robot_2r.view.scene import Frame
 
@@ -87,27 +87,15 @@ class LiveView:
         self._dt = config[cfg.SHARED]['dt']
         self._done = threading.Event()
         self.finished = False
-        self.client = ParameterClient(domain_id) if settings.editable else None
-        gui = self.page.server.gui
-        self.run_controls = add_run_controls(gui, self.pacer, editable=settings.editable)
-        if not settings.editable:
-            self.page.notice.content = ('view only: served beyond this machine without --view-control')
-        self.controls = add_parameter_controls(gui, config, [n for n in nodes if n in cfg.SCHEMA], self.client,
-                                               self._notice, editable=settings.editable)
+        self.client, self.run_controls, self.controls = add_steering(
+            self.page, self.pacer, config, nodes, domain_id=domain_id, editable=settings.editable, quiet=quiet)
         self._thread = threading.Thread(target=self._draw_loop, name='view-draw', daemon=True)
         self._thread.start()
-        if not quiet:
-            import sys
-            print(f'robot-2r-sim: view on {self.page.url}' + ('' if settings.editable else ' (view only)'),
-                  file=sys.stderr, flush=True)
 
     @property
     def url(self) -> str:
         """The page's address."""
         return self.page.url
-
-    def _notice(self, line: str) -> None:
-        self.page.notice.content = line
 
     def attach(self, instances: dict) -> None:
         """Feed the page from the run's nodes (in the executor's thread, by the pacer)."""

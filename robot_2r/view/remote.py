@@ -15,7 +15,7 @@ import threading
 
 from robot_2r import config as cfg
 from robot_2r.nodes.pacing import PACING_ENV
-from robot_2r.view.controls import ParameterClient, add_parameter_controls, add_run_controls
+from robot_2r.view.controls import add_steering
 from robot_2r.view.page import Page
 
 __all__ = ['RemotePacer', 'RemoteView']
@@ -89,17 +89,8 @@ class RemoteView:
         self.watcher = Watcher(page=self.page, domain_id=domain_id, state=self._state)
         pace = settings.pace if self.lockstep else config['plant']['real_time_factor']
         self.pacer = RemotePacer(self.watcher.context, self.topic, pace=pace, paused=settings.paused)
-        self.client = ParameterClient(domain_id) if settings.editable else None
-        gui = self.page.server.gui
-        self.run_controls = add_run_controls(gui, self.pacer, editable=settings.editable)
-        if not settings.editable:
-            self.page.notice.content = 'view only: served beyond this machine without --view-control'
-        self.controls = add_parameter_controls(gui, config, [n for n in nodes if n in cfg.SCHEMA], self.client,
-                                               self._notice, editable=settings.editable)
-        if not quiet:
-            import sys
-            print(f'robot-2r-sim: view on {self.page.url}' + ('' if settings.editable else ' (view only)'),
-                  file=sys.stderr, flush=True)
+        self.client, self.run_controls, self.controls = add_steering(
+            self.page, self.pacer, config, nodes, domain_id=domain_id, editable=settings.editable, quiet=quiet)
 
     @property
     def url(self) -> str:
@@ -109,9 +100,6 @@ class RemoteView:
     def plant_environment(self) -> dict[str, str]:
         """$ROBOT_2R_PACING for the plant's process: the topic, the pace and pause it starts at."""
         return {PACING_ENV: json.dumps({'topic': self.topic, 'pace': self.pacer.pace, 'paused': self.pacer.paused})}
-
-    def _notice(self, line: str) -> None:
-        self.page.notice.content = line
 
     def _state(self) -> str:
         if self.finished:
