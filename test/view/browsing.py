@@ -121,6 +121,20 @@ def choose_pace(page, current: str, pace: str) -> None:
     page.get_by_role('option', name=pace, exact=True).click()
 
 
+def enter(field, text: str) -> None:
+    """Type ``text`` into a page's input field, as a user does, and press Enter."""
+    field.fill(text)
+    field.press('Enter')
+
+
+def wait_for_word(page, word: str, deadline: float) -> None:
+    """Poll the page until its text holds ``word``; AssertionError (with the page's text)
+    once ``time.monotonic()`` passes ``deadline``."""
+    while word not in page.inner_text('body'):
+        assert time.monotonic() < deadline, page.inner_text('body')[:600]
+        time.sleep(0.05)
+
+
 def input_values(page) -> list[str]:
     """What every input of the page holds now (the DOM's values, not the attributes)."""
     return page.eval_on_selector_all('input', 'els => els.map(e => e.value)')

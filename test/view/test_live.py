@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 import pytest
-from browsing import BIN, assert_same_messages, choose_pace, free_port, status, wait_status
+from browsing import BIN, assert_same_messages, choose_pace, enter, free_port, status, wait_for_word, wait_status
 
 from robot_2r import topics
 from robot_2r.analysis.bag import load_run
@@ -94,19 +94,13 @@ def test_stiffness_set_from_the_page_applies_from_a_recorded_step(open_page, sim
     page.get_by_role('button', name='Step').click()
     wait_status(page, lambda t, k, text: k == 1, 30)
     field = page.locator('input[value="[600.0, 0.0, 0.0, 600.0]"]').element_handle(timeout=60_000)
-    field.fill('[-100.0, 0.0, 0.0, 600.0]')
-    field.press('Enter')
+    enter(field, '[-100.0, 0.0, 0.0, 600.0]')
     deadline = time.monotonic() + 15
-    while 'refused' not in page.inner_text('body'):
-        assert time.monotonic() < deadline, page.inner_text('body')[:600]
-        time.sleep(0.05)
+    wait_for_word(page, 'refused', deadline)
     text = page.inner_text('body')
     assert 'impedance_controller.stiffness' in text and 'positive definite' in text, text[:800]
-    field.fill('[250.0, 0.0, 0.0, 250.0]')
-    field.press('Enter')
-    while 'accepted' not in page.inner_text('body'):
-        assert time.monotonic() < deadline, page.inner_text('body')[:600]
-        time.sleep(0.05)
+    enter(field, '[250.0, 0.0, 0.0, 250.0]')
+    wait_for_word(page, 'accepted', deadline)
     page.get_by_role('button', name='Resume').click()
     wait_status(page, lambda t, k, text: 'finished' in text, 60)
     assert run.stop()[0] == 0, run.stderr()

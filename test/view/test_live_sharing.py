@@ -10,7 +10,17 @@ import time
 
 import msgspec
 import pytest
-from browsing import BIN, assert_same_messages, choose_pace, free_port, input_values, status, wait_status
+from browsing import (
+    BIN,
+    assert_same_messages,
+    choose_pace,
+    enter,
+    free_port,
+    input_values,
+    status,
+    wait_for_word,
+    wait_status,
+)
 
 from robot_2r import topics
 from robot_2r.analysis.bag import load_run
@@ -61,8 +71,7 @@ def test_two_tabs_see_and_steer_the_same_run(open_page, sim, tmp_path):
     assert a.get_by_role('button', name='Resume').count() == 1   # A's button follows B's pause
     assert STIFF_0 in input_values(a)
     field = _stiffness_field(b)
-    field.fill(STIFF_1)
-    field.press('Enter')
+    enter(field, STIFF_1)
     deadline = time.monotonic() + 30
     while 'accepted' not in a.inner_text('body') or STIFF_1 not in input_values(a):
         assert time.monotonic() < deadline, (a.inner_text('body')[:600], input_values(a))
@@ -139,12 +148,8 @@ def test_served_beyond_127_0_0_1_the_page_is_view_only_unless_view_control(open_
         assert field.is_enabled() and pause.is_enabled() and 'view only' not in page.inner_text('body')
         # set while paused (applied from the next step), so a slow browser's late fill
         # cannot land after the 4 s run's end
-        field.fill(STIFF_1)
-        field.press('Enter')
-        deadline = time.monotonic() + 30
-        while 'accepted' not in page.inner_text('body'):
-            assert time.monotonic() < deadline, page.inner_text('body')[:600]
-            time.sleep(0.05)
+        enter(field, STIFF_1)
+        wait_for_word(page, 'accepted', time.monotonic() + 30)
         pause.click()   # started paused: Resume
     else:
         text = page.inner_text('body')

@@ -9,7 +9,7 @@ import subprocess
 import time
 
 import numpy as np
-from browsing import BIN, assert_same_messages, choose_pace, free_port, status, wait_status
+from browsing import BIN, assert_same_messages, choose_pace, enter, free_port, status, wait_for_word, wait_status
 
 from robot_2r import topics
 from robot_2r.analysis.bag import load_run
@@ -75,12 +75,8 @@ def test_processes_run_takes_a_stiffness_set_from_the_page(open_page, sim, tmp_p
     page, scene = open_page(f'http://127.0.0.1:{port}/')
     page.get_by_text('paused').first.wait_for(timeout=90_000)
     field = page.locator('input[value="[600.0, 0.0, 0.0, 600.0]"]').element_handle(timeout=60_000)
-    field.fill('[250.0, 0.0, 0.0, 250.0]')
-    field.press('Enter')
-    deadline = time.monotonic() + 30
-    while 'accepted' not in page.inner_text('body'):
-        assert time.monotonic() < deadline, page.inner_text('body')[:600]
-        time.sleep(0.05)
+    enter(field, '[250.0, 0.0, 0.0, 250.0]')
+    wait_for_word(page, 'accepted', time.monotonic() + 30)
     choose_pace(page, '1x', 'max')
     page.get_by_role('button', name='Resume').click()
     wait_status(page, lambda t, k, text: 'finished' in text, 90)
