@@ -9,8 +9,8 @@ write, close and read.
 What it holds is what the file would: the connections in the order they were added, each
 one's messages in the order they were written, and the run's custom data. (A rosbag2
 reader gives a topic's messages in bag-timestamp order; the recorder writes each topic's
-steps in that order, and :meth:`MemoryBag.messages` sorts stably by timestamp should a
-message come out of it.)
+steps in that order, and :meth:`MemoryBag.messages` and :meth:`MemoryBag.batches` sort
+stably by timestamp should a message come out of it.)
 """
 from __future__ import annotations
 
@@ -37,7 +37,8 @@ class MemoryBag:
         self.path = Path(path)
         self.custom: dict[str, str] = {}
         self._topics: list[tuple[str, str]] = []          # (topic, msgtype) by connection id - 1
-        self._messages: list[list[tuple[int, bytes]]] = []  # per connection: (timestamp, bytes)
+        self._stamps: list[list[int]] = []    # per connection (id - 1): the bag timestamps (ns)
+        self._data: list[list[bytes]] = []    # and the messages' bytes, in the order written
         self.closed = False
 
     def open(self) -> None:
@@ -50,12 +51,14 @@ class MemoryBag:
     def add_connection(self, topic: str, msgtype: str, **_options: Any) -> MemoryConnection:
         """A connection for ``topic`` (the next id)."""
         self._topics.append((topic, msgtype))
-        self._messages.append([])
+        self._stamps.append([])
+        self._data.append([])
         return MemoryConnection(len(self._topics), topic, msgtype, 0)
 
     def write(self, connection: MemoryConnection, timestamp: int, data: bytes) -> None:
         """Keep one message (bag timestamp ``timestamp``, ns)."""
-        self._messages[connection.id - 1].append((timestamp, bytes(data)))
+        self._stamps[connection.id - 1].append(timestamp)
+        self._data[connection.id - 1].append(bytes(data))
 
     def close(self) -> None:
         """The recording is complete."""
@@ -68,7 +71,7 @@ class MemoryBag:
     @property
     def connections(self) -> list[MemoryConnection]:
         """The connections with their message counts, in the order they were added."""
-        return [MemoryConnection(i + 1, topic, msgtype, len(self._messages[i]))
+        return [MemoryConnection(i + 1, topic, msgtype, len(self._stamps[i]))
                 for i, (topic, msgtype) in enumerate(self._topics)]
 
     def counts(self) -> dict[str, int]:
@@ -78,14 +81,21 @@ class MemoryBag:
             out[conn.topic] = out.get(conn.topic, 0) + conn.msgcount
         return out
 
+    def batches(self, connections=None):
+        """(connection, timestamps, messages' bytes) of each of ``connections`` (default
+        all), the two lists in timestamp order (stable): a reader's per-topic order, which is
+        all the decoding depends on, a topic at a time (robot_2r.analysis.bag._decode)."""
+        for conn in self.connections if connections is None else connections:
+            stamps, data = self._stamps[conn.id - 1], self._data[conn.id - 1]
+            if any(b < a for a, b in zip(stamps, stamps[1:])):
+                order = sorted(range(len(stamps)), key=stamps.__getitem__)
+                stamps, data = [stamps[i] for i in order], [data[i] for i in order]
+            yield conn, stamps, data
+
     def messages(self, connections=None):
         """(connection, timestamp, bytes) of ``connections`` (default all), each connection's
-        in timestamp order (stable), one connection after the other: a reader's per-topic
-        order, which is all the decoding depends on."""
-        for conn in self.connections if connections is None else connections:
-            held = self._messages[conn.id - 1]
-            stamps = [m[0] for m in held]
-            if stamps != sorted(stamps):
-                held = sorted(held, key=lambda m: m[0])
-            for timestamp, data in held:
-                yield conn, timestamp, data
+        in timestamp order (stable), one connection after the other (:meth:`batches`, a
+        message at a time)."""
+        for conn, stamps, data in self.batches(connections):
+            for timestamp, raw in zip(stamps, data):
+                yield conn, timestamp, raw

@@ -23,6 +23,9 @@ def message_class(type_name: str) -> type:
     return getattr(module, name)
 
 
+_SUITE_STORE: list = []   # the store of robot_2r.typedefs, once made
+
+
 def typestore(types: Iterable[str] | None = None) -> Any:
     """The rosbags typestore of ROS 2 Kilted, or of Jazzy with a rosbags that has no Kilted
     store (the message definitions the suite uses are the same in both).
@@ -30,14 +33,18 @@ def typestore(types: Iterable[str] | None = None) -> Any:
     ``types``: the message types the caller needs; when the suite's own definitions
     (robot_2r.typedefs, a copy of that store's) hold them all, a store of those alone
     (~0.01 s to make against ~0.2 s for the whole store, the same definitions, so the same
-    bytes in a bag), else the whole store."""
+    bytes in a bag), made once a process and shared, with the (de)serialisers it compiles
+    (a warm sweep point's recorder and its metrics take it anew each point; nothing here
+    registers types in a store it returns), else the whole store, new."""
     from rosbags.typesys import Stores, get_typestore
     if types is not None:
         from robot_2r.typedefs import FIELDDEFS
         if all(t in FIELDDEFS for t in types):
-            store = get_typestore(Stores.EMPTY)
-            store.register({name: _nodetypes(defs) for name, defs in FIELDDEFS.items()})
-            return store
+            if not _SUITE_STORE:
+                store = get_typestore(Stores.EMPTY)
+                store.register({name: _nodetypes(defs) for name, defs in FIELDDEFS.items()})
+                _SUITE_STORE.append(store)
+            return _SUITE_STORE[0]
     try:
         return get_typestore(Stores.ROS2_KILTED)
     except (AttributeError, KeyError):

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import array
 import json
+import math
 import os
 import struct
 from dataclasses import dataclass, field
@@ -38,8 +39,7 @@ from robot_2r import topics
 from robot_2r.analysis import cdr
 from robot_2r.errors import Robot2RError
 from robot_2r.mcap_writer import MAGIC
-from robot_2r.model.arm import forward_kinematics
-from robot_2r.model.contact import signed_distance
+from robot_2r.model.contact import signed_distance_floats
 from robot_2r.model.simtime import NS_PER_S
 from robot_2r.msgtypes import topic_types, typestore
 
@@ -305,12 +305,15 @@ def recoverable(folder: Path) -> bool:
         return False
 
 
-def _decode(path: Path, connections, messages, deserialize) -> tuple[dict[str, cdr.Decoded], dict[str, np.ndarray],
-                                                                     dict[str, int], dict[str, str]]:
+def _decode(path: Path, connections, messages, deserialize, *, batches=None
+            ) -> tuple[dict[str, cdr.Decoded], dict[str, np.ndarray], dict[str, int], dict[str, str]]:
     """Each wanted topic of ``connections`` (a reader's: ``id``, ``topic``, ``msgtype``,
     ``msgcount``) decoded from ``messages(wanted)`` ((connection, timestamp, bytes), each
     topic's in bag order), its bag timestamps, every topic's count and type: what a bag's
-    file and a recording in memory (robot_2r.memory_bag) both go through."""
+    file and a recording in memory (robot_2r.memory_bag) both go through. ``batches``, given,
+    is used instead of ``messages``: ``batches(wanted)`` gives (connection, timestamps,
+    messages' bytes) a connection at a time (a recording in memory), each topic's messages
+    in the same order, so the same decoding."""
     msgtypes = topic_types(connections)   # a topic's first connection
     counts: dict[str, int] = {}
     for conn in connections:
@@ -321,14 +324,20 @@ def _decode(path: Path, connections, messages, deserialize) -> tuple[dict[str, c
     decoders = {c.topic: cdr.TopicDecoder(c.msgtype, deserialize, expected=counts[c.topic])
                 for c in wanted}
     stamps = {c.topic: array.array('q') for c in wanted}
-    add_raw = {c.id: decoders[c.topic].add for c in wanted}
-    add_ts = {c.id: stamps[c.topic].append for c in wanted}
     current = ''
     try:
-        for conn, timestamp, raw in messages(wanted):
-            current = conn.topic
-            add_raw[conn.id](raw)
-            add_ts[conn.id](timestamp)
+        if batches is not None:
+            for conn, timestamps, raws in batches(wanted):
+                current = conn.topic
+                decoders[current].extend(raws)
+                stamps[current].extend(timestamps)
+        else:
+            add_raw = {c.id: decoders[c.topic].add for c in wanted}
+            add_ts = {c.id: stamps[c.topic].append for c in wanted}
+            for conn, timestamp, raw in messages(wanted):
+                current = conn.topic
+                add_raw[conn.id](raw)
+                add_ts[conn.id](timestamp)
         decoded = {}
         for current, decoder in decoders.items():
             counts[current] = decoder.count
@@ -461,7 +470,8 @@ def load_memory(bag) -> Run:
     path = Path(bag.path)
     conns = bag.connections
     store = _memory_store(c.msgtype for c in conns)
-    decoded, bag_ts, counts, msgtypes = _decode(path, conns, bag.messages, lenient_deserializer(store))
+    decoded, bag_ts, counts, msgtypes = _decode(path, conns, bag.messages, lenient_deserializer(store),
+                                                batches=bag.batches)
 
     def changes() -> list[dict[str, Any]]:
         wanted = [c for c in conns if c.topic == topics.PARAMETER_CHANGES]
@@ -542,10 +552,14 @@ def _clock_info(grid, decoded, bag_ts, counts, msgtypes, info):
 def contact_state_from_q(q: np.ndarray, arm, shape) -> np.ndarray:
     """(n, 3) penetration (m), signed distance (m), in-contact flag of point C at each q,
     as the contact emulator publishes them on /contact/state (contact_force: in contact
-    when the distance is <= 0)."""
+    when the distance is <= 0). C is FK(q) (eq. 3.1) in floats, as
+    :func:`robot_2r.model.arm.forward_kinematics` computes it: the same bits."""
     out = np.empty((len(q), 3))
-    for k, qk in enumerate(q):
-        d, _normal = signed_distance(forward_kinematics(qk, arm), shape)
+    l1, l2 = arm.l1, arm.l2
+    cos, sin = math.cos, math.sin
+    for k, (q1, q2) in enumerate(np.asarray(q, dtype=float).tolist()):
+        q12 = q1 + q2
+        d = signed_distance_floats(l1 * cos(q1) + l2 * cos(q12), l1 * sin(q1) + l2 * sin(q12), shape)[0]
         out[k] = (-d if d <= 0.0 else 0.0, d, 1.0 if d <= 0.0 else 0.0)
     return out
 

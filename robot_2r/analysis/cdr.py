@@ -315,6 +315,17 @@ class TopicDecoder:
         if len(self._pending) >= self.chunk:
             self._flush()
 
+    def extend(self, raws: Sequence[bytes]) -> None:
+        """``add`` each of ``raws``, in order (the same chunks, so the same result)."""
+        start = 0
+        while start < len(raws):
+            take = min(len(raws) - start, self.chunk - len(self._pending))
+            self._pending.extend(raws[start:start + take])
+            self.count += take
+            start += take
+            if len(self._pending) >= self.chunk:
+                self._flush()
+
     def _flush(self) -> None:
         if not self._pending:
             return

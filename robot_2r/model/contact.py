@@ -129,8 +129,9 @@ class Disk:
 Shape = HalfPlane | Box | Disk
 
 
-def _distance(px: float, py: float, shape: Shape) -> tuple[float, float, float]:
-    """Signed distance (m) and outward unit normal (nx, ny) as plain floats."""
+def signed_distance_floats(px: float, py: float, shape: Shape) -> tuple[float, float, float]:
+    """:func:`signed_distance` of the point (px, py) (m, base frame) as plain floats: the
+    signed distance (m) and the outward unit normal (nx, ny), the same bits."""
     if type(shape) is HalfPlane:
         nx, ny = shape.normal
         ox, oy = shape.point
@@ -183,7 +184,7 @@ def signed_distance(p: ArrayLike, shape: Shape) -> tuple[float, Vector]:
     >>> d, n.tolist()                            # below the disk: normal -y
     (0.5, [0.0, -1.0])
     """
-    d, nx, ny = _distance(float(p[0]), float(p[1]), shape)
+    d, nx, ny = signed_distance_floats(float(p[0]), float(p[1]), shape)
     return d, np.array((nx, ny))
 
 
@@ -291,7 +292,7 @@ def contact_floats(px: float, py: float, vx: float, vy: float, shape: Shape, par
         raise Robot2RError(f'p: must be finite, got ({px!r}, {py!r})')
     if not (math.isfinite(vx) and math.isfinite(vy)):
         raise Robot2RError(f'v: must be finite, got ({vx!r}, {vy!r})')
-    dist, nx, ny = _distance(px, py, shape)
+    dist, nx, ny = signed_distance_floats(px, py, shape)
     if dist > 0.0:
         return 0.0, 0.0, 0.0, dist, False, nx, ny, 0.0, 0.0
     delta = -dist

@@ -85,7 +85,9 @@ class SuiteNode(Node):
 
     def __init__(self, *, context=None, parameter_overrides=None):
         from robot_2r.nodes.reset import Endpoints
-        if getattr(self, '_endpoints', None) is None or self._endpoints.replay is None:
+        # re-initialised for another run (robot_2r.nodes.reset): endpoints, matches and routes kept
+        self.reinitialised = getattr(self, '_endpoints', None) is not None and self._endpoints.replay is not None
+        if not self.reinitialised:
             super().__init__(self.NODE_NAME, context=context, parameter_overrides=parameter_overrides,
                              automatically_declare_parameters_from_overrides=False)
             self._endpoints = Endpoints(self, parameter_overrides)

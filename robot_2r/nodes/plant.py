@@ -48,6 +48,8 @@ PROGRESS_PERIOD = 2.0  # s of wall time between progress files (robot-2r-sim sho
 RESEND_FIRST = 0.05    # s of wall time without a first answer before t_0 is announced again
 RESEND_AFTER = 1.0     # s of wall time without an answer before a later step is announced again
 READY_HOLD = 0.03      # s of wall time the graph must look ready before the first step
+# (none for a plant re-initialised in place with its suite, robot_2r.nodes.reset: the
+# graph it looks at is the last run's, every endpoint matched, nothing to discover)
 RECORDER_WINDOW = 8    # steps the plant may run ahead of the recorder's reported progress
 # Started on its own, told of no node to expect, the plant gives discovery longer to show
 # every reader (two announcement periods of the Fast DDS profile, robot_2r/fastdds.py).
@@ -148,7 +150,7 @@ class Plant(SuiteNode):
         self.ready = Readiness(self, inputs=self._inputs, publishers=[self.pub_clock, self.pub_state] + (
             [self.pub_ext] if self.pub_ext else []), state=self.pub_state, expect_nodes=p['expect_nodes'],
             lockstep=self.rtf == 0.0, rejections=self.rejections)
-        self.create_subscription(String, READY_TOPIC, self.ready.on_report, READY_QOS)
+        self.create_subscription(String, READY_TOPIC, self.on_ready_report, READY_QOS)
         # The recorder's progress: from its first report on, a lockstep step waits while the
         # recorder is more than RECORDER_WINDOW steps behind (none without a recorder).
         self._recorded_ns = -1
@@ -187,6 +189,13 @@ class Plant(SuiteNode):
         """What the first step still waits for (None: ready): :meth:`Readiness.waiting_for`."""
         return self.ready.waiting_for()
 
+    def on_ready_report(self, msg) -> None:
+        """A node's readiness report; re-initialised in place (no hold), the first step may
+        go at once rather than at the next poll."""
+        self.ready.on_report(msg)
+        if self.reinitialised and not self.started and not self.finished:
+            self.try_start(time.monotonic())
+
     def poll(self) -> None:
         now = time.monotonic()
         if self.started and not self.finished and now >= self._next_progress:
@@ -221,7 +230,7 @@ class Plant(SuiteNode):
             self._ready_since = now if waiting is None else None
             if waiting is not None:
                 self.get_logger().info(f'waiting for {waiting}')
-        hold = READY_HOLD if self.ready.expect_nodes else READY_HOLD_ALONE
+        hold = READY_HOLD_ALONE if not self.ready.expect_nodes else 0.0 if self.reinitialised else READY_HOLD
         if waiting is None and now - self._ready_since >= hold:
             self.start()
         elif now > self._start_deadline:

@@ -12,8 +12,10 @@ from rosbags.typesys import Stores, get_typestore
 
 from robot_2r import topics
 from robot_2r.analysis import cdr
-from robot_2r.analysis.bag import load_run
+from robot_2r.analysis.bag import contact_state_from_q, load_run
 from robot_2r.errors import Robot2RError
+from robot_2r.model.arm import ArmParameters, forward_kinematics
+from robot_2r.model.contact import Box, Disk, HalfPlane, signed_distance
 
 STORE = get_typestore(Stores.ROS2_KILTED)
 
@@ -198,12 +200,15 @@ def _joint_state_raw(k: int, names, position) -> bytes:
     return bytes(STORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
 
 
+@pytest.mark.parametrize('feed', ['add', 'extend'])
 @pytest.mark.parametrize('expected', [None, 8, 20, 2], ids=['no-count', 'exact', 'overstated', 'understated'])
 @pytest.mark.parametrize('chunk', [1, 3, 4, 100])
-def test_decoding_in_chunks_equals_decoding_at_once(chunk, expected):
+def test_decoding_in_chunks_equals_decoding_at_once(chunk, expected, feed):
     """cdr.TopicDecoder (the bag read a chunk at a time) gives what decode_topic of every
     message gives, also when the joint names change order or go missing between chunks, and
-    whatever message count the metadata announced (``expected``: the rows are preallocated)."""
+    whatever message count the metadata announced (``expected``: the rows are preallocated);
+    fed a message at a time (a bag's file) or in runs of messages (a recording in memory:
+    ``extend``, here in two runs that cut across the chunks)."""
     names, swapped = ('joint1', 'joint2'), ('joint2', 'joint1')
     rows = [(names, (0.0, 1.0)), (names, (2.0, 3.0)), (names, (4.0, 5.0)),
             (swapped, (7.0, 6.0)), (swapped, (9.0, 8.0)), (('joint1',), (10.0,)),
@@ -212,8 +217,12 @@ def test_decoding_in_chunks_equals_decoding_at_once(chunk, expected):
     whole = cdr.decode_topic(raws, 'sensor_msgs/msg/JointState', STORE.deserialize_cdr)
     decoder = cdr.TopicDecoder('sensor_msgs/msg/JointState', STORE.deserialize_cdr, chunk=chunk,
                                expected=expected)
-    for raw in raws:
-        decoder.add(raw)
+    if feed == 'add':
+        for raw in raws:
+            decoder.add(raw)
+    else:
+        decoder.extend(raws[:5])
+        decoder.extend(raws[5:])
     parts = decoder.result()
     assert decoder.count == len(raws) and parts.strings == whole.strings
     np.testing.assert_array_equal(parts.stamp_ns, whole.stamp_ns)
@@ -251,3 +260,19 @@ def test_a_real_bag_reads_the_same_in_small_chunks(wall_bag, monkeypatch):
                  'force', 'terms', 'contact_force', 'contact_state', 'external_effort', 'clock_ns'):
         np.testing.assert_array_equal(getattr(chunked, name), getattr(whole_chunk, name), err_msg=name)
     assert chunked.topics == whole_chunk.topics
+
+
+@pytest.mark.parametrize('shape', [HalfPlane(point=(0.5, 0.0), normal=(-1.0, 0.0)),
+                                   Box(center=(0.3, 0.3), half_extents=(0.2, 0.1)),
+                                   Disk(center=(0.2, 0.5), radius=0.3)], ids=['wall', 'box', 'disk'])
+def test_the_contact_state_recomputed_from_q_is_the_models_bit_for_bit(shape):
+    """contact_state_from_q (a lean bag's /contact/state) equals signed_distance(FK(q)) step
+    by step, to the bit, inside, outside and on every kind of object."""
+    q = np.random.default_rng(1).uniform(-3.0, 3.0, (3000, 2))
+    arm = ArmParameters(l1=0.45, l2=0.35)
+    want = np.empty((len(q), 3))
+    for k, qk in enumerate(q):
+        d, _normal = signed_distance(forward_kinematics(qk, arm), shape)
+        want[k] = (-d if d <= 0.0 else 0.0, d, 1.0 if d <= 0.0 else 0.0)
+    got = contact_state_from_q(q, arm, shape)
+    assert got.tobytes() == want.tobytes() and 0 < got[:, 2].sum() < len(q)

@@ -73,7 +73,9 @@ def test_the_nodes_are_kept_and_their_state_is_new(cold):
     nodes = dict(suite.nodes)
     subscriptions = {name: list(node.subscriptions) for name, node in nodes.items()}
     publishers = {name: list(node.publishers) for name, node in nodes.items()}
+    assert not any(node.reinitialised for node in nodes.values())   # built for the first point
     point('far')
+    assert all(node.reinitialised for node in nodes.values())   # the plant then starts without READY_HOLD
     assert warm.suite() is suite and suite.nodes == nodes
     assert {name: list(node.subscriptions) for name, node in nodes.items()} == subscriptions
     assert {name: list(node.publishers) for name, node in nodes.items()} == publishers
