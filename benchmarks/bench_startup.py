@@ -1,8 +1,8 @@
 """The commands' fixed costs as a user times them, start to exit (issue 27, point 5):
 
 1. ``robot-2r-sweep`` of one 0.1 s contact_wall point (``--workers 1``, plots on, the
-   default): the whole command, and when its stderr said the cluster stood (the dashboard
-   line), when the point's row came (``1/1 done``) and the exit; goal under 2 s.
+   default): the whole command, when the point's row came (``1/1 done``) and the exit;
+   goal under 2 s.
 2. ``robot-2r-sim --scenario contact_wall`` (10 s, in-process, recording): the whole
    command against the stepping it reports (``--json``'s ``wall_time_s``), and when its
    first line came (imports and configuration done).
@@ -64,7 +64,7 @@ def sweep_once(folder: Path, i: int) -> dict[str, float]:
     spec = folder / 'one.yaml'
     spec.write_text(SPEC)
     got = _timed([str(BIN / 'robot-2r-sweep'), str(spec), '--out', str(folder / f'sweep{i}'), '--workers', '1'],
-                 {'cluster': 'Dask dashboard', 'row': '1/1 done'})
+                 {'row': '1/1 done'})
     got.pop('stdout')
     return got
 
@@ -90,8 +90,8 @@ def main(argv=None) -> int:
             runs['sim'].append(sim_once(folder, i))
     medians = {kind: {k: statistics.median(r[k] for r in rs if k in r) for k in rs[0]} for kind, rs in runs.items()}
     s, m = medians['sweep'], medians['sim']
-    print(f'1-point sweep of 0.1 s, start to exit: {s["exit"]:.2f} s (goal < 2 s); cluster up at '
-          f'{s.get("cluster", float("nan")):.2f} s, the row at {s.get("row", float("nan")):.2f} s')
+    print(f'1-point sweep of 0.1 s, start to exit: {s["exit"]:.2f} s (goal < 2 s); the row at '
+          f'{s.get("row", float("nan")):.2f} s')
     print(f'robot-2r-sim contact_wall 10 s, start to exit: {m["exit"]:.2f} s for {m["stepping"]:.2f} s of '
           f'stepping (fixed {m["exit"] - m["stepping"]:.2f} s); first line at {m["first_line"]:.2f} s')
     args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -58,5 +58,5 @@ def test_bench_startup_times_both_commands(tmp_path):
                            '--json', str(out)], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     res = json.loads(out.read_text())['median_s']
-    assert {'cluster', 'row', 'exit'} <= set(res['sweep']) and res['sweep']['row'] < res['sweep']['exit']
+    assert {'row', 'exit'} <= set(res['sweep']) and res['sweep']['row'] < res['sweep']['exit']
     assert res['sim']['stepping'] < res['sim']['exit'] and '1-point sweep' in proc.stdout

@@ -97,10 +97,10 @@ def _main(argv, stop: StopRequest) -> int:
     if args.json:
         print(json.dumps(summary), flush=True)
     else:
-        print(f'points   {result.points} ({len(result.table)} with a row, {len(result.failed)} failed)')
+        print(f'points   {result.points} ({result.rows} with a row, {len(result.failed)} failed)')
         print(f'results  {_files(result.out)}')
     if result.stopped:
-        _line(f'stopped by a signal ({result.stopped}): {len(result.table)} of {result.points} points have a row '
+        _line(f'stopped by a signal ({result.stopped}): {result.rows} of {result.points} points have a row '
               f'in {result.out}; --resume runs the rest')
         return 128 + (stop.signum or signal.SIGINT)
     if result.failed:

@@ -23,9 +23,11 @@ import contextlib
 import os
 import signal
 import sys
+import threading
 import warnings
 
-__all__ = ['PRELOAD', 'interrupt_blocked', 'local_cluster', 'start_forkserver']
+__all__ = ['PRELOAD', 'dask_config', 'defaults_only', 'interrupt_blocked', 'local_cluster', 'serve_dashboard',
+           'start_forkserver']
 
 # What a worker imports for its first point (robot_2r.sweep.task.run_point and what it calls).
 PRELOAD = ('distributed', 'distributed.nanny', 'rclpy', 'robot_2r.sweep.task', 'robot_2r.sweep.plugin',
@@ -59,12 +61,41 @@ def interrupt_blocked():
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
+def defaults_only() -> bool:
+    """Whether Dask's configuration, once Dask is imported, can hold nothing but its own
+    defaults: Dask not imported yet, no ``DASK_*`` environment variable, no file in the
+    folders Dask reads its configuration from (``dask.config.paths``, as Dask 2026.11 lists
+    them). Then :func:`dask_config` need not import Dask (0.2 s) to know a value."""
+    if 'dask' in sys.modules or any(k.startswith('DASK_') for k in os.environ):
+        return False
+    import site
+    folders = ['/etc/dask', os.path.join(sys.prefix, 'etc', 'dask'),
+               *[os.path.join(prefix, 'etc', 'dask') for prefix in site.PREFIXES],
+               os.path.join(os.path.expanduser('~'), '.config', 'dask')]
+    for folder in folders:
+        try:
+            if any(name.endswith(('.yaml', '.yml', '.json')) for name in os.listdir(folder)):
+                return False
+        except OSError:   # no such folder
+            continue
+    return True
+
+
+def dask_config(key: str, default):
+    """``dask.config.get(key, default)``; ``default`` without importing Dask when its
+    configuration holds only its defaults (:func:`defaults_only`) and ``default`` is Dask's
+    own default for ``key`` (the caller's word; test_cluster checks the ones used here)."""
+    if defaults_only():
+        return default
+    import dask
+    return dask.config.get(key, default=default)
+
+
 def _worker_environment() -> dict[str, str]:
     """What Dask's nanny sets in the environment before it starts a worker
     (``distributed.nanny.pre-spawn-environ``, and a fixed PYTHONHASHSEED), as it computes
     it: a forked worker has the forkserver's environment, so the forkserver starts with it."""
-    import dask
-    config = dask.config.get('distributed.nanny.pre-spawn-environ', default=_PRE_SPAWN)   # without Dask's import
+    config = dask_config('distributed.nanny.pre-spawn-environ', _PRE_SPAWN)
     env = {k: os.environ.get(k, str(v)) for k, v in config.items() if v is not None}
     if env.get('PYTHONHASHSEED') in (None, '0'):
         env['PYTHONHASHSEED'] = '6640'
@@ -107,10 +138,11 @@ def _forkable() -> bool:
         and os.getcwd() == _STARTED[0]['cwd']
 
 
-def local_cluster(n: int):
+def local_cluster(n: int, *, dashboard: bool = True):
     """Worker processes (n) with one thread each (a run is single-threaded Python), forked
-    from the forkserver (started here if :func:`start_forkserver` was not called), the
-    dashboard on :8787 (or a free port), no statistical profiler.
+    from the forkserver (started here if :func:`start_forkserver` was not called), no
+    statistical profiler; ``dashboard``: Dask's dashboard on :8787 (or a free port), its
+    pages served a moment after the cluster stands (:func:`serve_dashboard`).
 
     The cluster is made with SIGINT blocked (:func:`interrupt_blocked`): its event loop's
     thread, and so a worker process it spawns later (a replacement), begins with SIGINT
@@ -130,5 +162,34 @@ def local_cluster(n: int):
             warnings.catch_warnings():
         # 8787 taken (another sweep, another Dask): a free port, which the dashboard line names
         warnings.filterwarnings('ignore', message='Port 8787 is already in use', category=UserWarning)
-        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=':8787',
-                            silence_logs=logging.ERROR)
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=':8787' if dashboard else None,
+                               scheduler_kwargs={'dashboard': False}, silence_logs=logging.ERROR)
+    if dashboard:
+        serve_dashboard(cluster)
+    return cluster
+
+
+def serve_dashboard(cluster) -> threading.Thread:
+    """Put the Dask dashboard's pages (Bokeh's) on the embedded scheduler's HTTP server,
+    which the cluster started without them: importing them takes about 0.5 s, which a
+    cluster's start then no longer waits for (most of a small sweep's). A thread imports
+    them, then the scheduler's event loop adds them, as the scheduler would have at its
+    start (``distributed.dashboard.scheduler.connect``); until then the address answers
+    Dask's other routes (/health, /info) and 404 for the dashboard's. Returns the thread."""
+    def run() -> None:
+        try:
+            from distributed.dashboard import scheduler as pages
+        except ImportError:   # no Bokeh: Dask's own routes only, as Dask would serve
+            return
+        sched = cluster.scheduler
+        if getattr(sched, 'http_application', None) is None or cluster.status.name != 'running':
+            return
+
+        def connect() -> None:
+            pages.connect(sched.http_application, sched.http_server, sched, prefix='/')   # the Scheduler's default
+        with contextlib.suppress(RuntimeError):   # the loop closed meanwhile (the sweep is over)
+            cluster.loop.add_callback(connect)
+    thread = threading.Thread(target=run, name='robot_2r-dashboard', daemon=True)
+    thread.start()
+    return thread

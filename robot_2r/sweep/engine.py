@@ -18,21 +18,22 @@ then runs only the points without a row.
 """
 from __future__ import annotations
 
+import functools
 import math
 import os
 import sys
 import threading
 import time
 import uuid
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from robot_2r.arguments import writable_folder
 from robot_2r.errors import Robot2RError
 from robot_2r.sweep import table as tbl
-from robot_2r.sweep.cluster import local_cluster, start_forkserver
+from robot_2r.sweep.cluster import dask_config, local_cluster, start_forkserver
 from robot_2r.sweep.progress import ProgressLine
 from robot_2r.sweep.spec import SweepSpec, load_spec, parse_spec
 from robot_2r.sweep.task import make_task
@@ -53,31 +54,39 @@ class SweepResult:
 
     Attributes:
         table: every row so far (this run's and, resumed, the earlier ones), in point order,
-            a pandas DataFrame (see :mod:`robot_2r.sweep.table` for the columns).
+            a pandas DataFrame (see :mod:`robot_2r.sweep.table` for the columns), made on
+            first use (pandas' import is 0.3 s that ``robot-2r-sweep`` itself never needs).
         out: the sweep's folder (results.parquet, results.csv, spec.yaml, plots/, bags/).
         failed: the ids of the points whose run failed.
         points: the number of points in the spec.
+        rows: the number of rows (points with a row).
         stopped: the signal name when the sweep was stopped before every point ran, else None.
         dashboard: the Dask dashboard's address, if it has one.
     """
 
-    table: Any
     out: Path
     failed: list[str]
     points: int
+    rows: int
     stopped: str | None = None
     dashboard: str | None = None
+    frame: Callable[[], Any] | None = field(default=None, repr=False, compare=False)   # makes ``table``
+
+    @functools.cached_property
+    def table(self):
+        """The rows as a pandas DataFrame (class doc)."""
+        return self.frame()
 
     @property
     def missing(self) -> int:
         """Points without a row (a stopped sweep's; ``resume=True`` runs them)."""
-        return self.points - len(self.table)
+        return self.points - self.rows
 
     def summary(self) -> dict[str, Any]:
         """The figures as plain JSON-able values (``robot-2r-sweep --json``); ``results``
         is the results.parquet file, None while no point has a row."""
         results = self.out / tbl.ResultsTable.PARQUET
-        return {'out': str(self.out), 'points': self.points, 'rows': len(self.table),
+        return {'out': str(self.out), 'points': self.points, 'rows': self.rows,
                 'failed': self.failed, 'missing': self.missing, 'stopped': self.stopped,
                 'results': str(results) if results.is_file() else None, 'dashboard': self.dashboard}
 
@@ -143,8 +152,7 @@ def check_engine_args(workers: int | None, scheduler: str | None, client, oversu
     """The scheduler to reach (None: the client given, or a LocalCluster); Robot2RError
     for workers or a scheduler that cannot be (more embedded workers than cores without
     ``oversubscribe``, or than the free memory holds), before any worker starts."""
-    import dask
-    address = scheduler or (None if client is not None else dask.config.get('scheduler-address', None))
+    address = scheduler or (None if client is not None else dask_config('scheduler-address', None))
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise Robot2RError(f'--workers: must be a whole number >= 1, got {workers!r}')
     if workers is not None and (address or client is not None):
@@ -159,7 +167,10 @@ class Engine:
     """The Dask client of a sweep or a study, and the cluster it made (closed by :meth:`close`).
 
     ``workers``: processes of an embedded LocalCluster (default one per core; more than
-    :func:`cores` only with ``oversubscribe``; no more than ``at_most``, the runs to do);
+    :func:`cores` only with ``oversubscribe``; no more than ``at_most``, the runs to do),
+    with Dask's dashboard unless they can run every run at once (one round: nothing to
+    watch that the progress line does not say, and the dashboard's 0.5 s start is most of
+    a small sweep's wait);
     ``scheduler``: an existing cluster's address; ``client``: the caller's (not closed here)."""
 
     def __init__(self, *, workers: int | None, scheduler: str | None, client, oversubscribe: bool = False,
@@ -167,6 +178,7 @@ class Engine:
         from distributed import Client
         self._asked, self._threads = 0.0, 1
         self.cluster = None
+        self._dashboard = True
         self.own_client = client is None
         address = check_engine_args(workers, scheduler, client, oversubscribe)
         if client is not None:
@@ -179,8 +191,9 @@ class Engine:
                                    f'{" ".join(str(err).split())}') from err
         else:
             n = max(1, min(workers or cores(), at_most or math.inf))   # no worker without a run to do
+            self._dashboard = at_most is None or at_most > n
             try:
-                self.cluster = local_cluster(n)
+                self.cluster = local_cluster(n, dashboard=self._dashboard)
             except (OSError, RuntimeError, TimeoutError) as err:
                 raise Robot2RError(f'--workers: cannot start a LocalCluster of {n} workers: '
                                    f'{" ".join(str(err).split())}') from err
@@ -192,6 +205,8 @@ class Engine:
     @property
     def dashboard(self) -> str | None:
         """The Dask dashboard's address, or None."""
+        if not self._dashboard:
+            return None
         try:
             return self.client.dashboard_link
         except Exception:  # noqa: BLE001 - no dashboard (bokeh missing, or a remote one off)
@@ -336,24 +351,23 @@ def sweep(spec: SweepSpec | Mapping | str | os.PathLike, *, out: str | os.PathLi
     finally:
         if closing is not None:
             closing.join()
-    frame = results.frame()
-    failed = [r['point'] for r in results.ordered() if r['status'] != 'ok']
-    return SweepResult(table=frame, out=out, failed=failed, points=len(spec.points), stopped=stopped,
-                       dashboard=dashboard)
+    ordered = results.ordered()
+    failed = [r['point'] for r in ordered if r['status'] != 'ok']
+    return SweepResult(out=out, failed=failed, points=len(spec.points), rows=len(ordered), stopped=stopped,
+                       dashboard=dashboard, frame=results.frame)
 
 
 def preimport(plots: bool) -> None:
-    """Import what writing the rows (pyarrow, pandas) and the plots (matplotlib) takes, in a
-    thread of its own, while the first points run: not on the way from the last row to the
-    exit, nor before the first row (Python's import lock makes a use wait for its import)."""
+    """Import what writing the rows (pyarrow) and the plots (matplotlib) takes, and
+    draw matplotlib's first figure (:func:`robot_2r.sweep.plots.warm_up`), in a thread of
+    its own while the first points run: not on the way from the last row to the exit, nor
+    before the cluster stands (Dask's import here, on the way to it, would share the
+    interpreter with them)."""
     def run() -> None:
-        import importlib
-        for name in ('pyarrow.parquet', 'pandas'):   # the first row's first
-            importlib.import_module(name)
+        import pyarrow.parquet  # noqa: F401 - the first row's
         if plots:
-            import matplotlib
-            matplotlib.use('Agg')
-            import matplotlib.pyplot  # noqa: F401
+            from robot_2r.sweep.plots import warm_up
+            warm_up()
     threading.Thread(target=run, name='robot_2r-sweep-imports', daemon=True).start()
 
 
@@ -379,6 +393,7 @@ class PointRunner:
         self._stop = Event(self.stop_name, client=engine.client)
         self._in_flight: dict[str, Any] = {}
         self._queue = as_completed()
+        self._collected: list = []   # futures whose outcomes were taken, released at the next submit or collect
 
     @property
     def running(self) -> int:
@@ -396,11 +411,21 @@ class PointRunner:
         future = self.engine.client.submit(run_point, {**task, 'stop': self.stop_name}, key=key, pure=False)
         self._in_flight[key] = future
         self._queue.add(future)
+        self._release()
+
+    def _release(self) -> None:
+        """Let Dask forget the runs collected so far: after the next submission, not before
+        it (the client's stream to the scheduler sends at most once every 10 ms: a release
+        sent just before would hold the next run's submission that long)."""
+        for future in self._collected:
+            future.release()
+        self._collected.clear()
 
     def collect(self, timeout: float = POLL) -> list[tuple[str, dict[str, Any]]]:
         """The runs that have ended, as (point id, outcome), waiting up to ``timeout`` s for
         the first; [] if none ended by then. Cancelled runs are left out."""
         from distributed import wait
+        self._release()
         if not self._queue.has_ready() and self._in_flight:
             try:   # back as soon as a run is done
                 wait(list(self._in_flight.values()), timeout=timeout, return_when='FIRST_COMPLETED')
@@ -418,7 +443,7 @@ class PointRunner:
                 except Exception as err:  # noqa: BLE001 - a lost task is a failed run, never the caller's end
                     outcome = _lost(point, err)
                 ended.append((point, outcome))
-            future.release()
+            self._collected.append(future)
         return ended
 
     def stop(self) -> None:

@@ -28,7 +28,7 @@ from typing import Any
 
 from robot_2r.sweep.spec import SweepSpec
 
-__all__ = ['METRICS', 'axis', 'encodings', 'tradeoff_figure', 'value_text', 'write_plots']
+__all__ = ['METRICS', 'axis', 'encodings', 'tradeoff_figure', 'value_text', 'warm_up', 'write_plots']
 
 # (column, label, scale to the unit, unit)
 METRICS = (
@@ -135,6 +135,28 @@ def _distinct(values: Sequence[Any]) -> list[Any]:
         if v not in out:
             out.append(v)
     return out
+
+
+def warm_up() -> None:
+    """Draw one small figure of the kind :func:`write_plots` draws and throw it away:
+    matplotlib's first figure of a process pays for loading its fonts, glyphs and tick
+    machinery (about 0.3 s here), which a sweep then pays while its points run (the
+    engine's import thread) rather than on the way to its exit."""
+    import io
+
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(2.0, 1.5))
+    ax.plot([0.0, 1.0], [0.0, 1.0], 'o-')
+    ax.set_xlabel('x (unit)')
+    ax.set_ylabel('y')
+    ax.set_title('warm-up')
+    ax.grid(True, alpha=0.3)
+    fig.suptitle('warm-up')
+    fig.tight_layout()
+    fig.savefig(io.BytesIO(), format='png', dpi=50)
+    plt.close(fig)
 
 
 def write_plots(folder: Path, spec: SweepSpec, rows: Sequence[dict[str, Any]]) -> list[Path]:
