@@ -18,9 +18,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import socket
 import statistics
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -117,12 +119,14 @@ def _one(kind: str, duration: float) -> float:
             browser = threading.Thread(target=_browse if kind == 'browser' else _listen, args=(port, ready, stop),
                                        daemon=True)
             browser.start()
+    scratch = tempfile.mkdtemp(prefix='robot_2r-bench-view-')   # two runs may start in one second
     try:
-        result = robot_2r.simulate('contact_wall', duration=duration, record=True, view=view)
+        result = robot_2r.simulate('contact_wall', duration=duration, bag=Path(scratch) / 'bag', view=view)
     finally:
         stop.set()
         if browser is not None:
             browser.join(timeout=30)
+        shutil.rmtree(scratch, ignore_errors=True)
     assert result.ok, result.failure
     return result.wall_time - result.plant.get('paused_wall_time', 0.0)
 

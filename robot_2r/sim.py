@@ -200,7 +200,11 @@ def _print_summary(result: RunResult, summary: dict) -> None:
     if summary['real_time_asked']:
         held = ('fell behind it, worst lag ' if summary['behind'] else 'held, worst lag ') + \
             f'{summary["worst_lag_s"]:.3f} s'
-        print(f'pace              {result.real_time_factor:.2f}x of the {summary["real_time_asked"]:g}x asked: {held}')
+        asked = f'the {summary["real_time_asked"]:g}x asked'
+        if summary['pace_asked_last'] is not None:   # the view's Pace changed it during the run
+            last = summary['pace_asked_last']
+            asked = f'{summary["real_time_asked"]:g}x asked, then ' + (f'{last:g}x' if last else 'as fast as it goes')
+        print(f'pace              {result.real_time_factor:.2f}x of {asked}: {held}')
     if summary['held_steps']:
         print(f'held steps        {summary["held_steps"]} (before the first command)')
     if summary['watchdog_steps']:

@@ -127,6 +127,8 @@ class Plant(SuiteNode):
         self.pacer = None   # robot_2r.nodes.pacing.Pacer: pause, step and pace (robot-2r-sim --view)
         self._retired = None   # free-running: the timer a new pace replaced, destroyed at the next step
         self._lag_from = (0.0, 0, self.rtf)   # free-running: (wall s, step, x) the lag counts from; None: none
+        self.pace_asked = self.rtf   # free-running: the factor asked now (the view's Pace changes it; 0: as fast as it goes)
+        self.pace_changes = 0
 
         self.rejections = Rejections(self)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, DATA_WRITER_QOS)
@@ -250,7 +252,8 @@ class Plant(SuiteNode):
         wall = time.monotonic() - self._started_wall
         path = self.params['summary_path'] + '.progress'
         with open(path + '.tmp', 'w') as f:
-            json.dump({'steps': self.k, 'sim_time': self.k * self.settings.dt, 'wall_time': wall}, f)
+            json.dump({'steps': self.k, 'sim_time': self.k * self.settings.dt, 'wall_time': wall,
+                       'pace_asked': self.pace_asked, 'lag': self.lag()}, f)
         os.replace(path + '.tmp', path)
 
     def finish(self) -> None:
@@ -477,6 +480,16 @@ class Plant(SuiteNode):
             self._retired = self._pace
             self._pace = self.create_timer(period_ns * 1e-9, self.free_step, clock=self._steady)
         self._lag_from = (time.monotonic(), self.k, factor) if factor > 0.0 else None
+        self.pace_asked = factor
+        self.pace_changes += 1
+
+    def lag(self) -> float:
+        """Free-running: s of wall time the run is behind the pace asked now, counted from the
+        last change of pace (0 at none, or as fast as it goes)."""
+        if self._lag_from is None or not self.started:
+            return 0.0
+        wall0, k0, factor = self._lag_from
+        return time.monotonic() - wall0 - (self.k - k0) * self.settings.dt / factor
 
     def free_step(self) -> None:
         if self._retired is not None:
@@ -513,6 +526,7 @@ class Plant(SuiteNode):
                 'rejected': dict(self.rejections.counts), 'saturated_steps': self.saturated_steps,
                 'watchdog_steps': self.watchdog_steps, 'held_steps': self.held_steps,
                 'worst_lag': self.worst_lag, 'real_time_factor': self.rtf,
+                'pace_asked': self.pace_asked, 'pace_changes': self.pace_changes,
                 'resends': self.resends, 'failure': self.failure,
                 'strangers': self.binding.count,
                 'q': list(self._q), 'qd': list(self._qd)}

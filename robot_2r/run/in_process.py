@@ -22,13 +22,15 @@ RECORDER_GRACE = 10.0  # s of wall time the recorder may take to catch up after 
 FLUSH_LIMIT = 10.0     # s a node waits at most, with wait_for_readers and stall_timeout 0, for its readers at the end
 
 
-def progress_line(sim_t: float, duration: float, wall: float, asked: float = 0.0) -> None:
+def progress_line(sim_t: float, duration: float, wall: float, asked: float = 0.0, lag: float | None = None) -> None:
     """One progress line on stderr: simulated time so far (of ``duration``; 0: until
-    stopped) and the real-time factor; free-running (``asked`` > 0), how far the run is
-    behind the wall clock when it is more than LAG_TOLERANCE s."""
+    stopped) and the real-time factor; free-running (``asked`` > 0: the factor asked now),
+    how far the run is behind the wall clock (``lag`` s, the plant's own count since the
+    pace last changed; else from the start) when it is more than LAG_TOLERANCE s."""
     rtf = sim_t / wall if wall > 0 else 0.0
     of = f'{duration:g} s' if duration > 0 else 'until stopped'
-    lag = wall - sim_t / asked if asked > 0 else 0.0
+    if lag is None:
+        lag = wall - sim_t / asked if asked > 0 else 0.0
     pace = f' (asked {asked:g}x: {lag:.2f} s behind)' if lag > LAG_TOLERANCE else ''
     print(f'  t = {sim_t:7.2f} s / {of}   real-time factor {rtf:5.2f}{pace}', file=sys.stderr, flush=True)
 
@@ -187,7 +189,7 @@ def _spin_run(executor, context, plant, recorder, config, *, domain_id, quiet, s
         elif time.monotonic() >= next_report[0]:
             if not quiet:
                 now = plant.summary()   # from the plant's first step, as in --mode processes
-                progress_line(now['sim_time'], duration, now['wall_time'], plant.rtf)
+                progress_line(now['sim_time'], duration, now['wall_time'], plant.pace_asked, plant.lag())
             next_report[0] += PROGRESS_PERIOD
     supervisor = plant.create_timer(SIGNAL_POLL, supervise, clock=Clock(clock_type=ClockType.STEADY_TIME))
     with lean_garbage_collection():

@@ -139,7 +139,8 @@ class _Supervisor:
         except (OSError, ValueError):
             print(f'  starting ({wall:.0f} s wall)', file=sys.stderr, flush=True)
             return
-        progress_line(progress['sim_time'], self.duration, progress['wall_time'], self.real_time)
+        progress_line(progress['sim_time'], self.duration, progress['wall_time'],
+                      progress.get('pace_asked', self.real_time), progress.get('lag'))
 
 
 def run_processes(config: cfg.Config, nodes: list[str], *, domain_id: int, quiet: bool = False,

@@ -94,6 +94,7 @@ class RunResult:
             'watchdog_steps': self.plant.get('watchdog_steps', 0),
             'held_steps': self.plant.get('held_steps', 0),
             'real_time_asked': self.plant.get('real_time_factor') or None,
+            'pace_asked_last': self.plant.get('pace_asked') if self.plant.get('pace_changes') else None,
             'worst_lag_s': self.plant.get('worst_lag') if self.plant.get('real_time_factor') else None,
             'behind': self.behind,
             'strangers': self.plant.get('strangers', 0), 'failure': self.failure,

@@ -78,6 +78,12 @@ class Page:
             self.server.stop()
             raise Robot2RError(f'--view-port: cannot serve {host}:{port}: in use')
         self.server.scene.set_up_direction('+y')
+        # The arm's plane seen face on, lit by the default lights alone: no environment map
+        # (its image-based lighting kept a software-rendering browser, headless Chromium on
+        # SwiftShader, at about 2 cores even with the page idle: docs/design.md, the view's
+        # cost) and no shadows (nothing here stands out of the plane to cast one).
+        self.server.scene.configure_environment_map(hdri=None)
+        self.server.scene.configure_default_lights(True, cast_shadow=False)
         self.server.initial_camera.position = (0.0, 0.3, 2.4)
         self.server.initial_camera.look_at = (0.0, 0.3, 0.0)
         self.server.initial_camera.up = (0.0, 1.0, 0.0)

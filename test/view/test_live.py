@@ -164,5 +164,6 @@ def test_free_running_pace_is_set_from_the_page(open_page, sim, tmp_path):
     assert 0.06 < achieved['0.1x'] < 0.12, achieved
     assert 0.3 < achieved['0.5x'] < 0.6, achieved
     assert achieved['max'] > 1.5 * achieved['0.5x'], achieved
-    code, _ = run.stop()
+    code, out = run.stop()
     assert code == 130, run.stderr()
+    assert 'of 1x asked, then as fast as it goes' in out, out   # the summary says what the page chose
