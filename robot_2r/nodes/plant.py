@@ -486,7 +486,7 @@ class Plant(SuiteNode):
     def lag(self) -> float:
         """Free-running: s of wall time the run is behind the pace asked now, counted from the
         last change of pace (0 at none, or as fast as it goes)."""
-        if self._lag_from is None or not self.started:
+        if self._lag_from is None or not self.started or self._lag_from[2] <= 0.0:   # lockstep: none
             return 0.0
         wall0, k0, factor = self._lag_from
         return time.monotonic() - wall0 - (self.k - k0) * self.settings.dt / factor
