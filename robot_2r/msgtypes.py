@@ -7,6 +7,7 @@ package it is asked for, :func:`typestore` imports ``rosbags.typesys`` when call
 """
 from __future__ import annotations
 
+import functools
 import importlib
 from collections.abc import Iterable
 from typing import Any
@@ -23,9 +24,6 @@ def message_class(type_name: str) -> type:
     return getattr(module, name)
 
 
-_SUITE_STORE: list = []   # the store of robot_2r.typedefs, once made
-
-
 def typestore(types: Iterable[str] | None = None) -> Any:
     """The rosbags typestore of ROS 2 Kilted, or of Jazzy with a rosbags that has no Kilted
     store (the message definitions the suite uses are the same in both).
@@ -40,15 +38,22 @@ def typestore(types: Iterable[str] | None = None) -> Any:
     if types is not None:
         from robot_2r.typedefs import FIELDDEFS
         if all(t in FIELDDEFS for t in types):
-            if not _SUITE_STORE:
-                store = get_typestore(Stores.EMPTY)
-                store.register({name: _nodetypes(defs) for name, defs in FIELDDEFS.items()})
-                _SUITE_STORE.append(store)
-            return _SUITE_STORE[0]
+            return _suite_store()
     try:
         return get_typestore(Stores.ROS2_KILTED)
     except (AttributeError, KeyError):
         return get_typestore(Stores.ROS2_JAZZY)
+
+
+@functools.cache
+def _suite_store() -> Any:
+    """The store of robot_2r.typedefs' definitions alone, made once a process."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from robot_2r.typedefs import FIELDDEFS
+    store = get_typestore(Stores.EMPTY)
+    store.register({name: _nodetypes(defs) for name, defs in FIELDDEFS.items()})
+    return store
 
 
 def _nodetypes(value: Any) -> Any:

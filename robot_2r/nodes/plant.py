@@ -126,7 +126,7 @@ class Plant(SuiteNode):
         self.resends = 0
         self.pacer = None   # robot_2r.nodes.pacing.Pacer: pause, step and pace (robot-2r-sim --view)
         self._retired = None   # free-running: the timer a new pace replaced, destroyed at the next step
-        self._lag_from = (0.0, 0, self.rtf)   # free-running: (wall s, step, x) the lag counts from; None: none
+        self._lag_from = None   # free-running, from the start: (wall s, step, x) the lag counts from; None: none
         self.pace_asked = self.rtf   # free-running: the factor asked now (the view's Pace changes it; 0: as fast as it goes)
         self.pace_changes = 0
 
@@ -485,11 +485,16 @@ class Plant(SuiteNode):
 
     def lag(self) -> float:
         """Free-running: s of wall time the run is behind the pace asked now, counted from the
-        last change of pace (0 at none, or as fast as it goes)."""
-        if self._lag_from is None or not self.started or self._lag_from[2] <= 0.0:   # lockstep: none
+        last change of pace (0 in lockstep, before the start, or as fast as it goes)."""
+        return self._behind(time.monotonic(), self.k)
+
+    def _behind(self, now: float, steps: int) -> float:
+        """How late ``steps`` steps are at ``now`` for the pace asked, in s of wall time
+        (``_lag_from``; 0 without one)."""
+        if self._lag_from is None:
             return 0.0
         wall0, k0, factor = self._lag_from
-        return time.monotonic() - wall0 - (self.k - k0) * self.settings.dt / factor
+        return now - wall0 - (steps - k0) * self.settings.dt / factor
 
     def free_step(self) -> None:
         if self._retired is not None:
@@ -500,9 +505,7 @@ class Plant(SuiteNode):
         if self.live.armed:
             self._take_live()
         now = time.monotonic()
-        if self._lag_from is not None:
-            wall0, k0, factor = self._lag_from
-            self.worst_lag = max(self.worst_lag, now - wall0 - (self.k + 1 - k0) * self.settings.dt / factor)
+        self.worst_lag = max(self.worst_lag, self._behind(now, self.k + 1))   # the step it takes now
         first = self._last_command_wall is None   # the watchdog arms at the first command
         stale = not first and now - self._last_command_wall > self.params['watchdog_timeout']
         if stale and not self.watchdog_active:

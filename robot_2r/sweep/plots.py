@@ -140,8 +140,8 @@ def _distinct(values: Sequence[Any]) -> list[Any]:
 def warm_up() -> None:
     """Draw one small figure of the kind :func:`write_plots` draws and throw it away:
     matplotlib's first figure of a process pays for loading its fonts, glyphs and tick
-    machinery (about 0.3 s here), which a sweep then pays while its points run (the
-    engine's import thread) rather than on the way to its exit."""
+    machinery (about 0.1 s here, after pyplot's own 0.36 s import), which a sweep then pays
+    while its points run (the engine's import thread) rather than on the way to its exit."""
     import io
 
     import matplotlib
